@@ -1,0 +1,83 @@
+"""Checks for the notebooks' exercises: say whether a learner's answer matches minilib's, with a hint if not."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+from minilib.rewards import disagreement
+
+
+@dataclass
+class CheckResult:
+    """The outcome of one check; shown in a notebook as its message."""
+
+    passed: bool
+    message: str
+
+    def __repr__(self) -> str:
+        return self.message
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+
+def _disagreement_cases() -> list[torch.Tensor]:
+    generator = torch.Generator().manual_seed(0)
+    return [torch.randn(5, 7, 3, generator=generator), torch.randn(2, 4, 6, generator=generator) * 3 + 1]
+
+
+DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor], torch.Tensor], str]] = {
+    "unbiased variance": (
+        lambda p: p.var(dim=0, unbiased=True).mean(dim=-1),
+        "you used the unbiased (sample) variance, dividing by K-1; eq. 1 divides by K: use "
+        "`var(dim=0, unbiased=False)` or `((p - p.mean(0))**2).mean(0)`.",
+    ),
+    "mean over members first": (
+        lambda p: p.mean(dim=0).var(dim=-1, unbiased=False),
+        "you averaged the members first and then took a variance over the feature dims; eq. 1 takes the "
+        "variance over the K members (dim 0) for each dim, then averages over the D dims.",
+    ),
+    "standard deviation": (
+        lambda p: p.std(dim=0, unbiased=False).mean(dim=-1),
+        "you took a standard deviation; eq. 1 uses the variance (the squared distance to the mean).",
+    ),
+    "sum over dims": (
+        lambda p: p.var(dim=0, unbiased=False).sum(dim=-1),
+        "you summed over the feature dims; minilib averages over them (the reference code does too).",
+    ),
+}
+
+
+def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> CheckResult:
+    """Check a learner's eq. 1: `candidate(preds [K, B, D]) -> [B]` must equal `rewards.disagreement`."""
+    for preds in _disagreement_cases():
+        expected = disagreement(preds)
+        try:
+            answer = candidate(preds.clone())
+        except NotImplementedError:
+            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with eq. 1."))
+        except Exception as error:  # a learner's code may fail in any way; say how
+            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        if not torch.is_tensor(answer):
+            return _report(CheckResult(False, f"Return a torch tensor of shape [B]; you returned a {type(answer).__name__}."))
+        if answer.shape != expected.shape:
+            return _report(CheckResult(False, f"For preds of shape {list(preds.shape)} [K, B, D] the reward has shape "
+                                              f"{list(expected.shape)} [B]; yours has shape {list(answer.shape)}."))
+        if torch.allclose(answer.float(), expected, atol=1e-6, rtol=1e-5):
+            continue
+        for name, (mistake, hint) in DISAGREEMENT_MISTAKES.items():
+            wrong = mistake(preds)
+            if wrong.shape == answer.shape and torch.allclose(answer.float(), wrong, atol=1e-6, rtol=1e-5):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, "Not yet: the shape is right but the values differ from eq. 1. Take the mean "
+                                          "of the K predictions, the squared distance of each to it, average over K, "
+                                          "then over D."))
+    return _report(CheckResult(True, "Correct: your function matches eq. 1 (population variance over members, mean over dims)."))
+
+
+def _report(result: CheckResult) -> CheckResult:
+    print(("PASS: " if result.passed else "TRY AGAIN: ") + result.message)
+    return result

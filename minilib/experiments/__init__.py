@@ -1,0 +1,1 @@
+"""Named experiments: each turns a config into measured curves, for the notebooks and the CLI."""

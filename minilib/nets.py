@@ -1,0 +1,85 @@
+"""Networks: MLPs, the MNIST feature classifier and the residual forward model of the reference code."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+LEAKY_SLOPE = 0.2  # the reference code's leaky ReLU slope
+
+
+def mlp(in_dim: int, hidden: int, out_dim: int, n_hidden: int = 2, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    """`n_hidden` hidden layers of width `hidden` with `activation`, then a linear output layer."""
+    layers: list[nn.Module] = []
+    width = in_dim
+    for _ in range(n_hidden):
+        layers += [nn.Linear(width, hidden), activation()]
+        width = hidden
+    layers.append(nn.Linear(width, out_dim))
+    return nn.Sequential(*layers)
+
+
+def one_hot_actions(act: torch.Tensor, n_actions: int) -> torch.Tensor:
+    """Integer actions [B] become one-hot floats [B, n_actions]; float actions [B, n_actions] pass through.
+
+    Passing float actions through keeps a gradient path to the policy (straight-through, paper section 4).
+    """
+    if act.dtype in (torch.int64, torch.int32, torch.int16, torch.uint8):
+        if act.dim() != 1:
+            raise ValueError(f"integer actions must have shape [B], got {tuple(act.shape)}")
+        if act.numel() and (act.min() < 0 or act.max() >= n_actions):
+            raise ValueError(f"actions must lie in [0, {n_actions}), got values in [{int(act.min())}, {int(act.max())}]")
+        return F.one_hot(act.long(), n_actions).float()
+    if act.dim() != 2 or act.shape[1] != n_actions:
+        raise ValueError(f"float actions must have shape [B, {n_actions}], got {tuple(act.shape)}")
+    return act
+
+
+class ResidualForwardNet(nn.Module):
+    """Forward model f(phi(s), a) -> phi(s') of the reference code, with the action at every layer.
+
+    concat(phi, a) -> dense leaky ReLU -> `n_blocks` residual blocks
+    [dense(concat(x, a)) leaky ReLU -> dense(concat(res, a)); x + res] -> dense(concat(x, a)) -> feat_dim.
+    """
+
+    def __init__(self, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4):
+        super().__init__()
+        self.feat_dim, self.n_actions = feat_dim, n_actions
+        self.inp = nn.Linear(feat_dim + n_actions, hidden)
+        self.blocks = nn.ModuleList(
+            nn.ModuleList([nn.Linear(hidden + n_actions, hidden), nn.Linear(hidden + n_actions, hidden)])
+            for _ in range(n_blocks)
+        )
+        self.out = nn.Linear(hidden + n_actions, feat_dim)
+
+    def forward(self, feat: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        a = one_hot_actions(act, self.n_actions)
+        x = F.leaky_relu(self.inp(torch.cat([feat, a], dim=-1)), LEAKY_SLOPE)
+        for first, second in self.blocks:
+            res = F.leaky_relu(first(torch.cat([x, a], dim=-1)), LEAKY_SLOPE)
+            x = x + second(torch.cat([res, a], dim=-1))
+        return self.out(torch.cat([x, a], dim=-1))
+
+
+class DigitClassifier(nn.Module):
+    """A small MNIST classifier: uint8 images [B, 28, 28] -> scaled to [0, 1] -> MLP -> class logits [B, 10]."""
+
+    def __init__(self, hidden: int = 256, n_classes: int = 10, image_size: int = 28 * 28):
+        super().__init__()
+        self.net = nn.Sequential(nn.Flatten(), mlp(image_size, hidden, n_classes, n_hidden=2))
+        self.n_classes = n_classes
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.net(images.float() / 255.0)
+
+
+class ClassProbabilities(nn.Module):
+    """The "classification features" of paper section 4 for MNIST: phi(x) = softmax(classifier(x))."""
+
+    def __init__(self, classifier: nn.Module):
+        super().__init__()
+        self.classifier = classifier
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(self.classifier(images), dim=-1)

@@ -1,0 +1,32 @@
+"""Figures in the paper's style: a mean curve per method with a shaded band over seeds; saved to figures/."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from minilib import budget
+
+FIGURES_DIR = Path(__file__).resolve().parents[1] / "figures"
+
+
+def mean_with_band(ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str, color: str | None = None, **line_kwargs) -> None:
+    """Plot the mean over seeds (rows of `per_seed`) and shade one standard deviation either side."""
+    per_seed = np.atleast_2d(per_seed)
+    if per_seed.shape[1] != len(x):
+        raise ValueError(f"per_seed must be [n_seeds, {len(x)}] to match x, got {per_seed.shape}")
+    mean, std = per_seed.mean(axis=0), per_seed.std(axis=0)
+    (line,) = ax.plot(x, mean, label=f"{label} ({per_seed.shape[0]} seeds)", color=color, **line_kwargs)
+    ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0)
+
+
+def save_figure(fig: plt.Figure, name: str) -> Path | None:
+    """Write `figures/<name>.png` at the course and paper budgets; the quick budget (CI) writes nothing."""
+    if budget.current() == "quick":
+        return None
+    FIGURES_DIR.mkdir(exist_ok=True)
+    path = FIGURES_DIR / f"{name}.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    return path

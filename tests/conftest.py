@@ -1,0 +1,17 @@
+import numpy as np
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="session")
+def mnist():
+    from minilib.data import load_mnist
+
+    return load_mnist()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(0)

@@ -1,0 +1,33 @@
+import torch
+
+from minilib import checks
+from minilib.rewards import disagreement
+
+
+def test_the_correct_answer_passes(capsys):
+    assert checks.check_disagreement(lambda p: ((p - p.mean(0)) ** 2).mean(0).mean(-1)).passed
+    assert "PASS" in capsys.readouterr().out
+    assert checks.check_disagreement(disagreement)
+
+
+def test_each_common_mistake_gets_its_own_hint():
+    for name, (mistake, hint) in checks.DISAGREEMENT_MISTAKES.items():
+        result = checks.check_disagreement(mistake)
+        assert not result.passed and name in result.message and hint in result.message
+
+
+def test_wrong_shapes_unattempted_and_crashing_answers_are_explained():
+    assert "shape" in checks.check_disagreement(lambda p: p.var(0, unbiased=False)).message
+
+    def unattempted(preds):
+        raise NotImplementedError
+
+    assert "Not attempted" in checks.check_disagreement(unattempted).message
+    assert "ZeroDivisionError" in checks.check_disagreement(lambda p: 1 / 0).message
+    assert "torch tensor" in checks.check_disagreement(lambda p: 0.0).message
+    assert "values differ" in checks.check_disagreement(lambda p: p.var(0, unbiased=False).mean(-1) + 1).message
+
+
+def test_a_tensor_answer_without_float_dtype_is_still_compared():
+    result = checks.check_disagreement(lambda p: disagreement(p).double())
+    assert result.passed

@@ -1,0 +1,86 @@
+import pytest
+import torch
+
+from minilib.ensemble import ForwardEnsemble
+from minilib.nets import ResidualForwardNet, one_hot_actions
+
+
+def test_residual_forward_net_matches_the_reference_layout():
+    feat, n_actions, hidden, n_blocks = 512, 18, 512, 4
+    net = ResidualForwardNet(feat, n_actions, hidden, n_blocks)
+    linear_shapes = [tuple(m.weight.shape) for m in net.modules() if isinstance(m, torch.nn.Linear)]
+    assert linear_shapes[0] == (hidden, feat + n_actions)
+    assert linear_shapes[1:-1] == [(hidden, hidden + n_actions)] * (2 * n_blocks)  # the action at every layer
+    assert linear_shapes[-1] == (feat, hidden + n_actions)
+    expected = (feat + n_actions + 1) * hidden + 2 * n_blocks * (hidden + n_actions + 1) * hidden + (hidden + n_actions + 1) * feat
+    assert sum(p.numel() for p in net.parameters()) == expected
+
+
+def test_the_action_changes_the_prediction():
+    net = ResidualForwardNet(6, 3, hidden=16, n_blocks=1)
+    feat = torch.randn(4, 6).repeat(3, 1)
+    act = torch.arange(3).repeat_interleave(4)
+    out = net(feat, act)
+    assert not torch.allclose(out[:4], out[4:8])
+
+
+def test_one_hot_actions_accepts_integers_and_differentiable_floats():
+    assert torch.equal(one_hot_actions(torch.tensor([2, 0]), 3), torch.tensor([[0.0, 0, 1], [1, 0, 0]]))
+    soft = torch.rand(2, 3, requires_grad=True)
+    assert one_hot_actions(soft, 3) is soft
+    with pytest.raises(ValueError, match=r"lie in \[0, 3\)"):
+        one_hot_actions(torch.tensor([3]), 3)
+    with pytest.raises(ValueError, match=r"\[B, 3\]"):
+        one_hot_actions(torch.rand(2, 4), 3)
+
+
+def test_ensemble_shape_dtype_and_members_differ_at_init():
+    ensemble = ForwardEnsemble(k=5, feat_dim=8, n_actions=2, hidden=16, n_blocks=1)
+    preds = ensemble(torch.randn(7, 8), torch.zeros(7, dtype=torch.long))
+    assert preds.shape == (5, 7, 8) and preds.dtype == torch.float32
+    assert all(not torch.allclose(preds[0], preds[i]) for i in range(1, 5))
+
+
+def test_masks_keep_about_keep_prob_scaled_and_differ_between_members():
+    ensemble = ForwardEnsemble(k=5, feat_dim=4, n_actions=1, hidden=8, n_blocks=1, keep_prob=0.8)
+    masks = ensemble.masks(20000)
+    assert set(masks.unique().tolist()) == {0.0, 1 / 0.8}
+    assert abs((masks > 0).float().mean().item() - 0.8) < 0.01
+    assert abs(masks.mean().item() - 1.0) < 0.02  # the 1/keep scale keeps the loss unbiased
+    assert all(not torch.equal(masks[0], masks[i]) for i in range(1, 5))
+    assert not torch.equal(masks, ensemble.masks(20000))  # fresh every minibatch
+
+
+def test_a_masked_out_sample_sends_no_gradient_to_that_member(monkeypatch):
+    ensemble = ForwardEnsemble(k=3, feat_dim=4, n_actions=1, hidden=8, n_blocks=1)
+    fixed = torch.tensor([[1.25, 0.0], [0.0, 1.25], [1.25, 1.25]])  # member 0 keeps sample 0 only, member 1 sample 1
+    monkeypatch.setattr(ensemble, "masks", lambda batch_size, device=None: fixed)
+    feat, act, target = torch.randn(2, 4), torch.zeros(2, dtype=torch.long), torch.randn(2, 4)
+    gradients = []
+    for second_target in (target, target + torch.tensor([[0.0], [5.0]])):  # move sample 1's target only
+        ensemble.zero_grad()
+        ensemble.loss(feat, act, second_target).backward()
+        gradients.append([member.out.weight.grad.clone() for member in ensemble.members])
+    assert torch.allclose(gradients[0][0], gradients[1][0])  # member 0 never saw sample 1
+    assert not torch.allclose(gradients[0][1], gradients[1][1])
+    assert not torch.allclose(gradients[0][2], gradients[1][2])
+
+
+def test_loss_is_the_sum_of_member_losses_not_their_mean():
+    ensemble = ForwardEnsemble(k=4, feat_dim=3, n_actions=1, hidden=8, n_blocks=1, keep_prob=1.0)
+    feat, act, target = torch.randn(10, 3), torch.zeros(10, dtype=torch.long), torch.randn(10, 3)
+    preds = ensemble(feat, act)
+    per_member = ((preds - target) ** 2).mean(dim=(1, 2))
+    assert torch.allclose(ensemble.loss(feat, act, target), per_member.sum())
+
+
+def test_ensemble_rejects_bad_shapes_and_sizes():
+    ensemble = ForwardEnsemble(k=2, feat_dim=3, n_actions=1, hidden=4, n_blocks=1)
+    with pytest.raises(ValueError, match=r"\[B, 3\]"):
+        ensemble(torch.randn(5, 4), torch.zeros(5, dtype=torch.long))
+    with pytest.raises(ValueError, match="next features"):
+        ensemble.loss(torch.randn(5, 3), torch.zeros(5, dtype=torch.long), torch.randn(5, 2))
+    with pytest.raises(ValueError, match="at least 2 members"):
+        ForwardEnsemble(k=1, feat_dim=3)
+    with pytest.raises(ValueError, match="keep_prob"):
+        ForwardEnsemble(k=2, feat_dim=3, keep_prob=0.0)

@@ -1,0 +1,39 @@
+"""The committed notebooks: executed top to bottom in one kernel, with no error output, each with a claim cell."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+
+
+def _code_cells(path):
+    return [c for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code" and "".join(c["source"]).strip()]
+
+
+def test_there_are_notebooks():
+    assert NOTEBOOKS, "notebooks/ holds no NN_topic.ipynb"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_committed_notebook_was_executed_in_order(path):
+    counts = [c["execution_count"] for c in _code_cells(path)]
+    assert None not in counts, f"{path.name} has unexecuted code cells"
+    assert counts == list(range(1, len(counts) + 1)), f"{path.name} was not run top to bottom in a fresh kernel: {counts}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_committed_notebook_has_no_error_output(path):
+    for cell in _code_cells(path):
+        for output in cell.get("outputs", []):
+            assert output["output_type"] != "error", f"{path.name}: {output.get('ename')}: {output.get('evalue')}"
+            assert not (output.get("name") == "stderr" and "Traceback" in "".join(output.get("text", ""))), path.name
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_committed_notebook_ran_at_the_course_budget_and_asserts_its_claim(path):
+    cells = _code_cells(path)
+    printed = "".join("".join(o.get("text", "")) for c in cells for o in c.get("outputs", []) if o["output_type"] == "stream")
+    assert "budget: course" in printed, f"{path.name} was not committed executed at the course budget"
+    assert any("assert " in "".join(c["source"]) for c in cells), f"{path.name} has no claim cell with an assert"
