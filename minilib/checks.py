@@ -29,23 +29,23 @@ def _disagreement_cases() -> list[torch.Tensor]:
     return [torch.randn(5, 7, 3, generator=generator), torch.randn(2, 4, 6, generator=generator) * 3 + 1]
 
 
-DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor], torch.Tensor], str]] = {
+DISAGREEMENT_MISTAKES: dict[str, tuple[tuple[Callable[[torch.Tensor], torch.Tensor], ...], str]] = {
     "unbiased variance": (
-        lambda p: p.var(dim=0, unbiased=True).mean(dim=-1),
+        (lambda p: p.var(dim=0, unbiased=True).mean(dim=-1),),
         "you used the unbiased (sample) variance, dividing by K-1; eq. 1 divides by K: use "
         "`var(dim=0, unbiased=False)` or `((p - p.mean(0))**2).mean(0)`.",
     ),
     "mean over members first": (
-        lambda p: p.mean(dim=0).var(dim=-1, unbiased=False),
+        (lambda p: p.mean(dim=0).var(dim=-1, unbiased=False), lambda p: p.mean(dim=0).var(dim=-1, unbiased=True)),
         "you averaged the members first and then took a variance over the feature dims; eq. 1 takes the "
         "variance over the K members (dim 0) for each dim, then averages over the D dims.",
     ),
     "standard deviation": (
-        lambda p: p.std(dim=0, unbiased=False).mean(dim=-1),
+        (lambda p: p.std(dim=0, unbiased=False).mean(dim=-1), lambda p: p.std(dim=0, unbiased=True).mean(dim=-1)),
         "you took a standard deviation; eq. 1 uses the variance (the squared distance to the mean).",
     ),
     "sum over dims": (
-        lambda p: p.var(dim=0, unbiased=False).sum(dim=-1),
+        (lambda p: p.var(dim=0, unbiased=False).sum(dim=-1), lambda p: p.var(dim=0, unbiased=True).sum(dim=-1)),
         "you summed over the feature dims; minilib averages over them (the reference code does too).",
     ),
 }
@@ -68,9 +68,8 @@ def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> Che
                                               f"{list(expected.shape)} [B]; yours has shape {list(answer.shape)}."))
         if torch.allclose(answer.float(), expected, atol=1e-6, rtol=1e-5):
             continue
-        for name, (mistake, hint) in DISAGREEMENT_MISTAKES.items():
-            wrong = mistake(preds)
-            if wrong.shape == answer.shape and torch.allclose(answer.float(), wrong, atol=1e-6, rtol=1e-5):
+        for name, (mistakes, hint) in DISAGREEMENT_MISTAKES.items():
+            if any(torch.allclose(answer.float(), mistake(preds), atol=1e-6, rtol=1e-5) for mistake in mistakes):
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
         return _report(CheckResult(False, "Not yet: the shape is right but the values differ from eq. 1. Take the mean "
                                           "of the K predictions, the squared distance of each to it, average over K, "

@@ -11,9 +11,10 @@ def test_the_correct_answer_passes(capsys):
 
 
 def test_each_common_mistake_gets_its_own_hint():
-    for name, (mistake, hint) in checks.DISAGREEMENT_MISTAKES.items():
-        result = checks.check_disagreement(mistake)
-        assert not result.passed and name in result.message and hint in result.message
+    for name, (mistakes, hint) in checks.DISAGREEMENT_MISTAKES.items():
+        for mistake in mistakes:
+            result = checks.check_disagreement(mistake)
+            assert not result.passed and name in result.message and hint in result.message
 
 
 def test_wrong_shapes_unattempted_and_crashing_answers_are_explained():

@@ -90,6 +90,16 @@ def measurement_steps(n_updates: int, n_points: int) -> np.ndarray:
     return np.unique(np.concatenate([[0, n_updates], early, even]).astype(int))
 
 
+def classification_features(config: NoisyMnistConfig, mnist: tuple[np.ndarray, np.ndarray]) -> tuple[ClassProbabilities, float]:
+    """phi(x) = class probabilities of a classifier fit on the training images; also its held-out accuracy."""
+    images, labels = mnist
+    train_index, held_out_index = held_out_split(labels, config.held_out_fraction, config.split_seed)
+    classifier = train_digit_classifier(images[train_index], labels[train_index], config.classifier_epochs)
+    with torch.no_grad():
+        predicted = classifier(torch.as_tensor(images[held_out_index])).argmax(-1).numpy()
+    return ClassProbabilities(classifier), float((predicted == labels[held_out_index]).mean())
+
+
 def irreducible_error(next_features: torch.Tensor) -> float:
     """The least prediction error any forward model can reach: Var[phi(s') | s], averaged over dims.
 
@@ -102,15 +112,8 @@ def irreducible_error(next_features: torch.Tensor) -> float:
 def run_seed(config: NoisyMnistConfig, seed: int, mnist: tuple[np.ndarray, np.ndarray], progress=None):
     """One seed: returns `(curves[method][class] -> [n_points], irreducible error per class, accuracy)`."""
     seed_everything(seed)
-    images, labels = mnist
-    train_index, held_out_index = held_out_split(labels, config.held_out_fraction, config.split_seed)
-    classifier = train_digit_classifier(images[train_index], labels[train_index], config.classifier_epochs)
-    with torch.no_grad():
-        predicted = classifier(torch.as_tensor(images[held_out_index])).argmax(-1).numpy()
-    accuracy = float((predicted == labels[held_out_index]).mean())
-
-    features = ClassProbabilities(classifier)
-    shared = dict(encoder=features, feat_dim=classifier.n_classes, n_actions=1, hidden=config.hidden, n_blocks=config.n_blocks, lr=config.lr)
+    features, accuracy = classification_features(config, mnist)
+    shared = dict(encoder=features, feat_dim=features.classifier.n_classes, n_actions=1, hidden=config.hidden, n_blocks=config.n_blocks, lr=config.lr)
     models = {
         "disagreement": rewards.make("disagreement", k=config.k, keep_prob=config.keep_prob, **shared),
         "prediction_error": rewards.make("prediction_error", **shared),
