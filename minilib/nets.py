@@ -41,11 +41,13 @@ class ResidualForwardNet(nn.Module):
 
     concat(phi, a) -> dense leaky ReLU -> `n_blocks` residual blocks
     [dense(concat(x, a)) leaky ReLU -> dense(concat(res, a)); x + res] -> dense(concat(x, a)) -> feat_dim.
+    `dropout` > 0 drops hidden units after each leaky ReLU (for the dropout-disagreement baseline).
     """
 
-    def __init__(self, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4):
+    def __init__(self, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4, dropout: float = 0.0):
         super().__init__()
         self.feat_dim, self.n_actions = feat_dim, n_actions
+        self.drop = nn.Dropout(dropout)  # identity at 0; the "Bayesian" baseline samples masks with it
         self.inp = nn.Linear(feat_dim + n_actions, hidden)
         self.blocks = nn.ModuleList(
             nn.ModuleList([nn.Linear(hidden + n_actions, hidden), nn.Linear(hidden + n_actions, hidden)])
@@ -55,9 +57,9 @@ class ResidualForwardNet(nn.Module):
 
     def forward(self, feat: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         a = one_hot_actions(act, self.n_actions)
-        x = F.leaky_relu(self.inp(torch.cat([feat, a], dim=-1)), LEAKY_SLOPE)
+        x = self.drop(F.leaky_relu(self.inp(torch.cat([feat, a], dim=-1)), LEAKY_SLOPE))
         for first, second in self.blocks:
-            res = F.leaky_relu(first(torch.cat([x, a], dim=-1)), LEAKY_SLOPE)
+            res = self.drop(F.leaky_relu(first(torch.cat([x, a], dim=-1)), LEAKY_SLOPE))
             x = x + second(torch.cat([res, a], dim=-1))
         return self.out(torch.cat([x, a], dim=-1))
 

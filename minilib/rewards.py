@@ -1,5 +1,9 @@
 """Intrinsic rewards behind one interface: `reward(obs, act, next_obs) -> [B]`, `update(...) -> dict`.
 
+The five of the paper's comparisons: `disagreement` (eq. 1), `prediction_error` (Burda et al. 2019),
+`icm` (Pathak et al. 2017), `pred_error_variance` (section 3's ablation) and `dropout_disagreement`
+(the "Bayesian" baseline, Gal and Ghahramani).
+
 Each reward owns its forward model(s) and its Adam optimiser. With Adam, a separate optimiser with the
 same learning rate takes the same steps as adding the reward's loss to the policy loss, as the reference
 code does, because the two losses share no parameters.
@@ -14,7 +18,7 @@ import torch
 from torch import nn
 
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import ResidualForwardNet
+from minilib.nets import ResidualForwardNet, mlp
 
 
 def disagreement(preds: torch.Tensor) -> torch.Tensor:
@@ -37,36 +41,42 @@ def prediction_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 class IntrinsicReward(nn.Module):
-    """Shared machinery: a frozen feature encoder phi, tensor conversion and one Adam step per update."""
+    """Shared machinery: the feature encoder phi (frozen unless the reward learns it), tensor conversion,
+    and one Adam step per update that stops, naming the quantity, on a NaN."""
 
-    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, lr: float, device: str | torch.device = "cpu"):
+    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, lr: float,
+                 device: str | torch.device = "cpu", train_encoder: bool = False):
         super().__init__()
-        self.encoder = encoder.requires_grad_(False).eval()
+        self.encoder = encoder if train_encoder else encoder.requires_grad_(False).eval()
         self.feat_dim, self.n_actions, self.lr = feat_dim, n_actions, lr
         self.device = torch.device(device)
 
-    def _build_optimiser(self, model: nn.Module) -> None:
+    def _build_optimiser(self, *models: nn.Module) -> None:
         self.to(self.device)
-        self.optimiser = torch.optim.Adam(model.parameters(), lr=self.lr)
+        self.optimiser = torch.optim.Adam([p for m in models for p in m.parameters()], lr=self.lr)
 
-    def features(self, obs) -> torch.Tensor:
-        """phi(obs) with the encoder frozen: [B, feat_dim]."""
-        with torch.no_grad():
-            feat = self.encoder(torch.as_tensor(np.asarray(obs) if not torch.is_tensor(obs) else obs, device=self.device))
+    def _encode(self, obs) -> torch.Tensor:
+        feat = self.encoder(torch.as_tensor(obs if torch.is_tensor(obs) else np.asarray(obs), device=self.device))
         if feat.dim() != 2 or feat.shape[1] != self.feat_dim:
             raise ValueError(f"the encoder must return features [B, {self.feat_dim}], got {tuple(feat.shape)}")
         return feat
 
+    def features(self, obs) -> torch.Tensor:
+        """phi(obs) without a gradient: [B, feat_dim]."""
+        with torch.no_grad():
+            return self._encode(obs)
+
     def actions(self, act) -> torch.Tensor:
         return torch.as_tensor(act, device=self.device)
 
-    def _step(self, loss: torch.Tensor, name: str) -> dict[str, float]:
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"{type(self).__name__}: the {name} is {loss.item()}; lower the learning rate or check the inputs")
+    def _step(self, total: torch.Tensor, **losses: torch.Tensor) -> dict[str, float]:
+        for name, value in losses.items():
+            if not torch.isfinite(value):
+                raise FloatingPointError(f"{type(self).__name__}: the {name} is {value.item()}; lower the learning rate or check the inputs")
         self.optimiser.zero_grad(set_to_none=True)
-        loss.backward()
+        total.backward()
         self.optimiser.step()
-        return {name: loss.item()}
+        return {name: value.item() for name, value in losses.items()}
 
 
 class DisagreementReward(IntrinsicReward):
@@ -83,16 +93,31 @@ class DisagreementReward(IntrinsicReward):
             return disagreement(self.ensemble(self.features(obs), self.actions(act)))
 
     def update(self, obs, act, next_obs) -> dict[str, float]:
-        return self._step(self.ensemble.loss(self.features(obs), self.actions(act), self.features(next_obs)), "forward_loss")
+        loss = self.ensemble.loss(self.features(obs), self.actions(act), self.features(next_obs))
+        return self._step(loss, forward_loss=loss)
+
+
+class PredErrorVarianceReward(DisagreementReward):
+    """The ablation of paper section 3: the variance over members of each member's prediction error.
+
+    Unlike eq. 1 it needs s', and it is zero whenever the members err by the same amount, even if they
+    predict different things.
+    """
+
+    def reward(self, obs, act, next_obs) -> torch.Tensor:
+        with torch.no_grad():
+            preds = self.ensemble(self.features(obs), self.actions(act))
+            errors = ((preds - self.features(next_obs).unsqueeze(0)) ** 2).mean(dim=-1)
+            return errors.var(dim=0, unbiased=False)
 
 
 class PredictionErrorReward(IntrinsicReward):
     """Curiosity on fixed features (Burda et al. 2019): r = ||f(phi(s), a) - phi(s')||^2 / D."""
 
     def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
-                 lr: float = 1e-4, device: str | torch.device = "cpu"):
+                 lr: float = 1e-4, device: str | torch.device = "cpu", dropout: float = 0.0):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
-        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks)
+        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, dropout)
         self._build_optimiser(self.forward_model)
 
     def _errors(self, obs, act, next_obs) -> torch.Tensor:
@@ -103,12 +128,60 @@ class PredictionErrorReward(IntrinsicReward):
             return self._errors(obs, act, next_obs)
 
     def update(self, obs, act, next_obs) -> dict[str, float]:
-        return self._step(self._errors(obs, act, next_obs).mean(), "forward_loss")
+        loss = self._errors(obs, act, next_obs).mean()
+        return self._step(loss, forward_loss=loss)
+
+
+class DropoutDisagreementReward(PredictionErrorReward):
+    """The "Bayesian disagreement" baseline: one forward model with dropout; eq. 1 over `n_samples`
+    dropout masks (Monte-Carlo dropout, Gal and Ghahramani 2016) instead of over ensemble members."""
+
+    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
+                 dropout: float = 0.1, n_samples: int = 5, lr: float = 1e-4, device: str | torch.device = "cpu"):
+        if not 0.0 < dropout < 1.0:
+            raise ValueError(f"dropout must lie strictly between 0 and 1 for dropout disagreement, got {dropout}")
+        super().__init__(encoder, feat_dim, n_actions, hidden, n_blocks, lr, device, dropout)
+        self.n_samples = n_samples
+
+    def reward(self, obs, act, next_obs=None) -> torch.Tensor:
+        feat, a = self.features(obs), self.actions(act)
+        with torch.no_grad():
+            return disagreement(torch.stack([self.forward_model(feat, a) for _ in range(self.n_samples)]))
+
+
+class ICMReward(IntrinsicReward):
+    """Pathak et al. 2017: features learned by an inverse model a = g(phi(s), phi(s')); reward = forward error.
+
+    Loss (1 - beta) * inverse cross-entropy + beta * forward error; the features learn from the inverse
+    loss only (the forward model sees them detached), so they keep what the agent's actions control.
+    """
+
+    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
+                 inverse_hidden: int = 256, beta: float = 0.2, lr: float = 1e-4, device: str | torch.device = "cpu"):
+        super().__init__(encoder, feat_dim, n_actions, lr, device, train_encoder=True)
+        self.beta = beta
+        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks)
+        self.inverse_model = mlp(2 * feat_dim, inverse_hidden, n_actions, n_hidden=1)
+        self._build_optimiser(self.encoder, self.forward_model, self.inverse_model)
+
+    def reward(self, obs, act, next_obs) -> torch.Tensor:
+        with torch.no_grad():
+            return prediction_error(self.forward_model(self.features(obs), self.actions(act)), self.features(next_obs))
+
+    def update(self, obs, act, next_obs) -> dict[str, float]:
+        feat, next_feat, a = self._encode(obs), self._encode(next_obs), self.actions(act)
+        inverse_loss = nn.functional.cross_entropy(self.inverse_model(torch.cat([feat, next_feat], dim=-1)), a.long())
+        forward_loss = prediction_error(self.forward_model(feat.detach(), a), next_feat.detach()).mean()
+        total = (1 - self.beta) * inverse_loss + self.beta * forward_loss
+        return self._step(total, forward_loss=forward_loss, inverse_loss=inverse_loss)
 
 
 REWARDS: dict[str, Callable[..., IntrinsicReward]] = {
     "disagreement": DisagreementReward,
     "prediction_error": PredictionErrorReward,
+    "icm": ICMReward,
+    "pred_error_variance": PredErrorVarianceReward,
+    "dropout_disagreement": DropoutDisagreementReward,
 }
 
 

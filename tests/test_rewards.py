@@ -41,7 +41,7 @@ def test_prediction_error_is_the_mean_squared_error_per_sample():
 
 
 def test_unknown_reward_lists_the_known_ones():
-    with pytest.raises(ValueError, match="disagreement, prediction_error"):
+    with pytest.raises(ValueError, match="disagreement, dropout_disagreement, icm, pred_error_variance, prediction_error"):
         rewards.make("novelty")
 
 
@@ -53,12 +53,6 @@ def test_disagreement_reward_ignores_the_next_state():
     model = _make("disagreement")
     obs, act = torch.randn(6, 4), torch.tensor([0, 1, 0, 1, 0, 1])
     assert torch.equal(model.reward(obs, act, torch.randn(6, 4)), model.reward(obs, act, None))
-
-
-def test_prediction_error_reward_depends_on_the_next_state():
-    model = _make("prediction_error")
-    obs, act = torch.randn(6, 4), torch.zeros(6, dtype=torch.long)
-    assert not torch.allclose(model.reward(obs, act, torch.randn(6, 4)), model.reward(obs, act, torch.randn(6, 4)))
 
 
 @pytest.mark.parametrize("name", sorted(rewards.REWARDS))
@@ -112,3 +106,60 @@ def test_it_learns_disagreement_vanishes_on_noise_while_prediction_error_stays_a
         assert after < 0.01 * noise_var and after < 0.1 * before[kind], (kind, before[kind], after)
     assert single.reward(*held_out["noisy"]).mean().item() > 0.8 * noise_var
     assert single.reward(*held_out["deterministic"]).mean().item() < 0.05 * noise_var
+
+
+def test_pred_error_variance_is_zero_when_members_err_equally_though_they_disagree(monkeypatch):
+    model = _make("pred_error_variance", k=2)
+    target = torch.zeros(3, 4)
+    opposite = torch.stack([torch.ones(3, 4), -torch.ones(3, 4)])  # same error, opposite predictions
+    monkeypatch.setattr(model.ensemble, "forward", lambda feat, act: opposite)
+    act = torch.zeros(3, dtype=torch.long)
+    assert torch.equal(model.reward(torch.randn(3, 4), act, target), torch.zeros(3))
+    assert (rewards.disagreement(opposite) > 0).all()
+    uneven = torch.stack([torch.ones(3, 4), 3 * torch.ones(3, 4)])
+    monkeypatch.setattr(model.ensemble, "forward", lambda feat, act: uneven)
+    assert torch.allclose(model.reward(torch.randn(3, 4), act, target), torch.full((3,), 16.0))  # errors 1 and 9
+
+
+def test_dropout_disagreement_uses_one_network_and_its_dropout_masks():
+    model = _make("dropout_disagreement", dropout=0.3, n_samples=8)
+    assert not hasattr(model, "ensemble")
+    obs, act = torch.randn(16, 4), torch.zeros(16, dtype=torch.long)
+    assert (model.reward(obs, act) > 0).all()
+    model.forward_model.drop.p = 0.0  # without dropout every sample is the same network: no disagreement
+    assert torch.equal(model.reward(obs, act), torch.zeros(16))
+    with pytest.raises(ValueError, match="strictly between 0 and 1"):
+        _make("dropout_disagreement", dropout=0.0)
+
+
+class _Linear(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.layer = nn.Linear(4, 4)
+
+    def forward(self, x):
+        return self.layer(x.float())
+
+
+def test_icm_learns_its_features_while_the_other_rewards_keep_them_fixed():
+    torch.manual_seed(0)
+    obs, act = torch.randn(32, 4), torch.randint(2, (32,))
+    next_obs = obs + torch.where(act[:, None] == 1, 1.0, -1.0)  # the action is visible in s' - s
+    for name in sorted(rewards.REWARDS):
+        encoder = _Linear()
+        before = encoder.layer.weight.clone()
+        model = rewards.make(name, encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-2)
+        losses = [model.update(obs, act, next_obs) for _ in range(30)]
+        changed = not torch.equal(before, encoder.layer.weight)
+        assert changed == (name == "icm"), name
+    assert losses[-1].keys() == {"forward_loss"}
+    icm = rewards.make("icm", encoder=_Linear(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-2)
+    inverse = [icm.update(obs, act, next_obs)["inverse_loss"] for _ in range(60)]
+    assert inverse[-1] < 0.5 * inverse[0]  # the inverse model learns to read the action from (s, s')
+
+
+@pytest.mark.parametrize("name", ["prediction_error", "icm", "pred_error_variance"])
+def test_rewards_built_on_the_next_state_depend_on_it(name):
+    model = _make(name)
+    obs, act = torch.randn(6, 4), torch.zeros(6, dtype=torch.long)
+    assert not torch.allclose(model.reward(obs, act, torch.randn(6, 4)), model.reward(obs, act, torch.randn(6, 4)))
