@@ -85,3 +85,54 @@ class ClassProbabilities(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return torch.softmax(self.classifier(images), dim=-1)
+
+
+class Standardize(nn.Module):
+    """(x - mean) / std with fixed statistics (buffers), e.g. from a random agent's observations."""
+
+    def __init__(self, mean: torch.Tensor, std: torch.Tensor | float):
+        super().__init__()
+        self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32).clone())
+        self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32).clone().clamp_min(1e-6))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x.float() - self.mean) / self.std
+
+
+# (out_channels, kernel, stride) per conv layer
+REFERENCE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))  # the reference's 84x84 Atari CNN
+SMALL_CONV = ((16, 3, 1), (32, 3, 2))  # the same idea for small images (the noisy-TV maze, 16x32)
+
+
+def conv_spec_for(obs_shape: tuple[int, ...]) -> tuple[tuple[int, int, int], ...]:
+    """The reference CNN for images of at least 84 pixels a side, the small one below that."""
+    return REFERENCE_CONV if min(obs_shape[1:]) >= 84 else SMALL_CONV
+
+
+class ConvTrunk(nn.Module):
+    """Conv layers with leaky ReLU (slope 0.2), flattened, then one linear layer to `out_dim` (no activation).
+
+    With REFERENCE_CONV and out_dim 512 this is the reference code's feature CNN. Input [B, C, H, W].
+    """
+
+    def __init__(self, obs_shape: tuple[int, int, int], out_dim: int, spec: tuple[tuple[int, int, int], ...] | None = None):
+        super().__init__()
+        if len(obs_shape) != 3:
+            raise ValueError(f"ConvTrunk takes image observations [C, H, W], got shape {obs_shape}")
+        layers: list[nn.Module] = []
+        channels = obs_shape[0]
+        for out_channels, kernel, stride in spec or conv_spec_for(obs_shape):
+            layers += [nn.Conv2d(channels, out_channels, kernel, stride), nn.LeakyReLU(LEAKY_SLOPE)]
+            channels = out_channels
+        self.convs = nn.Sequential(*layers, nn.Flatten())
+        with torch.no_grad():
+            flat = self.convs(torch.zeros(1, *obs_shape)).shape[1]
+        self.linear = nn.Linear(flat, out_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.linear(self.convs(x))
+
+
+def random_feature_encoder(obs_shape: tuple[int, int, int], feat_dim: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float) -> nn.Sequential:
+    """Fixed random features phi (Burda et al. 2019): standardised pixels -> an untrained ConvTrunk."""
+    return nn.Sequential(Standardize(obs_mean, obs_std), ConvTrunk(obs_shape, feat_dim)).requires_grad_(False)

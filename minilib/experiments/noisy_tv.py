@@ -1,0 +1,181 @@
+"""The noisy-TV experiment (paper section 5.2 B): PPO on intrinsic + sparse extrinsic reward in the maze.
+
+For each intrinsic reward, with and without the TV, it logs per PPO update: the success rate of the
+episodes that ended, the share of steps spent pressing the remote, the number of maze cells visited so
+far, and the PPO history; and it keeps a heat map of where the agent spent its time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from minilib import budget, ppo, rewards
+from minilib.envs.noisy_tv_maze import REMOTE, NoisyTVMaze
+from minilib.nets import random_feature_encoder
+
+
+class MazeStats(gym.Wrapper):
+    """Counts what the metrics need: visits per cell, remote presses, episodes ended and goals reached."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        maze = env.unwrapped
+        self.visits = np.zeros(maze.walls.shape, dtype=np.int64)
+        self.steps = self.presses = self.presses_in_view = self.episodes = self.successes = 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        row, col = info["cell"]
+        self.visits[row, col] += 1
+        self.steps += 1
+        self.presses += int(action) == REMOTE
+        self.presses_in_view += (int(action) == REMOTE) and info["tv_in_view"]
+        if terminated or truncated:
+            self.episodes += 1
+            self.successes += bool(info["reached_goal"])
+        return obs, reward, terminated, truncated, info
+
+    def counters(self) -> np.ndarray:
+        return np.array([self.steps, self.presses, self.presses_in_view, self.episodes, self.successes])
+
+
+def make_maze(tv: bool, max_steps: int, n_channels: int | None) -> MazeStats:
+    return MazeStats(NoisyTVMaze(tv=tv, max_steps=max_steps, n_channels=n_channels))
+
+
+@dataclass
+class NoisyTVConfig:
+    """One agent in the maze: which reward, TV or not, seed, and the sizes of the budget."""
+
+    reward: str = "disagreement"  # one of rewards.REWARDS
+    tv: bool = True  # False: the same maze with the remote doing nothing
+    seed: int = 0
+    total_steps: int = 100_000  # agent steps summed over the envs
+    max_steps: int = 200  # episode cap (truncation)
+    n_channels: int | None = None  # images the TV can show (None: all 5,000); fewer means less noise
+    feat_dim: int = 64  # width of the fixed random features phi
+    k: int = 5  # ensemble members (disagreement, pred_error_variance)
+    forward_hidden: int = 128  # width of each forward model
+    forward_blocks: int = 1  # residual blocks of each forward model
+    reward_lr: float = 1e-3  # Adam learning rate of the reward module
+    ext_coef: float = 1.0  # weight of the sparse +1 at the goal
+    int_coef: float = 1.0  # weight of the intrinsic reward
+    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
+    budget: str = "course"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
+
+    def __post_init__(self):
+        if self.reward not in rewards.REWARDS:
+            raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+        budget.validate(self.budget)
+
+    @classmethod
+    def for_budget(cls, name: str | None = None, **overrides) -> "NoisyTVConfig":
+        name = budget.validate(name) if name else budget.current()
+        sized = budget.pick(quick=dict(total_steps=8_192), course=dict(total_steps=65_536), paper=dict(total_steps=2_000_000), budget=name)
+        return cls(**{**sized, "budget": name, **overrides})
+
+    def ppo_config(self) -> ppo.PPOConfig:
+        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed, ext_coef=self.ext_coef,
+                                        int_coef=self.int_coef, **self.ppo)
+
+
+def reward_builder(config: NoisyTVConfig, obs_shape: tuple[int, int, int], n_actions: int):
+    """The intrinsic reward of `config`, on fixed random features of the standardised observation."""
+    def build(obs_mean: np.ndarray, obs_std: float) -> rewards.IntrinsicReward:
+        encoder = random_feature_encoder(obs_shape, config.feat_dim, torch.as_tensor(obs_mean), obs_std)
+        kwargs = dict(encoder=encoder, feat_dim=config.feat_dim, n_actions=n_actions, hidden=config.forward_hidden,
+                      n_blocks=config.forward_blocks, lr=config.reward_lr)
+        if config.reward in ("disagreement", "pred_error_variance"):
+            kwargs["k"] = config.k
+        return rewards.make(config.reward, **kwargs)
+    return build
+
+
+def probe_transitions(tv: bool = True, n: int = 256, seed: int = 1234, n_channels: int | None = None) -> dict[str, tuple]:
+    """Two fixed sets of transitions from a fresh maze, to ask a reward module what it prefers:
+    `press` presses the remote with the TV in view; `move` takes a step elsewhere in the maze."""
+    maze = NoisyTVMaze(tv=tv, n_channels=n_channels)
+    maze.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    tv_cells = maze.tv_room_cells()
+    other_cells = np.array([c for c in maze.start_cells if not maze.in_tv_room[c[0], c[1]]])
+    probes = {}
+    for kind, cells, actions in (("press", tv_cells, lambda: REMOTE), ("move", other_cells, lambda: int(rng.integers(4)))):
+        obs, act, next_obs = [], [], []
+        for _ in range(n):
+            obs.append(maze.place(cells[rng.integers(len(cells))], channel=int(rng.integers(len(maze.channels)))))
+            act.append(actions())
+            next_obs.append(maze.step(act[-1])[0])
+        probes[kind] = (np.stack(obs), np.array(act), np.stack(next_obs))
+    return probes
+
+
+def press_over_move(reward: rewards.IntrinsicReward, probes: dict[str, tuple]) -> float:
+    """How many times more intrinsic reward the module gives for pressing the remote than for moving."""
+    press, move = (float(reward.reward(*probes[kind]).mean()) for kind in ("press", "move"))
+    return press / max(move, 1e-12)
+
+
+class NoisyTVRun:
+    """A PPO agent in the maze plus the maze metrics; pickles whole, for checkpoints."""
+
+    def __init__(self, config: NoisyTVConfig):
+        self.config = config
+        ppo_config = config.ppo_config()
+        envs = ppo.make_vector_env(partial(make_maze, config.tv, config.max_steps, config.n_channels), ppo_config.n_envs)
+        space = envs.single_observation_space
+        self.trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, space.shape, envs.single_action_space.n))
+        self.wrappers: list[MazeStats] = list(envs.envs)
+        self.last_counters, self.last_visits = self._counters(), self.visits()
+        self.probes = probe_transitions(config.tv, n_channels=config.n_channels)
+        self.rows: list[dict] = []
+        self.wall_seconds = 0.0
+
+    def _counters(self) -> np.ndarray:
+        return sum(w.counters() for w in self.wrappers)
+
+    def visits(self) -> np.ndarray:
+        """Steps spent in each cell, summed over envs, since the start of training: [16, 16]."""
+        return sum(w.visits for w in self.wrappers)
+
+    @property
+    def done(self) -> bool:
+        return self.trainer.updates_done >= self.trainer.config.n_updates
+
+    def run_update(self) -> dict:
+        """One PPO update, logged with the maze metrics of the steps it collected."""
+        start = time.perf_counter()
+        row = self.trainer.run_update()
+        counters, visits = self._counters(), self.visits()
+        steps, presses, presses_in_view, episodes, successes = counters - self.last_counters
+        row.update(
+            success_rate=successes / episodes if episodes else float("nan"),
+            remote_share=presses / steps,
+            remote_in_view_share=presses_in_view / steps,
+            cells_visited=int((visits > 0).sum()),
+            cells_visited_in_update=int((visits > self.last_visits).sum()),
+            press_over_move=press_over_move(self.trainer.reward, self.probes),
+        )
+        self.last_counters, self.last_visits = counters, visits
+        self.rows.append(row)
+        self.wall_seconds += time.perf_counter() - start
+        return row
+
+
+def run(config: NoisyTVConfig, progress: bool = True) -> NoisyTVRun:
+    """Train one agent to the end of its budget (with a progress bar) and return the run."""
+    from tqdm.auto import tqdm
+
+    agent = NoisyTVRun(config)
+    label = f"{config.reward} {'TV' if config.tv else 'no TV'} seed {config.seed}"
+    with tqdm(total=agent.trainer.config.n_updates, desc=label, unit="update", disable=not progress) as bar:
+        while not agent.done:
+            agent.run_update()
+            bar.update(1)
+    return agent

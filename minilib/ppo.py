@@ -1,0 +1,291 @@
+"""PPO (Schulman et al. 2017) driven by intrinsic reward, in the manner of CleanRL: one config, one flat loop.
+
+Two value heads, as exploration needs: the extrinsic return is episodic, the intrinsic return is not (the
+end of an episode does not end what the agent has yet to learn, as in the reference code). The advantage
+ext_coef * A_ext + int_coef * A_int is the advantage of the total reward ext_coef * r_ext + int_coef * r_int
+with each part discounted over its own horizon. The intrinsic reward is scaled by the running std of its
+forward-filtered return (`normalize.IntrinsicRewardScaler`), and the reward module is trained on every
+minibatch of every rollout, alongside the policy, as the reference trains it jointly with the PPO loss.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+from torch.distributions import Categorical
+from tqdm.auto import tqdm
+
+from minilib import budget
+from minilib.nets import ConvTrunk, Standardize, mlp
+from minilib.normalize import IntrinsicRewardScaler
+from minilib.rewards import IntrinsicReward
+from minilib.seeding import device as pick_device
+from minilib.seeding import seed_everything
+
+
+@dataclass
+class PPOConfig:
+    """PPO's settings; the defaults are the reference code's (`paper` budget)."""
+
+    total_steps: int = 100_000_000  # agent steps summed over all envs (the paper runs 1e8)
+    n_envs: int = 128  # parallel environments
+    n_steps: int = 128  # steps each env takes per rollout
+    epochs: int = 3  # passes over each rollout
+    n_minibatches: int = 8  # minibatches per pass
+    lr: float = 1e-4  # Adam learning rate of the policy (the reward module has its own)
+    gamma: float = 0.99  # discount of the extrinsic return, which is episodic
+    gamma_int: float = 0.99  # discount of the intrinsic return (non-episodic) and of the reward's forward filter
+    gae_lambda: float = 0.95  # GAE's lambda
+    clip: float = 0.1  # PPO's probability-ratio clip
+    ent_coef: float = 0.001  # entropy bonus
+    vf_coef: float = 0.5  # weight of the (unclipped, MSE) value losses
+    ext_coef: float = 0.0  # weight of the extrinsic reward (0: pure exploration, the reference default)
+    int_coef: float = 1.0  # weight of the intrinsic reward
+    clip_ext_reward: bool = True  # clip r_ext to [-1, 1] as the reference does
+    hidden: int = 512  # width of the policy's two fully connected layers
+    obs_norm_steps: int = 10_000  # random-agent steps that fix the observation mean and std
+    seed: int = 0  # seeds torch, numpy and the environments
+    device: str = "auto"  # where the networks run: auto, cpu or cuda
+
+    def __post_init__(self):
+        if self.batch_size % self.n_minibatches:
+            raise ValueError(f"n_envs * n_steps = {self.batch_size} must divide into n_minibatches = {self.n_minibatches}")
+        if self.total_steps < self.batch_size:
+            raise ValueError(f"total_steps = {self.total_steps} is less than one rollout of n_envs * n_steps = {self.batch_size}")
+        for name in ("n_envs", "n_steps", "epochs", "n_minibatches", "hidden"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+    @property
+    def batch_size(self) -> int:
+        return self.n_envs * self.n_steps
+
+    @property
+    def n_updates(self) -> int:
+        return self.total_steps // self.batch_size
+
+    @classmethod
+    def for_budget(cls, name: str | None = None, **overrides) -> "PPOConfig":
+        """The reference sizes at `paper`; fewer envs, a smaller policy and a shorter warm-up below it."""
+        scaled = budget.pick(
+            quick=dict(n_envs=8, n_steps=64, hidden=64, obs_norm_steps=512, lr=5e-4),
+            course=dict(n_envs=16, n_steps=128, hidden=256, obs_norm_steps=2048, lr=3e-4),
+            paper=dict(),
+            budget=name,
+        )
+        return replace(cls(), **{**scaled, **overrides})
+
+
+class ActorCritic(nn.Module):
+    """The policy: standardised observation -> CNN (or MLP) -> 2 x fc ReLU -> action logits, V_ext, V_int."""
+
+    def __init__(self, obs_shape: tuple[int, ...], n_actions: int, hidden: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float):
+        super().__init__()
+        trunk = ConvTrunk(obs_shape, hidden) if len(obs_shape) == 3 else mlp(int(np.prod(obs_shape)), hidden, hidden, n_hidden=1)
+        self.body = nn.Sequential(Standardize(obs_mean, obs_std), trunk, nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.logits, self.value_ext, self.value_int = nn.Linear(hidden, n_actions), nn.Linear(hidden, 1), nn.Linear(hidden, 1)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        h = self.body(obs)
+        return self.logits(h), self.value_ext(h).squeeze(-1), self.value_int(h).squeeze(-1)
+
+
+def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tuple[np.ndarray, float]:
+    """Per-pixel mean and one scalar std of the observations of a random agent (the reference's normaliser)."""
+    rng = np.random.default_rng(seed)
+    obs, _ = envs.reset(seed=seed)
+    seen = [obs]
+    n_actions = envs.single_action_space.n
+    for _ in range(max(1, n_steps // envs.num_envs)):
+        obs, *_ = envs.step(rng.integers(n_actions, size=envs.num_envs))
+        seen.append(obs)
+    seen = np.concatenate(seen).astype(np.float32)
+    return seen.mean(axis=0), float(seen.std())
+
+
+def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised advantage estimation over a rollout [T, N]; `dones[t]` cuts the return after step t.
+
+    Returns (advantages, returns). Pass all-False `dones` for a non-episodic return.
+    """
+    advantages = np.zeros_like(rewards, dtype=np.float32)
+    running = np.zeros(rewards.shape[1], dtype=np.float32)
+    for t in reversed(range(len(rewards))):
+        next_value = last_value if t == len(rewards) - 1 else values[t + 1]
+        carry = 1.0 - dones[t].astype(np.float32)
+        delta = rewards[t] + gamma * next_value * carry - values[t]
+        running = delta + gamma * lam * carry * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+RewardBuilder = Callable[[np.ndarray, float], IntrinsicReward]
+
+
+class PPOTrainer:
+    """PPO over a vector env (autoreset in the same step); `run_update()` collects one rollout and learns from it.
+
+    `reward_builder(obs_mean, obs_std)` builds the intrinsic reward once the observation statistics are
+    known; None trains on the extrinsic reward alone. The trainer pickles whole (torch.save), envs included,
+    which is how the command line checkpoints and resumes.
+    """
+
+    def __init__(self, envs: gym.vector.VectorEnv, config: PPOConfig, reward_builder: RewardBuilder | None = None):
+        if envs.num_envs != config.n_envs:
+            raise ValueError(f"the vector env has {envs.num_envs} envs but config.n_envs = {config.n_envs}")
+        if envs.metadata.get("autoreset_mode") != gym.vector.AutoresetMode.SAME_STEP:
+            raise ValueError("PPOTrainer needs a vector env with autoreset_mode=AutoresetMode.SAME_STEP")
+        seed_everything(config.seed)
+        self.envs, self.config = envs, config
+        self.device = pick_device(config.device)
+        self.obs_shape = envs.single_observation_space.shape
+        self.obs_mean, self.obs_std = observation_stats(envs, config.obs_norm_steps, config.seed)
+        self.obs, _ = envs.reset(seed=config.seed)
+        self.agent = ActorCritic(self.obs_shape, envs.single_action_space.n, config.hidden,
+                                 torch.as_tensor(self.obs_mean), self.obs_std).to(self.device)
+        self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr)
+        self.reward = reward_builder(self.obs_mean, self.obs_std) if reward_builder is not None else None
+        self.scaler = IntrinsicRewardScaler(config.gamma_int)
+        self.updates_done, self.steps_done = 0, 0
+        self.running_return = np.zeros(config.n_envs)
+        self.history: list[dict] = []
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(array, device=self.device)
+
+    def collect(self) -> dict[str, np.ndarray]:
+        """One rollout of n_steps in every env: observations, actions, log-probs, values, rewards, ends."""
+        T, N = self.config.n_steps, self.config.n_envs
+        buf = {
+            "obs": np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype),
+            "next_obs": np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype),
+            **{k: np.empty((T, N), dtype=np.float32) for k in ("logp", "value_ext", "value_int", "reward_ext")},
+            "action": np.empty((T, N), dtype=np.int64), "done": np.empty((T, N), dtype=bool),
+        }
+        finished = []
+        for t in range(T):
+            with torch.no_grad():
+                logits, value_ext, value_int = self.agent(self._tensor(self.obs))
+                dist = Categorical(logits=logits)
+                action = dist.sample()
+            next_obs, reward, terminated, truncated, info = self.envs.step(action.cpu().numpy())
+            done = terminated | truncated
+            real_next = next_obs.copy()
+            if done.any():
+                real_next[done] = np.stack(info["final_obs"][done])
+            buf["obs"][t], buf["next_obs"][t], buf["action"][t], buf["done"][t] = self.obs, real_next, action.cpu().numpy(), done
+            buf["logp"][t] = dist.log_prob(action).cpu().numpy()
+            buf["value_ext"][t], buf["value_int"][t] = value_ext.cpu().numpy(), value_int.cpu().numpy()
+            buf["reward_ext"][t] = reward
+            self.running_return += reward
+            finished.extend(self.running_return[done].tolist())
+            self.running_return[done] = 0.0
+            self.obs = next_obs
+        buf["episode_returns"] = np.array(finished)
+        return buf
+
+    def intrinsic_rewards(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> np.ndarray:
+        """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module)."""
+        T, N = buf["action"].shape
+        if self.reward is None:
+            return np.zeros((T, N), dtype=np.float32)
+        flat = {k: buf[k].reshape(T * N, *buf[k].shape[2:]) for k in ("obs", "action", "next_obs")}
+        values = torch.cat([self.reward.reward(flat["obs"][i:i + chunk], flat["action"][i:i + chunk], flat["next_obs"][i:i + chunk])
+                            for i in range(0, T * N, chunk)]).cpu().numpy().reshape(T, N)
+        if not np.all(np.isfinite(values)):
+            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the intrinsic reward holds NaN or inf")
+        return values
+
+    def run_update(self) -> dict[str, float]:
+        """Collect a rollout, score it, train the policy and the reward module on it; return the logged row."""
+        cfg, start = self.config, time.perf_counter()
+        buf = self.collect()
+        if not np.all(np.isfinite(buf["reward_ext"])):
+            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the extrinsic reward from the environment holds NaN or inf")
+        reward_seconds = time.perf_counter()
+        raw_int = self.intrinsic_rewards(buf)
+        reward_seconds = time.perf_counter() - reward_seconds
+        scaled_int = self.scaler(raw_int).astype(np.float32)
+        reward_ext = np.clip(buf["reward_ext"], -1, 1) if cfg.clip_ext_reward else buf["reward_ext"]
+        with torch.no_grad():
+            _, last_ext, last_int = self.agent(self._tensor(self.obs))
+        adv_ext, ret_ext = gae(reward_ext, buf["value_ext"], last_ext.cpu().numpy(), buf["done"], cfg.gamma, cfg.gae_lambda)
+        adv_int, ret_int = gae(scaled_int, buf["value_int"], last_int.cpu().numpy(), np.zeros_like(buf["done"]), cfg.gamma_int, cfg.gae_lambda)
+        advantages = cfg.ext_coef * adv_ext + cfg.int_coef * adv_int
+        for name, value in (("extrinsic value", buf["value_ext"]), ("intrinsic value", buf["value_int"]), ("advantage", advantages)):
+            if not np.all(np.isfinite(value)):
+                raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} holds NaN or inf")
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+        B = cfg.batch_size
+        flat = {k: buf[k].reshape(B, *buf[k].shape[2:]) for k in ("obs", "next_obs", "action", "logp")}
+        targets = {"advantage": advantages.reshape(B), "return_ext": ret_ext.reshape(B), "return_int": ret_int.reshape(B)}
+        sums: dict[str, float] = {}
+        for _ in range(cfg.epochs):
+            for index in np.array_split(np.random.permutation(B), cfg.n_minibatches):
+                losses = self._learn(flat, targets, index)
+                if self.reward is not None:
+                    t0 = time.perf_counter()
+                    losses.update(self.reward.update(flat["obs"][index], flat["action"][index], flat["next_obs"][index]))
+                    reward_seconds += time.perf_counter() - t0
+                for k, v in losses.items():
+                    sums[k] = sums.get(k, 0.0) + v / (cfg.epochs * cfg.n_minibatches)
+
+        self.updates_done += 1
+        self.steps_done += B
+        seconds = time.perf_counter() - start
+        returns = buf["episode_returns"]
+        row = {
+            "update": self.updates_done, "steps": self.steps_done,
+            "episodes": len(returns), "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
+            "intrinsic_reward": float(raw_int.mean()), "intrinsic_reward_scaled": float(scaled_int.mean()),
+            **sums, "steps_per_second": B / seconds, "reward_module_share": reward_seconds / seconds,
+        }
+        self.history.append(row)
+        return row
+
+    def _learn(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray) -> dict[str, float]:
+        cfg = self.config
+        logits, value_ext, value_int = self.agent(self._tensor(flat["obs"][index]))
+        dist = Categorical(logits=logits)
+        log_ratio = dist.log_prob(self._tensor(flat["action"][index])) - self._tensor(flat["logp"][index])
+        ratio = log_ratio.exp()
+        advantage = self._tensor(targets["advantage"][index])
+        policy_loss = -torch.min(ratio * advantage, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * advantage).mean()
+        value_loss = ((value_ext - self._tensor(targets["return_ext"][index])) ** 2).mean() + \
+                     ((value_int - self._tensor(targets["return_int"][index])) ** 2).mean()
+        entropy = dist.entropy().mean()
+        losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy}
+        for name, value in losses.items():
+            if not torch.isfinite(value):
+                raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} is {value.item()}")
+        self.optimiser.zero_grad(set_to_none=True)
+        (policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy).backward()
+        self.optimiser.step()
+        with torch.no_grad():
+            approx_kl = ((ratio - 1) - log_ratio).mean().item()
+        return {**{k: v.item() for k, v in losses.items()}, "approx_kl": approx_kl}
+
+    def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
+        """Run updates up to `n_updates` in all (default: config.n_updates), with a progress bar; return the history."""
+        target = self.config.n_updates if n_updates is None else n_updates
+        with tqdm(total=target, initial=self.updates_done, desc=desc, unit="update", disable=not progress) as bar:
+            while self.updates_done < target:
+                row = self.run_update()
+                bar.update(1)
+                bar.set_postfix(steps=row["steps"], sps=int(row["steps_per_second"]))
+        return self.history
+
+
+def make_vector_env(env_fn: Callable[[], gym.Env], n_envs: int) -> gym.vector.SyncVectorEnv:
+    """A synchronous vector env that resets finished episodes in the same step (what PPOTrainer needs).
+
+    Pass a picklable `env_fn` (a module-level function or functools.partial) so that checkpoints work.
+    """
+    return gym.vector.SyncVectorEnv([env_fn] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)

@@ -1,0 +1,126 @@
+import csv
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from minilib.envs.noisy_tv_maze import ACTIONS, AGENT, REMOTE, NoisyTVMaze
+from minilib.experiments import noisy_tv
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def maze():
+    return NoisyTVMaze(tv=True)
+
+
+def test_the_remote_changes_the_tv_only_where_it_is_seen(maze):
+    maze.reset(seed=0)
+    tv_cell = maze.tv_room_cells()[0]
+    before = maze.place(tv_cell, channel=0)
+    after, *_ = maze.step(REMOTE)
+    assert np.array_equal(before[0, :, :16], after[0, :, :16])  # the maze view is unchanged
+    assert not np.array_equal(before[0, :, 16:], after[0, :, 16:]) and after[0, :, 16:].any()
+    outside = maze.place((14, 12))
+    assert not outside[0, :, 16:].any()  # the screen is out of view outside the TV room
+
+
+def test_without_tv_the_remote_does_nothing_and_the_screen_is_dark():
+    maze = NoisyTVMaze(tv=False)
+    maze.reset(seed=0)
+    before = maze.place(maze.tv_room_cells()[0])
+    after, reward, terminated, truncated, info = maze.step(REMOTE)
+    assert np.array_equal(before, after) and not after[0, :, 16:].any() and info["pressed_remote"]
+
+
+def test_one_channel_makes_the_tv_deterministic():
+    maze = NoisyTVMaze(tv=True, n_channels=1)
+    maze.reset(seed=0)
+    first = maze.place(maze.tv_room_cells()[0])
+    assert all(np.array_equal(first, maze.step(REMOTE)[0]) for _ in range(5))
+
+
+def test_walls_block_the_goal_pays_one_and_ends_and_the_cap_truncates():
+    maze = NoisyTVMaze(max_steps=3)
+    maze.reset(seed=0)
+    maze.place((1, 1))
+    obs, *_ = maze.step(ACTIONS.index("up"))  # into the outer wall
+    assert obs[0, 1, 1] == AGENT
+    maze.place((14, 13))
+    _, reward, terminated, truncated, info = maze.step(ACTIONS.index("right"))
+    assert reward == 1.0 and terminated and not truncated and info["reached_goal"]
+    maze.reset(seed=1)
+    maze.place((1, 1))
+    for _ in range(3):
+        _, reward, terminated, truncated, _ = maze.step(ACTIONS.index("left"))
+    assert truncated and not terminated and reward == 0.0
+    with pytest.raises(ValueError, match="is a wall"):
+        maze.place((0, 0))
+
+
+def test_starts_are_random_over_the_whole_maze_but_never_the_goal(maze):
+    starts = {tuple(maze.reset(seed=s)[1]["cell"]) for s in range(2000)}
+    assert len(starts) > 0.9 * len(maze.start_cells) and maze.goal not in starts
+
+
+def test_bad_arguments_name_the_valid_choices():
+    with pytest.raises(ValueError, match=r"n_channels must lie in \[1, 5000\]"):
+        NoisyTVMaze(n_channels=0)
+    with pytest.raises(ValueError, match="5 actions"):
+        NoisyTVMaze().step(7)
+    with pytest.raises(ValueError, match="unknown reward 'novelty'"):
+        noisy_tv.NoisyTVConfig(reward="novelty")
+
+
+def test_probes_press_in_view_and_move_elsewhere():
+    probes = noisy_tv.probe_transitions(n=32)
+    obs, act, next_obs = probes["press"]
+    assert (act == REMOTE).all() and obs[:, 0, :, 16:].any(axis=(1, 2)).all()
+    obs, act, next_obs = probes["move"]
+    assert (act < 4).all() and not obs[:, 0, :, 16:].any()
+
+
+def test_maze_stats_count_presses_episodes_and_visits():
+    env = noisy_tv.make_maze(tv=True, max_steps=5, n_channels=None)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(REMOTE)
+    steps, presses, _, episodes, successes = env.counters()
+    assert (steps, presses, episodes, successes) == (5, 5, 1, 0) and env.visits.sum() == 5
+
+
+def _rows(path):
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+DETERMINISTIC = ["update", "steps", "episodes", "success_rate", "remote_share", "intrinsic_reward", "policy_loss", "press_over_move"]
+
+
+def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp_path):
+    def command(folder):
+        return [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(folder / "results"),
+                "--checkpoints-dir", str(folder / "checkpoints"), "noisy_tv", "--reward", "prediction_error", "--steps", "5120"]
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    subprocess.run(command(tmp_path / "whole"), check=True, cwd=ROOT, env=env, capture_output=True)
+    whole = _rows(tmp_path / "whole" / "results" / "noisy_tv" / "prediction_error-tv-seed0.csv")
+
+    interrupted = subprocess.Popen(command(tmp_path / "cut"), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    partial_csv = tmp_path / "cut" / "results" / "noisy_tv" / "prediction_error-tv-seed0.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not partial_csv.exists() or len(_rows(partial_csv)) < 4):
+        time.sleep(0.05)
+    interrupted.kill()
+    interrupted.wait()
+    cut_at = len(_rows(partial_csv))
+    assert 4 <= cut_at < len(whole), "the run was not interrupted part way"
+    subprocess.run(command(tmp_path / "cut"), check=True, cwd=ROOT, env=env, capture_output=True)
+    resumed = _rows(partial_csv)
+    assert [r["update"] for r in resumed] == [str(u) for u in range(1, len(whole) + 1)]
+    assert [{k: r[k] for k in DETERMINISTIC} for r in resumed] == [{k: r[k] for k in DETERMINISTIC} for r in whole]

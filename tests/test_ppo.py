@@ -1,0 +1,123 @@
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from minilib import ppo, rewards
+
+
+def test_defaults_are_the_reference_codes():
+    c = ppo.PPOConfig()
+    assert (c.n_envs, c.n_steps, c.epochs, c.n_minibatches) == (128, 128, 3, 8)
+    assert (c.lr, c.gamma, c.gae_lambda, c.clip, c.ent_coef, c.vf_coef) == (1e-4, 0.99, 0.95, 0.1, 0.001, 0.5)
+    assert (c.ext_coef, c.int_coef, c.total_steps) == (0.0, 1.0, 100_000_000)
+    assert ppo.PPOConfig.for_budget("paper") == c
+
+
+def test_budgets_scale_the_rollout_and_keep_overrides():
+    quick = ppo.PPOConfig.for_budget("quick", total_steps=4096, ext_coef=1.0)
+    assert quick.batch_size < ppo.PPOConfig.for_budget("course").batch_size < ppo.PPOConfig().batch_size
+    assert quick.ext_coef == 1.0 and quick.n_updates == 4096 // quick.batch_size
+
+
+def test_bad_configs_say_what_is_wrong():
+    with pytest.raises(ValueError, match="must divide into n_minibatches"):
+        ppo.PPOConfig(n_envs=3, n_steps=5, n_minibatches=4)
+    with pytest.raises(ValueError, match="less than one rollout"):
+        ppo.PPOConfig(total_steps=10)
+
+
+def test_gae_on_a_hand_computed_rollout():
+    rewards_ = np.array([[1.0], [0.0], [2.0]])
+    values = np.array([[0.5], [0.2], [0.1]])
+    last = np.array([0.4])
+    gamma, lam = 0.9, 0.5
+    ends = np.array([[False], [True], [False]])
+    adv, ret = ppo.gae(rewards_, values, last, ends, gamma, lam)
+    d2 = 2.0 + gamma * 0.4 - 0.1
+    d1 = 0.0 - 0.2  # the episode ended after step 1: no bootstrap
+    d0 = 1.0 + gamma * 0.2 - 0.5
+    expected = np.array([[d0 + gamma * lam * d1], [d1], [d2]])
+    assert np.allclose(adv, expected) and np.allclose(ret, expected + values)
+    non_episodic, _ = ppo.gae(rewards_, values, last, np.zeros_like(ends), gamma, lam)
+    assert non_episodic[1, 0] == pytest.approx(0.0 + gamma * 0.1 - 0.2 + gamma * lam * d2)
+
+
+def _cartpole(n_envs):
+    return ppo.make_vector_env(partial(gym.make, "CartPole-v1"), n_envs)
+
+
+def _random_return(n_episodes=40, seed=0):
+    env, rng, total = gym.make("CartPole-v1"), np.random.default_rng(seed), []
+    for episode in range(n_episodes):
+        env.reset(seed=seed + episode)
+        done, ret = False, 0.0
+        while not done:
+            _, r, term, trunc, _ = env.step(int(rng.integers(2)))
+            ret, done = ret + r, term or trunc
+        total.append(ret)
+    return float(np.mean(total))
+
+
+def test_it_learns_ppo_beats_a_random_policy_on_cartpole():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=61_440, n_envs=8, n_steps=128, n_minibatches=4, epochs=4,
+                                      lr=1e-3, clip=0.2, ent_coef=0.01, ext_coef=1.0, int_coef=0.0, seed=1)
+    history = ppo.PPOTrainer(_cartpole(config.n_envs), config).train(progress=False)
+    learned = np.nanmean([row["extrinsic_return"] for row in history[-5:]])
+    random_policy = _random_return()
+    assert learned > 3 * random_policy, (learned, random_policy)
+    assert {"steps", "extrinsic_return", "intrinsic_reward", "policy_loss", "value_loss", "entropy", "steps_per_second"} <= history[-1].keys()
+
+
+def _disagreement_builder(obs_mean, obs_std):
+    return rewards.make("disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+
+
+def test_the_reward_module_is_trained_on_every_rollout_and_scores_it():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=1024, n_envs=4, n_steps=64, n_minibatches=4)
+    trainer = ppo.PPOTrainer(_cartpole(4), config, _disagreement_builder)  # CartPole states are features already
+    before = [p.clone() for p in trainer.reward.parameters()]
+    row = trainer.run_update()
+    assert any(not torch.equal(a, b) for a, b in zip(before, trainer.reward.parameters()))
+    assert row["intrinsic_reward"] > 0 and "forward_loss" in row and 0 < row["reward_module_share"] < 1
+
+
+class NaNRewardEnv(gym.Env):
+    observation_space = gym.spaces.Box(-1, 1, (2,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(2, np.float32), float("nan"), False, False, {}
+
+
+def test_a_nan_in_training_stops_the_run_and_names_the_quantity_and_update():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2,
+                                      ext_coef=1.0, clip_ext_reward=False)
+    trainer = ppo.PPOTrainer(ppo.make_vector_env(NaNRewardEnv, 2), config)
+    with pytest.raises(FloatingPointError, match="PPO update 1: the extrinsic reward from the environment holds NaN"):
+        trainer.run_update()
+
+
+def test_a_nan_value_head_names_the_value():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2)
+    trainer = ppo.PPOTrainer(_cartpole(2), config)
+    with torch.no_grad():
+        trainer.agent.value_ext.bias.fill_(float("nan"))
+    with pytest.raises(FloatingPointError, match="PPO update 1: the extrinsic value holds NaN"):
+        trainer.run_update()
+
+
+def test_the_trainer_demands_same_step_autoreset_and_matching_env_count():
+    next_step = gym.vector.SyncVectorEnv([partial(gym.make, "CartPole-v1")] * 2)
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2)
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        ppo.PPOTrainer(next_step, config)
+    with pytest.raises(ValueError, match="has 3 envs but config.n_envs = 2"):
+        ppo.PPOTrainer(_cartpole(3), config)
