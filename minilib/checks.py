@@ -80,3 +80,27 @@ def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> Che
 def _report(result: CheckResult) -> CheckResult:
     print(("PASS: " if result.passed else "TRY AGAIN: ") + result.message)
     return result
+
+
+TV_NOISE_HINTS = {
+    "prediction_error": "prediction error's reward for pressing is the part of the next TV image it cannot predict: "
+                        "the noisier the TV, the larger that part, and it never goes away.",
+    "disagreement": "disagreement's reward for pressing is the spread of the members' predictions, and trained with "
+                    "squared error every member converges to the same mean image however noisy the TV is.",
+}
+
+
+def check_tv_noise_answer(answer: str | None, pulls: dict[str, float]) -> CheckResult:
+    """Check a learner's answer to: which reward's pull towards the remote grows more as the TV gets noisier?
+
+    `pulls[reward]` is the measured noisy-TV over quiet-TV ratio of that reward's press-over-move ratio.
+    """
+    if answer is None:
+        return _report(CheckResult(False, f"Not attempted yet: set `answer` to one of {', '.join(sorted(pulls))}."))
+    if answer not in pulls:
+        return _report(CheckResult(False, f"answer must be one of {', '.join(sorted(pulls))}, got {answer!r}"))
+    grows_most = max(pulls, key=pulls.get)
+    measured = ", ".join(f"{name} x{value:.1f}" for name, value in pulls.items())
+    if answer != grows_most:
+        return _report(CheckResult(False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"))
+    return _report(CheckResult(True, f"Correct ({measured}): {TV_NOISE_HINTS.get(answer, '')}"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -13,11 +14,16 @@ FIGURES_DIR = Path(__file__).resolve().parents[1] / "figures"
 
 
 def mean_with_band(ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str, color: str | None = None, **line_kwargs) -> None:
-    """Plot the mean over seeds (rows of `per_seed`) and shade one standard deviation either side."""
+    """Plot the mean over seeds (rows of `per_seed`) and shade one standard deviation either side.
+
+    NaN entries (a seed with nothing to measure at that point) are left out of that point's statistics.
+    """
     per_seed = np.atleast_2d(per_seed)
     if per_seed.shape[1] != len(x):
         raise ValueError(f"per_seed must be [n_seeds, {len(x)}] to match x, got {per_seed.shape}")
-    mean, std = per_seed.mean(axis=0), per_seed.std(axis=0)
+    with warnings.catch_warnings():  # a point where no seed has a value stays NaN, silently
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean, std = np.nanmean(per_seed, axis=0), np.nanstd(per_seed, axis=0)
     (line,) = ax.plot(x, mean, label=f"{label} ({per_seed.shape[0]} seeds)", color=color, **line_kwargs)
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0)
 

@@ -32,3 +32,15 @@ def test_wrong_shapes_unattempted_and_crashing_answers_are_explained():
 def test_a_tensor_answer_without_float_dtype_is_still_compared():
     result = checks.check_disagreement(lambda p: disagreement(p).double())
     assert result.passed
+
+
+PULLS = {"prediction_error": 30.0, "disagreement": 1.5}
+
+
+def test_tv_noise_answer_right_wrong_and_malformed():
+    right = checks.check_tv_noise_answer("prediction_error", PULLS)
+    assert right.passed and "x30.0" in right.message
+    wrong = checks.check_tv_noise_answer("disagreement", PULLS)
+    assert not wrong.passed and "same mean image" in wrong.message
+    assert "Not attempted" in checks.check_tv_noise_answer(None, PULLS).message
+    assert "must be one of disagreement, prediction_error" in checks.check_tv_noise_answer("icm", PULLS).message

@@ -124,3 +124,36 @@ def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp
     resumed = _rows(partial_csv)
     assert [r["update"] for r in resumed] == [str(u) for u in range(1, len(whole) + 1)]
     assert [{k: r[k] for k in DETERMINISTIC} for r in resumed] == [{k: r[k] for k in DETERMINISTIC} for r in whole]
+
+
+def test_it_learns_a_noisier_tv_pulls_prediction_error_towards_the_remote():
+    """On a random agent's stream, prediction error comes to pay far more for pressing the remote when the
+    TV shows random digits than when it shows a single image (the mechanism of the trap)."""
+    ends = {}
+    for label, channels in (("quiet", 1), ("noisy", None)):
+        config = noisy_tv.NoisyTVConfig(reward="prediction_error", n_channels=channels)
+        _, ratios = noisy_tv.random_agent_probe(config, n_updates=100, every=50)
+        ends[label] = ratios[-1]
+    assert ends["noisy"] > 5 * ends["quiet"], ends
+
+
+def test_final_averages_the_last_updates_and_skips_nan():
+    rows = [{"m": v} for v in (9.0, 1.0, float("nan"), 2.0, 3.0)]
+    assert noisy_tv.final(rows, "m") == pytest.approx(2.0)
+
+
+def test_load_cli_results_reads_complete_runs_only(tmp_path):
+    folder = tmp_path / "noisy_tv"
+    folder.mkdir()
+    for name, status in (("icm-tv-seed1", "complete"), ("icm-notv-seed0", "running")):
+        (folder / f"{name}.csv").write_text("update,success_rate\n1,0.5\n")
+        (folder / f"{name}.json").write_text(f'{{"status": "{status}"}}')
+    runs = noisy_tv.load_cli_results(tmp_path)
+    assert list(runs) == [("icm", True, 1)] and runs["icm", True, 1][0]["success_rate"] == "0.5"
+
+
+def test_policy_frames_follow_the_trained_policy():
+    run = noisy_tv.NoisyTVRun(noisy_tv.NoisyTVConfig.for_budget("quick", total_steps=512))
+    frames, names = noisy_tv.policy_frames(run, start=(3, 3), n_steps=6)
+    assert len(frames) == len(names) + 1 and set(names) <= set(ACTIONS)
+    assert frames[0].shape == (16, 32) and frames[0][3, 3] == AGENT

@@ -16,8 +16,9 @@ import numpy as np
 import torch
 
 from minilib import budget, ppo, rewards
-from minilib.envs.noisy_tv_maze import REMOTE, NoisyTVMaze
+from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
 from minilib.nets import random_feature_encoder
+from minilib.seeding import seed_everything
 
 
 class MazeStats(gym.Wrapper):
@@ -179,3 +180,100 @@ def run(config: NoisyTVConfig, progress: bool = True) -> NoisyTVRun:
             agent.run_update()
             bar.update(1)
     return agent
+
+
+def random_agent_probe(config: NoisyTVConfig, n_updates: int = 150, batch_size: int = 256, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Train `config.reward` on a random agent's stream in the maze (no policy learning); every `every`
+    updates measure its press-over-move ratio, what the reward would pull a policy towards.
+
+    Returns (transitions seen, ratios)."""
+    seed_everything(config.seed)
+    maze = make_maze(config.tv, config.max_steps, config.n_channels)
+    rng = np.random.default_rng(config.seed)
+    obs, _ = maze.reset(seed=config.seed)
+
+    def stream(n):
+        nonlocal obs
+        batch = []
+        for _ in range(n):
+            action = int(rng.integers(maze.action_space.n))
+            next_obs, _, terminated, truncated, _ = maze.step(action)
+            batch.append((obs, action, next_obs))
+            obs = maze.reset()[0] if terminated or truncated else next_obs
+        return tuple(np.stack(part) for part in zip(*batch))
+
+    warmup = stream(2048)[0].astype(np.float32)
+    module = reward_builder(config, maze.observation_space.shape, maze.action_space.n)(warmup.mean(axis=0), float(warmup.std()))
+    probes = probe_transitions(config.tv, n_channels=config.n_channels)
+    seen, ratios = [], []
+    for update in range(1, n_updates + 1):
+        module.update(*stream(batch_size))
+        if update % every == 0:
+            seen.append(update * batch_size)
+            ratios.append(press_over_move(module, probes))
+    return np.array(seen), np.array(ratios)
+
+
+def policy_frames(run: NoisyTVRun, start: tuple[int, int] = (3, 3), n_steps: int = 12, seed: int = 0) -> tuple[list[np.ndarray], list[str]]:
+    """Observations and action names of the trained policy acting from `start` (sampled actions)."""
+    maze = NoisyTVMaze(tv=run.config.tv, max_steps=run.config.max_steps, n_channels=run.config.n_channels)
+    maze.reset(seed=seed)
+    obs = maze.place(start)
+    frames, names = [obs[0]], []
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(n_steps):
+        with torch.no_grad():
+            logits, _, _ = run.trainer.agent(torch.as_tensor(obs[None], device=run.trainer.device))
+        action = int(torch.multinomial(torch.softmax(logits, -1).cpu(), 1, generator=generator))
+        obs, _, terminated, truncated, _ = maze.step(action)
+        frames.append(obs[0])
+        names.append(ACTIONS[action])
+        if terminated or truncated:
+            break
+    return frames, names
+
+
+FINAL_UPDATES = 4  # the "end of training" of a run: its last 4 PPO updates
+
+
+def run_grid(reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[int, ...], budget_name: str | None = None) -> dict[tuple[str, bool, int], NoisyTVRun]:
+    """Train one agent per (reward, tv, seed), in that order, under one progress bar over all PPO updates."""
+    from tqdm.auto import tqdm
+
+    configs = [NoisyTVConfig.for_budget(budget_name, reward=r, tv=tv, seed=s) for r in reward_names for tv in tvs for s in seeds]
+    total = sum(c.ppo_config().n_updates for c in configs)
+    runs = {}
+    with tqdm(total=total, desc="noisy-TV agents", unit="update") as bar:
+        for config in configs:
+            agent = NoisyTVRun(config)
+            bar.set_postfix_str(f"{config.reward}, {'TV' if config.tv else 'no TV'}, seed {config.seed}")
+            while not agent.done:
+                agent.run_update()
+                bar.update(1)
+            runs[(config.reward, config.tv, config.seed)] = agent
+    return runs
+
+
+def final(rows: list[dict], metric: str) -> float:
+    """A metric at the end of a run: its mean over the last FINAL_UPDATES updates (NaN-free ones)."""
+    values = np.array([float(r[metric]) for r in rows[-FINAL_UPDATES:]], dtype=float)
+    return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+
+
+def load_cli_results(results_dir=None) -> dict[tuple[str, bool, int], list[dict]]:
+    """Every complete run that `python -m minilib noisy_tv` has written: (reward, tv, seed) -> its CSV rows."""
+    import csv
+    import json
+    from pathlib import Path
+
+    from minilib.experiments.results import RESULTS_DIR
+
+    folder = Path(results_dir or RESULTS_DIR) / "noisy_tv"
+    runs = {}
+    for path in sorted(folder.glob("*.csv")):
+        if json.loads(path.with_suffix(".json").read_text()).get("status") != "complete":
+            continue
+        reward, tv, seed = path.stem.rsplit("-", 2)
+        with path.open(newline="") as handle:
+            runs[(reward, tv == "tv", int(seed.removeprefix("seed")))] = list(csv.DictReader(handle))
+    return runs
