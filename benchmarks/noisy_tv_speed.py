@@ -45,7 +45,7 @@ def ppo_speed(reward: str | None) -> tuple[float, float]:
     agent = noisy_tv.NoisyTVRun(config)
     if reward is None:
         agent.trainer.reward = None  # extrinsic reward only: the PPO ceiling without a reward module
-    rows = [agent.run_update() for _ in range(N_UPDATES)][1:]
+    rows = [agent.trainer.run_update() for _ in range(N_UPDATES)][1:]
     return float(np.mean([r["steps_per_second"] for r in rows])), float(np.mean([r["reward_module_share"] for r in rows]))
 
 
