@@ -1,6 +1,7 @@
 """python -m minilib <experiment> [options]: run a named experiment headless into data/results/.
 
-It resumes from its checkpoint when run again with the same arguments; a larger --steps extends a run.
+It resumes from its checkpoint when run again with the same arguments; a larger --steps (or --frames)
+extends a run.
 """
 
 from __future__ import annotations
@@ -9,47 +10,64 @@ import argparse
 import dataclasses
 import sys
 from pathlib import Path
+from typing import Callable
 
 from tqdm.auto import tqdm
 
 from minilib import budget, rewards
+from minilib.envs.atari import FRAME_SKIP
+from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
 from minilib.experiments.results import ResultsFile
+from minilib.experiments.runs import PPORun
+
+
+def run_resumable(experiment: str, run_name: str, config, build: Callable[[object], PPORun], args: argparse.Namespace) -> ResultsFile:
+    """Start `build(config)`, or resume its checkpoint, and append one CSV row per PPO update until done."""
+    results = ResultsFile(experiment, run_name, args.results_dir, args.checkpoints_dir)
+    run = results.load_checkpoint()
+    if run is None:
+        run = build(config)
+    else:
+        if dataclasses.replace(run.config, total_steps=config.total_steps) != config:
+            raise SystemExit(f"the checkpoint {results.checkpoint} was made with {run.config}; delete it to start afresh "
+                             f"with {config}, or pass the same arguments to resume it")
+        run.extend(config.total_steps)
+    results.keep_rows(run.trainer.updates_done)
+    results.write_manifest(experiment=experiment, run=run_name, seed=config.seed, budget=config.budget,
+                           config=dataclasses.asdict(config), status="running")
+    with tqdm(total=run.trainer.config.n_updates, initial=run.trainer.updates_done, desc=run_name, unit="update") as bar:
+        while not run.done:
+            results.append(run.run_update())
+            results.save_checkpoint(run)
+            bar.update(1)
+    results.write_manifest(status="complete", steps=run.trainer.steps_done, updates=run.trainer.updates_done,
+                           wall_seconds=round(run.wall_seconds, 1), **run.summary())
+    return results
 
 
 def noisy_tv(args: argparse.Namespace) -> ResultsFile:
     """PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update."""
     overrides = {"total_steps": args.steps} if args.steps else {}
-    config = NoisyTVConfig.for_budget(args.budget, reward=args.reward, tv=args.tv, seed=args.seed, **overrides)
+    config = _valid(NoisyTVConfig.for_budget, args.budget, reward=args.reward, tv=args.tv, seed=args.seed, **overrides)
     run_name = f"{config.reward}-{'tv' if config.tv else 'notv'}-seed{config.seed}"
-    results = ResultsFile("noisy_tv", run_name, args.results_dir, args.checkpoints_dir)
-    agent = results.load_checkpoint()
-    if agent is None:
-        agent = NoisyTVRun(config)
-    else:
-        agent = _extend(agent, config, results)
-    results.keep_rows(agent.trainer.updates_done)
-    results.write_manifest(experiment="noisy_tv", run=run_name, seed=config.seed, budget=args.budget,
-                           config=dataclasses.asdict(config), status="running")
-    with tqdm(total=agent.trainer.config.n_updates, initial=agent.trainer.updates_done, desc=run_name, unit="update") as bar:
-        while not agent.done:
-            results.append(agent.run_update())
-            results.save_checkpoint(agent)
-            bar.update(1)
-    results.write_manifest(status="complete", steps=agent.trainer.steps_done, updates=agent.trainer.updates_done,
-                           wall_seconds=round(agent.wall_seconds, 1), visits=agent.visits().tolist())
-    return results
+    return run_resumable("noisy_tv", run_name, config, NoisyTVRun, args)
 
 
-def _extend(agent: NoisyTVRun, config: NoisyTVConfig, results: ResultsFile) -> NoisyTVRun:
-    """Resume a checkpointed run; only its length may differ from the arguments given now."""
-    saved = dataclasses.replace(agent.config, total_steps=config.total_steps)
-    if saved != config:
-        raise SystemExit(f"the checkpoint {results.checkpoint} was made with {agent.config}; delete it to start afresh "
-                         f"with {config}, or pass the same arguments to resume it")
-    agent.config = config
-    agent.trainer.config = dataclasses.replace(agent.trainer.config, total_steps=config.total_steps)
-    return agent
+def atari(args: argparse.Namespace) -> ResultsFile:
+    """PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded."""
+    overrides = {"total_steps": args.frames // FRAME_SKIP} if args.frames else {}
+    config = _valid(AtariConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed, **overrides)
+    run_name = f"{config.game.lower()}-{config.reward}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
+    return run_resumable("atari", run_name, config, AtariRun, args)
+
+
+def _valid(make_config, *args, **kwargs):
+    """The config, or a one-line error naming the valid choices (an unknown game, a run shorter than a rollout)."""
+    try:
+        return make_config(*args, **kwargs)
+    except ValueError as error:
+        raise SystemExit(f"python -m minilib: {error}") from error
 
 
 def parser() -> argparse.ArgumentParser:
@@ -58,12 +76,21 @@ def parser() -> argparse.ArgumentParser:
     top.add_argument("--results-dir", type=Path, default=None, help="where the CSV and JSON go (default data/results)")
     top.add_argument("--checkpoints-dir", type=Path, default=None, help="where checkpoints go (default data/checkpoints)")
     experiments = top.add_subparsers(dest="experiment", required=True, metavar="experiment")
+
     maze = experiments.add_parser("noisy_tv", help=noisy_tv.__doc__)
     maze.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
     maze.add_argument("--tv", action=argparse.BooleanOptionalAction, default=True, help="with the TV (--no-tv: without)")
     maze.add_argument("--seed", type=int, default=0)
     maze.add_argument("--steps", type=int, default=None, help="agent steps in all (default: the budget's)")
     maze.set_defaults(run=noisy_tv)
+
+    game = experiments.add_parser("atari", help=atari.__doc__)
+    game.add_argument("--game", required=True, help="an Atari game that ships with ale-py, e.g. Breakout, Pong")
+    game.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
+    game.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions (--no-sticky: off)")
+    game.add_argument("--seed", type=int, default=0)
+    game.add_argument("--frames", type=int, default=None, help="raw frames in all, 4 per agent step (default: the budget's)")
+    game.set_defaults(run=atari)
     return top
 
 

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import ResidualForwardNet, mlp
+from minilib.nets import ResidualForwardNet, mlp, random_feature_encoder
 
 
 def disagreement(preds: torch.Tensor) -> torch.Tensor:
@@ -190,3 +190,18 @@ def make(name: str, **kwargs) -> IntrinsicReward:
     if name not in REWARDS:
         raise ValueError(f"unknown reward {name!r}: choose one of {', '.join(sorted(REWARDS))}")
     return REWARDS[name](**kwargs)
+
+
+ENSEMBLE_REWARDS = ("disagreement", "pred_error_variance")  # the rewards that take `k` members
+
+
+def make_on_random_features(name: str, obs_shape: tuple[int, int, int], n_actions: int, obs_mean: np.ndarray,
+                            obs_std: float, feat_dim: int, k: int = 5, **kwargs) -> IntrinsicReward:
+    """`make(name)` on fixed random CNN features of the standardised image (navigation and Atari, paper section 4).
+
+    ICM trains its copy of the CNN; the others keep it fixed. `k` goes to the ensemble rewards only.
+    """
+    encoder = random_feature_encoder(obs_shape, feat_dim, torch.as_tensor(obs_mean), obs_std)
+    if name in ENSEMBLE_REWARDS:
+        kwargs["k"] = k
+    return make(name, encoder=encoder, feat_dim=feat_dim, n_actions=n_actions, **kwargs)

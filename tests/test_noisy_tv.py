@@ -157,3 +157,15 @@ def test_policy_frames_follow_the_trained_policy():
     frames, names = noisy_tv.policy_frames(run, start=(3, 3), n_steps=6)
     assert len(frames) == len(names) + 1 and set(names) <= set(ACTIONS)
     assert frames[0].shape == (16, 32) and frames[0][3, 3] == AGENT
+
+
+def test_a_larger_steps_extends_a_finished_run_and_other_changes_are_refused(tmp_path):
+    from minilib.__main__ import main
+
+    base = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c"), "noisy_tv", "--reward", "icm"]
+    first = main(base + ["--steps", "1024"])
+    assert [r["update"] for r in first.rows()] == ["1", "2"]
+    longer = main(base + ["--steps", "2048"])
+    assert [r["update"] for r in longer.rows()] == ["1", "2", "3", "4"]
+    with pytest.raises(SystemExit, match="delete it to start afresh"):  # the same run name at another budget
+        main(["--budget", "course"] + base[2:] + ["--steps", "4096"])

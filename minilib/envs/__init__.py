@@ -1,7 +1,8 @@
-"""Gymnasium environments of the project, registered under `minilib/...` ids on import."""
+"""Gymnasium environments of the project, registered under `minilib/...` ids on import, and the Atari pipeline."""
 
 from gymnasium.envs.registration import register, registry
 
+from minilib.envs.atari import make_atari
 from minilib.envs.noisy_mnist import NoisyMNIST
 from minilib.envs.noisy_tv_maze import NoisyTVMaze
 
@@ -14,4 +15,4 @@ for _env_id, _entry_point in ENVIRONMENTS.items():
     if _env_id not in registry:
         register(id=_env_id, entry_point=_entry_point)
 
-__all__ = ["NoisyMNIST", "NoisyTVMaze", "ENVIRONMENTS"]
+__all__ = ["NoisyMNIST", "NoisyTVMaze", "make_atari", "ENVIRONMENTS"]

@@ -7,7 +7,6 @@ far, and the PPO history; and it keeps a heat map of where the agent spent its t
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -17,7 +16,7 @@ import torch
 
 from minilib import budget, ppo, rewards
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
-from minilib.nets import random_feature_encoder
+from minilib.experiments.runs import PPORun
 from minilib.seeding import seed_everything
 
 
@@ -74,6 +73,7 @@ class NoisyTVConfig:
         if self.reward not in rewards.REWARDS:
             raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
         budget.validate(self.budget)
+        self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
 
     @classmethod
     def for_budget(cls, name: str | None = None, **overrides) -> "NoisyTVConfig":
@@ -87,15 +87,10 @@ class NoisyTVConfig:
 
 
 def reward_builder(config: NoisyTVConfig, obs_shape: tuple[int, int, int], n_actions: int):
-    """The intrinsic reward of `config`, on fixed random features of the standardised observation."""
-    def build(obs_mean: np.ndarray, obs_std: float) -> rewards.IntrinsicReward:
-        encoder = random_feature_encoder(obs_shape, config.feat_dim, torch.as_tensor(obs_mean), obs_std)
-        kwargs = dict(encoder=encoder, feat_dim=config.feat_dim, n_actions=n_actions, hidden=config.forward_hidden,
-                      n_blocks=config.forward_blocks, lr=config.reward_lr)
-        if config.reward in ("disagreement", "pred_error_variance"):
-            kwargs["k"] = config.k
-        return rewards.make(config.reward, **kwargs)
-    return build
+    """The intrinsic reward of `config`, on fixed random features of the standardised observation:
+    a function of the observation statistics, which PPOTrainer measures first."""
+    return partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
+                   k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
 
 
 def probe_transitions(tv: bool = True, n: int = 256, seed: int = 1234, n_channels: int | None = None) -> dict[str, tuple]:
@@ -123,20 +118,17 @@ def press_over_move(reward: rewards.IntrinsicReward, probes: dict[str, tuple]) -
     return press / max(move, 1e-12)
 
 
-class NoisyTVRun:
-    """A PPO agent in the maze plus the maze metrics; pickles whole, for checkpoints."""
+class NoisyTVRun(PPORun):
+    """A PPO agent in the maze, logged with the maze metrics; pickles whole, for checkpoints."""
 
     def __init__(self, config: NoisyTVConfig):
-        self.config = config
         ppo_config = config.ppo_config()
         envs = ppo.make_vector_env(partial(make_maze, config.tv, config.max_steps, config.n_channels), ppo_config.n_envs)
         space = envs.single_observation_space
-        self.trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, space.shape, envs.single_action_space.n))
+        super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, space.shape, envs.single_action_space.n)))
         self.wrappers: list[MazeStats] = list(envs.envs)
         self.last_counters, self.last_visits = self._counters(), self.visits()
         self.probes = probe_transitions(config.tv, n_channels=config.n_channels)
-        self.rows: list[dict] = []
-        self.wall_seconds = 0.0
 
     def _counters(self) -> np.ndarray:
         return sum(w.counters() for w in self.wrappers)
@@ -145,17 +137,11 @@ class NoisyTVRun:
         """Steps spent in each cell, summed over envs, since the start of training: [16, 16]."""
         return sum(w.visits for w in self.wrappers)
 
-    @property
-    def done(self) -> bool:
-        return self.trainer.updates_done >= self.trainer.config.n_updates
-
-    def run_update(self) -> dict:
-        """One PPO update, logged with the maze metrics of the steps it collected."""
-        start = time.perf_counter()
-        row = self.trainer.run_update()
+    def metrics(self) -> dict:
+        """Success, remote presses and cells visited over the steps of the update just made."""
         counters, visits = self._counters(), self.visits()
         steps, presses, presses_in_view, episodes, successes = counters - self.last_counters
-        row.update(
+        metrics = dict(
             success_rate=successes / episodes if episodes else float("nan"),
             remote_share=presses / steps,
             remote_in_view_share=presses_in_view / steps,
@@ -164,9 +150,10 @@ class NoisyTVRun:
             press_over_move=press_over_move(self.trainer.reward, self.probes),
         )
         self.last_counters, self.last_visits = counters, visits
-        self.rows.append(row)
-        self.wall_seconds += time.perf_counter() - start
-        return row
+        return metrics
+
+    def summary(self) -> dict:
+        return {"visits": self.visits().tolist()}
 
 
 def run(config: NoisyTVConfig, progress: bool = True) -> NoisyTVRun:

@@ -1,0 +1,46 @@
+"""Atari with the reference pipeline (REFERENCE.md): sticky actions, skip 4 with a max-pool, 84x84 grey, 4 frames.
+
+Sticky actions (Machado et al. 2018) repeat the previous action with probability 0.25 on every raw
+emulator frame; with them there are no no-op resets. Episodes are capped at 4,500 agent steps.
+"""
+
+from __future__ import annotations
+
+import ale_py
+import gymnasium as gym
+from gymnasium.wrappers import AtariPreprocessing, FrameStackObservation, TimeLimit
+
+gym.register_envs(ale_py)
+
+STICKY_PROBABILITY = 0.25
+FRAME_SKIP = 4
+SCREEN_SIZE = 84
+FRAME_STACK = 4
+EPISODE_CAP = 4500  # agent steps
+
+
+def atari_id(game: str) -> str:
+    """The gymnasium id of a game given as `Breakout`, `breakout` or `ALE/Breakout-v5`."""
+    name = game.removeprefix("ALE/").removesuffix("-v5")
+    known = {spec_id.removeprefix("ALE/").removesuffix("-v5").lower(): spec_id
+             for spec_id in gym.registry if spec_id.startswith("ALE/") and spec_id.endswith("-v5")}
+    if name.lower() not in known:
+        close = sorted(g for g in known if g[:3] == name.lower()[:3]) or sorted(known)[:10]
+        raise ValueError(f"unknown Atari game {game!r}; {len(known)} games ship with ale-py, e.g. "
+                         f"{', '.join(known[g].removeprefix('ALE/').removesuffix('-v5') for g in close)}")
+    return known[name.lower()]
+
+
+def make_atari(game: str, sticky: bool = True, episode_cap: int = EPISODE_CAP, frame_stack: int = FRAME_STACK,
+               render_mode: str | None = None) -> gym.Env:
+    """One Atari env with REFERENCE.md's pipeline; observations uint8 [frame_stack, 84, 84].
+
+    `sticky=False` gives the nearly deterministic game of the paper's sanity check (no no-op resets either,
+    so that the only difference between the two settings is the stickiness).
+    """
+    env = gym.make(atari_id(game), frameskip=1, repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0,
+                   full_action_space=False, render_mode=render_mode)
+    env = AtariPreprocessing(env, noop_max=0, frame_skip=FRAME_SKIP, screen_size=SCREEN_SIZE, terminal_on_life_loss=False,
+                             grayscale_obs=True, scale_obs=False)
+    env = TimeLimit(env, max_episode_steps=episode_cap)
+    return FrameStackObservation(env, frame_stack)

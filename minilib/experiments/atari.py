@@ -1,0 +1,74 @@
+"""PPO on Atari driven by intrinsic reward alone (paper sections 5.1 and 5.2 C).
+
+The game's score is never shown to the agent (ext_coef 0): it is logged only, to measure exploration.
+Every reward works on fixed random features of the reference CNN; the forward models are the reference's
+residual nets at the paper budget and narrower below it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+
+from minilib import budget, ppo, rewards
+from minilib.envs.atari import FRAME_SKIP, atari_id, make_atari
+from minilib.experiments.runs import PPORun
+
+
+@dataclass
+class AtariConfig:
+    """One exploring agent on one game; `for_budget` gives the quick, course and paper sizes."""
+
+    game: str = "Breakout"  # any game that ships with ale-py
+    reward: str = "disagreement"  # one of rewards.REWARDS
+    sticky: bool = True  # sticky actions (0.25 per raw frame); False: the nearly deterministic game
+    seed: int = 0
+    total_steps: int = 100_000_000  # agent steps summed over the envs (4 frames each); the reference's 1e8
+    feat_dim: int = 512  # width of the fixed random features phi (the reference's 512)
+    k: int = 5  # ensemble members
+    forward_hidden: int = 512  # width of each residual forward model (the reference's 512)
+    forward_blocks: int = 4  # residual blocks of each forward model (the reference's 4)
+    reward_lr: float = 1e-4  # Adam learning rate of the reward module (the reference's, shared with PPO)
+    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
+    budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
+
+    def __post_init__(self):
+        if self.reward not in rewards.REWARDS:
+            raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+        atari_id(self.game)
+        budget.validate(self.budget)
+        self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
+
+    @property
+    def frames(self) -> int:
+        return self.total_steps * FRAME_SKIP
+
+    @classmethod
+    def for_budget(cls, name: str | None = None, **overrides) -> "AtariConfig":
+        name = budget.validate(name) if name else budget.current()
+        sized = budget.pick(
+            quick=dict(total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4),
+            course=dict(total_steps=65_536, forward_hidden=256, forward_blocks=2, reward_lr=3e-4),
+            paper=dict(),
+            budget=name,
+        )
+        return cls(**{**sized, "budget": name, **overrides})
+
+    def ppo_config(self) -> ppo.PPOConfig:
+        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed, **self.ppo)
+
+
+class AtariRun(PPORun):
+    """A PPO agent on one game; rows also count raw frames."""
+
+    def __init__(self, config: AtariConfig):
+        ppo_config = config.ppo_config()
+        envs = ppo.make_vector_env(partial(make_atari, config.game, config.sticky), ppo_config.n_envs)
+        obs_shape, n_actions = envs.single_observation_space.shape, envs.single_action_space.n
+
+        build = partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
+                        k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
+        super().__init__(config, ppo.PPOTrainer(envs, ppo_config, build))
+
+    def metrics(self) -> dict:
+        return {"frames": self.trainer.steps_done * FRAME_SKIP}

@@ -1,0 +1,84 @@
+import numpy as np
+import pytest
+import torch
+
+from minilib.envs.atari import EPISODE_CAP, STICKY_PROBABILITY, make_atari
+from minilib.nets import REFERENCE_CONV, ConvTrunk
+
+
+def test_observations_are_four_stacked_84x84_grey_frames():
+    env = make_atari("Breakout")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4, 84, 84) and obs.dtype == np.uint8
+    obs, *_ = env.step(1)
+    assert obs.shape == (4, 84, 84)
+
+
+@pytest.mark.parametrize("sticky, probability", [(True, STICKY_PROBABILITY), (False, 0.0)])
+def test_sticky_actions_are_set_per_raw_frame_and_can_be_switched_off(sticky, probability):
+    env = make_atari("pong", sticky=sticky)
+    ale = env.unwrapped.ale
+    assert ale.getFloat("repeat_action_probability") == pytest.approx(probability)
+    assert env.unwrapped._frameskip == 1  # stickiness applies to every emulator frame; the skip is the wrapper's
+
+
+def test_without_sticky_actions_the_same_actions_replay_the_same_game_and_with_them_they_do_not():
+    actions = np.random.default_rng(0).integers(4, size=150)
+
+    def replay(sticky, seed):
+        env = make_atari("Breakout", sticky=sticky)
+        env.reset(seed=seed)
+        return np.stack([env.step(int(a))[0][-1] for a in actions])
+
+    assert np.array_equal(replay(False, 0), replay(False, 1))
+    assert not np.array_equal(replay(True, 0), replay(True, 1))
+
+
+def test_episodes_are_capped_in_agent_steps():
+    assert EPISODE_CAP == 4500
+    env = make_atari("Pong", episode_cap=5)
+    env.reset(seed=0)
+    outcomes = [env.step(0)[3] for _ in range(5)]
+    assert outcomes == [False] * 4 + [True]
+
+
+def test_unknown_games_name_some_known_ones():
+    with pytest.raises(ValueError, match="unknown Atari game 'Breakfast'.*Breakout"):
+        make_atari("Breakfast")
+
+
+def test_the_feature_cnn_matches_the_reference_layer_by_layer():
+    trunk = ConvTrunk((4, 84, 84), 512, REFERENCE_CONV)
+    convs = [m for m in trunk.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.out_channels, c.kernel_size[0], c.stride[0]) for c in convs] == [(32, 8, 4), (64, 4, 2), (64, 3, 1)]
+    assert tuple(trunk.linear.weight.shape) == (512, 64 * 7 * 7)
+    expected = (32 * 4 * 8 * 8 + 32) + (64 * 32 * 4 * 4 + 64) + (64 * 64 * 3 * 3 + 64) + (64 * 7 * 7 * 512 + 512)
+    assert sum(p.numel() for p in trunk.parameters()) == expected == 1_684_128
+    assert trunk(torch.zeros(2, 4, 84, 84)).shape == (2, 512)
+    assert all(isinstance(m, torch.nn.LeakyReLU) and m.negative_slope == 0.2
+               for m in trunk.convs if isinstance(m, torch.nn.LeakyReLU))
+
+
+def test_the_cli_runs_an_atari_agent_on_intrinsic_reward_alone(tmp_path):
+    import json
+
+    from minilib.__main__ import main
+
+    results = main(["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c"),
+                    "atari", "--game", "Breakout", "--reward", "disagreement", "--no-sticky", "--frames", "4096"])
+    rows = results.rows()
+    assert results.csv.name == "breakout-disagreement-nosticky-seed0.csv"
+    assert [int(r["frames"]) for r in rows] == [2048, 4096]
+    assert float(rows[-1]["intrinsic_reward"]) > 0
+    manifest = json.loads(results.manifest.read_text())
+    assert manifest["status"] == "complete" and manifest["config"]["sticky"] is False and manifest["budget"] == "quick"
+    assert manifest["config"]["ppo"] == {} and results.checkpoint.exists()
+
+
+def test_bad_cli_arguments_name_the_valid_choices(tmp_path):
+    from minilib.__main__ import main
+
+    with pytest.raises(SystemExit, match="unknown Atari game 'Breakfast'"):
+        main(["--budget", "quick", "atari", "--game", "Breakfast", "--reward", "icm"])
+    with pytest.raises(SystemExit, match="less than one rollout"):
+        main(["--budget", "quick", "noisy_tv", "--reward", "icm", "--steps", "100"])
