@@ -156,19 +156,6 @@ class NoisyTVRun(PPORun):
         return {"visits": self.visits().tolist()}
 
 
-def run(config: NoisyTVConfig, progress: bool = True) -> NoisyTVRun:
-    """Train one agent to the end of its budget (with a progress bar) and return the run."""
-    from tqdm.auto import tqdm
-
-    agent = NoisyTVRun(config)
-    label = f"{config.reward} {'TV' if config.tv else 'no TV'} seed {config.seed}"
-    with tqdm(total=agent.trainer.config.n_updates, desc=label, unit="update", disable=not progress) as bar:
-        while not agent.done:
-            agent.run_update()
-            bar.update(1)
-    return agent
-
-
 def random_agent_probe(config: NoisyTVConfig, n_updates: int = 150, batch_size: int = 256, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """Train `config.reward` on a random agent's stream in the maze (no policy learning); every `every`
     updates measure its press-over-move ratio, what the reward would pull a policy towards.
