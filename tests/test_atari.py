@@ -22,6 +22,44 @@ def test_sticky_actions_are_set_per_raw_frame_and_can_be_switched_off(sticky, pr
     assert env.unwrapped._frameskip == 1  # stickiness applies to every emulator frame; the skip is the wrapper's
 
 
+def _measured_stickiness(sticky: bool, trials: int = 600) -> float:
+    """Share of raw frames on which the emulator repeated the previous action instead of the new one.
+
+    After 8 frames of LEFT, ask for RIGHT once; a non-sticky copy of the emulator, restored to the same
+    state, shows what RIGHT and what LEFT would each have done, and the sticky one tells which happened.
+    """
+    env, reference = make_atari("Breakout", sticky=sticky).unwrapped, make_atari("Breakout", sticky=False).unwrapped
+    env.reset(seed=0)
+    reference.reset(seed=0)
+    ale, copy = env.ale, reference.ale
+    _, fire, right, left = ale.getMinimalActionSet()
+    ale.act(fire)
+    repeated = decided = 0
+    for _ in range(trials):
+        for _ in range(8):
+            ale.act(left)
+        state = ale.cloneState()
+        outcomes = {}
+        for action in (right, left):
+            copy.restoreState(state)
+            copy.act(action)
+            outcomes[action] = copy.getRAM().copy()
+        ale.act(right)
+        if not np.array_equal(outcomes[right], outcomes[left]):
+            decided += 1
+            repeated += np.array_equal(ale.getRAM(), outcomes[left])
+        for _ in range(8):
+            ale.act(right)
+        if ale.game_over():
+            ale.reset_game()
+    return repeated / decided
+
+
+def test_the_measured_stickiness_rate_is_a_quarter_of_raw_frames_and_zero_when_off():
+    assert abs(_measured_stickiness(True) - STICKY_PROBABILITY) < 0.06  # 3 standard errors at 600 frames
+    assert _measured_stickiness(False) == 0.0
+
+
 def test_without_sticky_actions_the_same_actions_replay_the_same_game_and_with_them_they_do_not():
     actions = np.random.default_rng(0).integers(4, size=150)
 
