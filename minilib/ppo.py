@@ -190,17 +190,28 @@ class PPOTrainer:
         buf["episode_returns"] = np.array(finished)
         return buf
 
-    def intrinsic_rewards(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> np.ndarray:
-        """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module)."""
+    def intrinsic_rewards(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
+        """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
+        and the rollout's features phi(s), phi(s') [T * N, D], encoded once for every minibatch to reuse."""
         T, N = buf["action"].shape
         if self.reward is None:
-            return np.zeros((T, N), dtype=np.float32)
-        flat = {k: buf[k].reshape(T * N, *buf[k].shape[2:]) for k in ("obs", "action", "next_obs")}
-        values = torch.cat([self.reward.reward(flat["obs"][i:i + chunk], flat["action"][i:i + chunk], flat["next_obs"][i:i + chunk])
+            return np.zeros((T, N), dtype=np.float32), {}
+        flat = {k: buf[k].reshape(T * N, *buf[k].shape[2:]) for k in ("obs", "next_obs")}
+        feats = {k: torch.cat([self.reward.features(flat[k][i:i + chunk]) for i in range(0, T * N, chunk)]) for k in flat}
+        actions = buf["action"].reshape(T * N)
+        values = torch.cat([self.reward.reward_from_features(feats["obs"][i:i + chunk], actions[i:i + chunk], feats["next_obs"][i:i + chunk])
                             for i in range(0, T * N, chunk)]).cpu().numpy().reshape(T, N)
         if not np.all(np.isfinite(values)):
             raise FloatingPointError(f"PPO update {self.updates_done + 1}: the intrinsic reward holds NaN or inf")
-        return values
+        return values, feats
+
+    def _update_reward(self, flat: dict[str, np.ndarray], feats: dict[str, torch.Tensor], index: np.ndarray) -> dict[str, float]:
+        """One step of the reward module on a minibatch: on the rollout's features, or on the observations
+        when the module learns its own features (ICM)."""
+        if self.reward.learns_features:
+            return self.reward.update(flat["obs"][index], flat["action"][index], flat["next_obs"][index])
+        rows = torch.as_tensor(index, device=feats["obs"].device)
+        return self.reward.update_from_features(feats["obs"][rows], flat["action"][index], feats["next_obs"][rows])
 
     def run_update(self) -> dict[str, float]:
         """Collect a rollout, score it, train the policy and the reward module on it; return the logged row."""
@@ -209,7 +220,7 @@ class PPOTrainer:
         if not np.all(np.isfinite(buf["reward_ext"])):
             raise FloatingPointError(f"PPO update {self.updates_done + 1}: the extrinsic reward from the environment holds NaN or inf")
         reward_seconds = time.perf_counter()
-        raw_int = self.intrinsic_rewards(buf)
+        raw_int, feats = self.intrinsic_rewards(buf)
         reward_seconds = time.perf_counter() - reward_seconds
         scaled_int = self.scaler(raw_int).astype(np.float32)
         reward_ext = np.clip(buf["reward_ext"], -1, 1) if cfg.clip_ext_reward else buf["reward_ext"]
@@ -232,7 +243,7 @@ class PPOTrainer:
                 losses = self._learn(flat, targets, index)
                 if self.reward is not None:
                     t0 = time.perf_counter()
-                    losses.update(self.reward.update(flat["obs"][index], flat["action"][index], flat["next_obs"][index]))
+                    losses.update(self._update_reward(flat, feats, index))
                     reward_seconds += time.perf_counter() - t0
                 for k, v in losses.items():
                     sums[k] = sums.get(k, 0.0) + v / (cfg.epochs * cfg.n_minibatches)

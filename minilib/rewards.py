@@ -42,12 +42,19 @@ def prediction_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 class IntrinsicReward(nn.Module):
     """Shared machinery: the feature encoder phi (frozen unless the reward learns it), tensor conversion,
-    and one Adam step per update that stops, naming the quantity, on a NaN."""
+    and one Adam step per update that stops, naming the quantity, on a NaN.
 
-    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, lr: float,
-                 device: str | torch.device = "cpu", train_encoder: bool = False):
+    Each reward is defined on features, in `reward_from_features` and `update_from_features`; `reward` and
+    `update` encode observations first. With a fixed encoder the features of a rollout can be computed
+    once and reused for every minibatch (PPOTrainer does); ICM, which learns its encoder, cannot.
+    """
+
+    uses_next_state = True  # False for the rewards that look at (s, a) only
+    learns_features = False  # True for ICM
+
+    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, lr: float, device: str | torch.device = "cpu"):
         super().__init__()
-        self.encoder = encoder if train_encoder else encoder.requires_grad_(False).eval()
+        self.encoder = encoder if self.learns_features else encoder.requires_grad_(False).eval()
         self.feat_dim, self.n_actions, self.lr = feat_dim, n_actions, lr
         self.device = torch.device(device)
 
@@ -69,6 +76,23 @@ class IntrinsicReward(nn.Module):
     def actions(self, act) -> torch.Tensor:
         return torch.as_tensor(act, device=self.device)
 
+    def reward(self, obs, act, next_obs=None) -> torch.Tensor:
+        """The intrinsic reward of each transition: [B]."""
+        if self.uses_next_state and next_obs is None:
+            raise ValueError(f"{type(self).__name__} needs next_obs: its reward depends on s'")
+        next_feat = self.features(next_obs) if self.uses_next_state else None
+        return self.reward_from_features(self.features(obs), act, next_feat)
+
+    def update(self, obs, act, next_obs) -> dict[str, float]:
+        """One Adam step on a minibatch of transitions; returns the losses."""
+        return self.update_from_features(self.features(obs), act, self.features(next_obs))
+
+    def reward_from_features(self, feat: torch.Tensor, act, next_feat: torch.Tensor | None) -> torch.Tensor:
+        raise NotImplementedError(f"{type(self).__name__} defines no reward")
+
+    def update_from_features(self, feat: torch.Tensor, act, next_feat: torch.Tensor) -> dict[str, float]:
+        raise NotImplementedError(f"{type(self).__name__} learns its features: call update(obs, act, next_obs)")
+
     def _step(self, total: torch.Tensor, **losses: torch.Tensor) -> dict[str, float]:
         for name, value in losses.items():
             if not torch.isfinite(value):
@@ -82,18 +106,20 @@ class IntrinsicReward(nn.Module):
 class DisagreementReward(IntrinsicReward):
     """Paper eq. 1 on a ForwardEnsemble: r = Var_k f_k(phi(s), a). Does not use s'."""
 
+    uses_next_state = False
+
     def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, k: int = 5, hidden: int = 512,
                  n_blocks: int = 4, keep_prob: float = 0.8, lr: float = 1e-4, device: str | torch.device = "cpu"):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.ensemble = ForwardEnsemble(k, feat_dim, n_actions, hidden, n_blocks, keep_prob)
         self._build_optimiser(self.ensemble)
 
-    def reward(self, obs, act, next_obs=None) -> torch.Tensor:
+    def reward_from_features(self, feat, act, next_feat=None) -> torch.Tensor:
         with torch.no_grad():
-            return disagreement(self.ensemble(self.features(obs), self.actions(act)))
+            return disagreement(self.ensemble(feat, self.actions(act)))
 
-    def update(self, obs, act, next_obs) -> dict[str, float]:
-        loss = self.ensemble.loss(self.features(obs), self.actions(act), self.features(next_obs))
+    def update_from_features(self, feat, act, next_feat) -> dict[str, float]:
+        loss = self.ensemble.loss(feat, self.actions(act), next_feat)
         return self._step(loss, forward_loss=loss)
 
 
@@ -104,10 +130,11 @@ class PredErrorVarianceReward(DisagreementReward):
     predict different things.
     """
 
-    def reward(self, obs, act, next_obs) -> torch.Tensor:
+    uses_next_state = True
+
+    def reward_from_features(self, feat, act, next_feat) -> torch.Tensor:
         with torch.no_grad():
-            preds = self.ensemble(self.features(obs), self.actions(act))
-            errors = ((preds - self.features(next_obs).unsqueeze(0)) ** 2).mean(dim=-1)
+            errors = ((self.ensemble(feat, self.actions(act)) - next_feat.unsqueeze(0)) ** 2).mean(dim=-1)
             return errors.var(dim=0, unbiased=False)
 
 
@@ -120,21 +147,20 @@ class PredictionErrorReward(IntrinsicReward):
         self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, dropout)
         self._build_optimiser(self.forward_model)
 
-    def _errors(self, obs, act, next_obs) -> torch.Tensor:
-        return prediction_error(self.forward_model(self.features(obs), self.actions(act)), self.features(next_obs))
-
-    def reward(self, obs, act, next_obs) -> torch.Tensor:
+    def reward_from_features(self, feat, act, next_feat) -> torch.Tensor:
         with torch.no_grad():
-            return self._errors(obs, act, next_obs)
+            return prediction_error(self.forward_model(feat, self.actions(act)), next_feat)
 
-    def update(self, obs, act, next_obs) -> dict[str, float]:
-        loss = self._errors(obs, act, next_obs).mean()
+    def update_from_features(self, feat, act, next_feat) -> dict[str, float]:
+        loss = prediction_error(self.forward_model(feat, self.actions(act)), next_feat).mean()
         return self._step(loss, forward_loss=loss)
 
 
 class DropoutDisagreementReward(PredictionErrorReward):
     """The "Bayesian disagreement" baseline: one forward model with dropout; eq. 1 over `n_samples`
     dropout masks (Monte-Carlo dropout, Gal and Ghahramani 2016) instead of over ensemble members."""
+
+    uses_next_state = False
 
     def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
                  dropout: float = 0.1, n_samples: int = 5, lr: float = 1e-4, device: str | torch.device = "cpu"):
@@ -143,8 +169,8 @@ class DropoutDisagreementReward(PredictionErrorReward):
         super().__init__(encoder, feat_dim, n_actions, hidden, n_blocks, lr, device, dropout)
         self.n_samples = n_samples
 
-    def reward(self, obs, act, next_obs=None) -> torch.Tensor:
-        feat, a = self.features(obs), self.actions(act)
+    def reward_from_features(self, feat, act, next_feat=None) -> torch.Tensor:
+        a = self.actions(act)
         with torch.no_grad():
             return disagreement(torch.stack([self.forward_model(feat, a) for _ in range(self.n_samples)]))
 
@@ -156,17 +182,19 @@ class ICMReward(IntrinsicReward):
     loss only (the forward model sees them detached), so they keep what the agent's actions control.
     """
 
+    learns_features = True
+
     def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
                  inverse_hidden: int = 256, beta: float = 0.2, lr: float = 1e-4, device: str | torch.device = "cpu"):
-        super().__init__(encoder, feat_dim, n_actions, lr, device, train_encoder=True)
+        super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.beta = beta
         self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks)
         self.inverse_model = mlp(2 * feat_dim, inverse_hidden, n_actions, n_hidden=1)
         self._build_optimiser(self.encoder, self.forward_model, self.inverse_model)
 
-    def reward(self, obs, act, next_obs) -> torch.Tensor:
+    def reward_from_features(self, feat, act, next_feat) -> torch.Tensor:
         with torch.no_grad():
-            return prediction_error(self.forward_model(self.features(obs), self.actions(act)), self.features(next_obs))
+            return prediction_error(self.forward_model(feat, self.actions(act)), next_feat)
 
     def update(self, obs, act, next_obs) -> dict[str, float]:
         feat, next_feat, a = self._encode(obs), self._encode(next_obs), self.actions(act)

@@ -85,6 +85,27 @@ def test_the_reward_module_is_trained_on_every_rollout_and_scores_it():
     assert row["intrinsic_reward"] > 0 and "forward_loss" in row and 0 < row["reward_module_share"] < 1
 
 
+class CountingIdentity(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.calls = 0
+
+    def forward(self, x):
+        self.calls += 1
+        return x.float()
+
+
+@pytest.mark.parametrize("name, encodes_once", [("disagreement", True), ("prediction_error", True), ("icm", False)])
+def test_fixed_features_are_encoded_once_per_rollout_not_once_per_minibatch(name, encodes_once):
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4)
+    encoder = CountingIdentity()
+    build = lambda m, s: rewards.make(name, encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    trainer = ppo.PPOTrainer(_cartpole(4), config, build)
+    trainer.run_update()
+    minibatch_steps = config.epochs * config.n_minibatches
+    assert (encoder.calls == 2) if encodes_once else (encoder.calls == 2 + 2 * minibatch_steps)
+
+
 class NaNRewardEnv(gym.Env):
     observation_space = gym.spaces.Box(-1, 1, (2,), np.float32)
     action_space = gym.spaces.Discrete(2)

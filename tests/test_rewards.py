@@ -163,3 +163,9 @@ def test_rewards_built_on_the_next_state_depend_on_it(name):
     model = _make(name)
     obs, act = torch.randn(6, 4), torch.zeros(6, dtype=torch.long)
     assert not torch.allclose(model.reward(obs, act, torch.randn(6, 4)), model.reward(obs, act, torch.randn(6, 4)))
+
+
+@pytest.mark.parametrize("name", ["prediction_error", "icm", "pred_error_variance"])
+def test_rewards_of_the_next_state_refuse_to_score_without_it(name):
+    with pytest.raises(ValueError, match="needs next_obs"):
+        _make(name).reward(torch.randn(3, 4), torch.zeros(3, dtype=torch.long))

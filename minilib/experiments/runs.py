@@ -16,8 +16,12 @@ class PPORun:
 
     def __init__(self, config, trainer: PPOTrainer):
         self.config, self.trainer = config, trainer
-        self.rows: list[dict] = []
         self.wall_seconds = 0.0
+
+    @property
+    def rows(self) -> list[dict]:
+        """One row per PPO update, with the experiment's metrics (the trainer's history)."""
+        return self.trainer.history
 
     @property
     def done(self) -> bool:
@@ -41,6 +45,5 @@ class PPORun:
         start = time.perf_counter()
         row = self.trainer.run_update()
         row.update(self.metrics())
-        self.rows.append(row)
         self.wall_seconds += time.perf_counter() - start
         return row
