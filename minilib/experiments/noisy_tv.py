@@ -7,15 +7,20 @@ far, and the PPO history; and it keeps a heat map of where the agent spent its t
 
 from __future__ import annotations
 
+import csv
+import json
 from dataclasses import dataclass, field
 from functools import partial
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from minilib import budget, ppo, rewards
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
+from minilib.experiments.results import RESULTS_DIR
 from minilib.experiments.runs import PPORun
 from minilib.seeding import seed_everything
 
@@ -212,8 +217,6 @@ FINAL_UPDATES = 4  # the "end of training" of a run: its last 4 PPO updates
 
 def run_grid(reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[int, ...], budget_name: str | None = None) -> dict[tuple[str, bool, int], NoisyTVRun]:
     """Train one agent per (reward, tv, seed), in that order, under one progress bar over all PPO updates."""
-    from tqdm.auto import tqdm
-
     configs = [NoisyTVConfig.for_budget(budget_name, reward=r, tv=tv, seed=s) for r in reward_names for tv in tvs for s in seeds]
     total = sum(c.ppo_config().n_updates for c in configs)
     runs = {}
@@ -236,12 +239,6 @@ def final(rows: list[dict], metric: str) -> float:
 
 def load_cli_results(results_dir=None) -> dict[tuple[str, bool, int], list[dict]]:
     """Every complete run that `python -m minilib noisy_tv` has written: (reward, tv, seed) -> its CSV rows."""
-    import csv
-    import json
-    from pathlib import Path
-
-    from minilib.experiments.results import RESULTS_DIR
-
     folder = Path(results_dir or RESULTS_DIR) / "noisy_tv"
     runs = {}
     for path in sorted(folder.glob("*.csv")):

@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 import torch
 
@@ -32,8 +33,6 @@ def git_commit() -> str:
 
 
 def versions() -> dict[str, str]:
-    import gymnasium
-
     return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__, "gymnasium": gymnasium.__version__}
 
 
