@@ -1,9 +1,9 @@
 """Speed of PPO on Atari, as ratios to the preprocessed ALE measured in the same process.
 
-Prints raw preprocessed ALE steps per second for the number of envs PPO uses (gymnasium's wrappers in a
-synchronous vector env, the ceiling; and ale-py's own threaded AtariVectorEnv for comparison), then PPO
-without an intrinsic reward and PPO with disagreement at the course sizes, and the share of each update
-spent in the reward module. Run: .venv/bin/python benchmarks/atari_speed.py [Game]
+Prints random-action steps per second of the preprocessed ALE for the number of envs PPO uses: ale-py's
+threaded vector env (`AtariVector`, what PPO steps: the ceiling) and gymnasium's wrappers in a synchronous
+vector env; then PPO without an intrinsic reward and PPO with disagreement at the course sizes, and the
+share of each update spent in the reward module. Run: .venv/bin/python benchmarks/atari_speed.py [Game]
 """
 
 import sys
@@ -12,10 +12,9 @@ from functools import partial
 
 import numpy as np
 import torch
-from ale_py.vector_env import AtariVectorEnv
 
 from minilib import ppo
-from minilib.envs.atari import EPISODE_CAP, FRAME_SKIP, STICKY_PROBABILITY, make_atari
+from minilib.envs.atari import AtariVector, make_atari
 from minilib.experiments.atari import AtariConfig, AtariRun
 
 N_UPDATES = 3
@@ -41,19 +40,17 @@ def ppo_speed(game: str, reward: str | None) -> tuple[float, float]:
 def main(game: str = "Breakout") -> None:
     n_envs = AtariConfig.for_budget("course", game=game).ppo_config().n_envs
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {game}, {n_envs} envs, sticky actions")
+    threaded = AtariVector(game, n_envs, sticky=True)
+    ceiling = random_steps_per_second(threaded, threaded.single_action_space.n)
     wrappers = ppo.make_vector_env(partial(make_atari, game, True), n_envs)
-    ceiling = random_steps_per_second(wrappers, wrappers.single_action_space.n)
-    native = AtariVectorEnv(game.lower(), n_envs, repeat_action_probability=STICKY_PROBABILITY, noop_max=0, use_fire_reset=False,
-                            reward_clipping=False, frameskip=FRAME_SKIP, max_num_frames_per_episode=EPISODE_CAP * FRAME_SKIP)
-    threaded = random_steps_per_second(native, native.single_action_space.n)
+    gymnasium = random_steps_per_second(wrappers, wrappers.single_action_space.n)
     plain, _ = ppo_speed(game, None)
     with_disagreement, share = ppo_speed(game, "disagreement")
-    print(f"ALE + gymnasium wrappers (ceiling): {ceiling:8.0f} agent steps/s")
-    print(f"ale-py AtariVectorEnv (threads):    {threaded:8.0f} agent steps/s  = {threaded / ceiling:.2f} of the ceiling")
-    print(f"PPO, no intrinsic reward:           {plain:8.0f} agent steps/s  = {plain / ceiling:.3f} of the ceiling")
-    print(f"PPO + disagreement:                 {with_disagreement:8.0f} agent steps/s  = {with_disagreement / ceiling:.3f} of the ceiling")
+    print(f"ale-py threaded AtariVector (ceiling): {ceiling:8.0f} agent steps/s")
+    print(f"ALE + gymnasium wrappers, sync:        {gymnasium:8.0f} agent steps/s  = {gymnasium / ceiling:.2f} of the ceiling")
+    print(f"PPO, no intrinsic reward:              {plain:8.0f} agent steps/s  = {plain / ceiling:.3f} of the ceiling")
+    print(f"PPO + disagreement:                    {with_disagreement:8.0f} agent steps/s  = {with_disagreement / ceiling:.3f} of the ceiling")
     print(f"share of each update in the reward module (disagreement): {share:.2f}")
-
 
 if __name__ == "__main__":
     main(*sys.argv[1:2])

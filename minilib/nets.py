@@ -96,12 +96,14 @@ class Standardize(nn.Module):
         self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32).clone().clamp_min(1e-6))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return (x.float() - self.mean) / self.std
+        # x / std - mean / std in one fused pass that also casts uint8 pixels: half the time of (x.float() - mean) / std
+        return torch.addcmul(-self.mean / self.std, x, 1 / self.std)
 
 
 # (out_channels, kernel, stride) per conv layer
 REFERENCE_CONV = ((32, 8, 4), (64, 4, 2), (64, 3, 1))  # the reference's 84x84 Atari CNN
 SMALL_CONV = ((16, 3, 1), (32, 3, 2))  # the same idea for small images (the noisy-TV maze, 16x32)
+DQN_2013_CONV = ((16, 8, 4), (32, 4, 2))  # Mnih et al. 2013's smaller 84x84 CNN: a third of the reference's work
 
 
 def conv_spec_for(obs_shape: tuple[int, ...]) -> tuple[tuple[int, int, int], ...]:

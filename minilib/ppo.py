@@ -49,6 +49,7 @@ class PPOConfig:
     int_coef: float = 1.0  # weight of the intrinsic reward
     clip_ext_reward: bool = True  # clip r_ext to [-1, 1] as the reference does
     hidden: int = 512  # width of the policy's two fully connected layers
+    conv: tuple | None = None  # the policy CNN's (channels, kernel, stride) layers; None: nets.conv_spec_for(obs)
     obs_norm_steps: int = 10_000  # random-agent steps that fix the observation mean and std
     seed: int = 0  # seeds torch, numpy and the environments
     device: str = "auto"  # where the networks run: auto, cpu or cuda
@@ -85,9 +86,10 @@ class PPOConfig:
 class ActorCritic(nn.Module):
     """The policy: standardised observation -> CNN (or MLP) -> 2 x fc ReLU -> action logits, V_ext, V_int."""
 
-    def __init__(self, obs_shape: tuple[int, ...], n_actions: int, hidden: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float):
+    def __init__(self, obs_shape: tuple[int, ...], n_actions: int, hidden: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float,
+                 conv: tuple | None = None):
         super().__init__()
-        trunk = ConvTrunk(obs_shape, hidden) if len(obs_shape) == 3 else mlp(int(np.prod(obs_shape)), hidden, hidden, n_hidden=1)
+        trunk = ConvTrunk(obs_shape, hidden, conv) if len(obs_shape) == 3 else mlp(int(np.prod(obs_shape)), hidden, hidden, n_hidden=1)
         self.body = nn.Sequential(Standardize(obs_mean, obs_std), trunk, nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
         self.logits, self.value_ext, self.value_int = nn.Linear(hidden, n_actions), nn.Linear(hidden, 1), nn.Linear(hidden, 1)
 
@@ -148,7 +150,7 @@ class PPOTrainer:
         self.obs_mean, self.obs_std = observation_stats(envs, config.obs_norm_steps, config.seed)
         self.obs, _ = envs.reset(seed=config.seed)
         self.agent = ActorCritic(self.obs_shape, envs.single_action_space.n, config.hidden,
-                                 torch.as_tensor(self.obs_mean), self.obs_std).to(self.device)
+                                 torch.as_tensor(self.obs_mean), self.obs_std, config.conv).to(self.device)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr)
         self.reward = reward_builder(self.obs_mean, self.obs_std) if reward_builder is not None else None
         self.scaler = IntrinsicRewardScaler(config.gamma_int)
@@ -190,14 +192,26 @@ class PPOTrainer:
         buf["episode_returns"] = np.array(finished)
         return buf
 
+    def rollout_features(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> dict[str, torch.Tensor]:
+        """phi(s) and phi(s') of every transition of the rollout, [T * N, D], each observation encoded once:
+        s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of ended episodes are new."""
+        T, N = buf["action"].shape
+        obs = buf["obs"].reshape(T * N, *self.obs_shape)
+        feat = torch.cat([self.reward.features(obs[i:i + chunk]) for i in range(0, T * N, chunk)]).reshape(T, N, -1)
+        next_feat = torch.cat([feat[1:], feat[-1:]])
+        fresh = buf["done"].copy()
+        fresh[-1] = True
+        rows = np.nonzero(fresh)
+        next_feat[rows] = torch.cat([self.reward.features(buf["next_obs"][rows][i:i + chunk]) for i in range(0, len(rows[0]), chunk)])
+        return {"obs": feat.reshape(T * N, -1), "next_obs": next_feat.reshape(T * N, -1)}
+
     def intrinsic_rewards(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
         """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
-        and the rollout's features phi(s), phi(s') [T * N, D], encoded once for every minibatch to reuse."""
+        and the rollout's features phi(s), phi(s') [T * N, D], to reuse in every minibatch."""
         T, N = buf["action"].shape
         if self.reward is None:
             return np.zeros((T, N), dtype=np.float32), {}
-        flat = {k: buf[k].reshape(T * N, *buf[k].shape[2:]) for k in ("obs", "next_obs")}
-        feats = {k: torch.cat([self.reward.features(flat[k][i:i + chunk]) for i in range(0, T * N, chunk)]) for k in flat}
+        feats = self.rollout_features(buf, chunk)
         actions = buf["action"].reshape(T * N)
         values = torch.cat([self.reward.reward_from_features(feats["obs"][i:i + chunk], actions[i:i + chunk], feats["next_obs"][i:i + chunk])
                             for i in range(0, T * N, chunk)]).cpu().numpy().reshape(T, N)

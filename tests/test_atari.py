@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from minilib.envs.atari import EPISODE_CAP, STICKY_PROBABILITY, make_atari
-from minilib.nets import REFERENCE_CONV, ConvTrunk
+from minilib.envs.atari import EPISODE_CAP, STICKY_PROBABILITY, AtariVector, make_atari
+from minilib.nets import DQN_2013_CONV, REFERENCE_CONV, ConvTrunk
 
 
 def test_observations_are_four_stacked_84x84_grey_frames():
@@ -110,7 +110,46 @@ def test_the_cli_runs_an_atari_agent_on_intrinsic_reward_alone(tmp_path):
     assert float(rows[-1]["intrinsic_reward"]) > 0
     manifest = json.loads(results.manifest.read_text())
     assert manifest["status"] == "complete" and manifest["config"]["sticky"] is False and manifest["budget"] == "quick"
-    assert manifest["config"]["ppo"] == {} and results.checkpoint.exists()
+    assert manifest["config"]["ppo"] == {"conv": [list(layer) for layer in DQN_2013_CONV]} and results.checkpoint.exists()
+
+
+def test_an_atari_run_resumed_from_its_checkpoint_continues_its_rows_in_new_episodes(tmp_path):
+    from minilib.__main__ import main
+
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    run = ["atari", "--game", "Pong", "--reward", "prediction_error"]
+    main([*dirs, *run, "--frames", "2048"])
+    results = main([*dirs, *run, "--frames", "6144"])  # loads the checkpoint of the first and extends it
+    assert [int(r["update"]) for r in results.rows()] == [1, 2, 3]
+    assert [int(r["frames"]) for r in results.rows()] == [2048, 4096, 6144]
+    assert all(np.isfinite(float(r["intrinsic_reward"])) for r in results.rows())
+
+
+def test_the_threaded_vector_env_gives_make_atari_pixels_after_the_first_stack():
+    vector, single = AtariVector("Breakout", 1, sticky=False), make_atari("Breakout", sticky=False)
+    vector.reset(seed=0)
+    single.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for step in range(40):
+        action = int(rng.integers(4))
+        v_obs, v_reward, *_ = vector.step(np.array([action]))
+        s_obs, s_reward, *_ = single.step(action)
+        assert v_reward[0] == s_reward
+        if step >= 2:  # the stack holds only frames seen after the reset from here on
+            np.testing.assert_array_equal(v_obs[0], s_obs)
+
+
+def test_the_threaded_vector_env_caps_episodes_resets_in_the_same_step_and_pickles_its_settings():
+    import pickle
+
+    envs = AtariVector("Pong", 2, sticky=True, episode_cap=50)
+    envs.reset(seed=0)
+    for step in range(50):
+        obs, _, terminated, truncated, info = envs.step(np.zeros(2, dtype=np.int64))
+    assert truncated.all() and not terminated.any() and info["final_obs"].shape == (2, 4, 84, 84)
+    assert (obs[:, :3] == 0).all()  # the new episode's stack starts black
+    loaded = pickle.loads(pickle.dumps(envs))
+    assert loaded.settings == ("Pong", 2, True, 50) and loaded.reset(seed=1)[0].shape == (2, 4, 84, 84)
 
 
 def test_bad_cli_arguments_name_the_valid_choices(tmp_path):

@@ -88,10 +88,11 @@ def test_the_reward_module_is_trained_on_every_rollout_and_scores_it():
 class CountingIdentity(nn.Module):
     def __init__(self):
         super().__init__()
-        self.calls = 0
+        self.calls, self.rows = 0, 0
 
     def forward(self, x):
         self.calls += 1
+        self.rows += len(x)
         return x.float()
 
 
@@ -104,6 +105,20 @@ def test_fixed_features_are_encoded_once_per_rollout_not_once_per_minibatch(name
     trainer.run_update()
     minibatch_steps = config.epochs * config.n_minibatches
     assert (encoder.calls == 2) if encodes_once else (encoder.calls == 2 + 2 * minibatch_steps)
+
+
+def test_rollout_features_encode_each_observation_once_and_equal_encoding_every_next_observation():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4)
+    encoder = CountingIdentity()
+    build = lambda m, s: rewards.make("disagreement", encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    trainer = ppo.PPOTrainer(_cartpole(4), config, build)
+    buf = trainer.collect()
+    assert buf["done"].any(), "the rollout must hold episode ends for the test to mean anything"
+    feats = trainer.rollout_features(buf)
+    T, N = buf["action"].shape
+    assert encoder.rows == T * N + N + buf["done"][:-1].sum()
+    torch.testing.assert_close(feats["next_obs"], torch.as_tensor(buf["next_obs"].reshape(T * N, -1)))
+    torch.testing.assert_close(feats["obs"], torch.as_tensor(buf["obs"].reshape(T * N, -1)))
 
 
 class NaNRewardEnv(gym.Env):

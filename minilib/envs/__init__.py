@@ -2,7 +2,7 @@
 
 from gymnasium.envs.registration import register, registry
 
-from minilib.envs.atari import make_atari
+from minilib.envs.atari import AtariVector, make_atari
 from minilib.envs.noisy_mnist import NoisyMNIST
 from minilib.envs.noisy_tv_maze import NoisyTVMaze
 
@@ -15,4 +15,4 @@ for _env_id, _entry_point in ENVIRONMENTS.items():
     if _env_id not in registry:
         register(id=_env_id, entry_point=_entry_point)
 
-__all__ = ["NoisyMNIST", "NoisyTVMaze", "make_atari", "ENVIRONMENTS"]
+__all__ = ["NoisyMNIST", "NoisyTVMaze", "make_atari", "AtariVector", "ENVIRONMENTS"]

@@ -2,12 +2,18 @@
 
 Sticky actions (Machado et al. 2018) repeat the previous action with probability 0.25 on every raw
 emulator frame; with them there are no no-op resets. Episodes are capped at 4,500 agent steps.
+
+`make_atari` builds one env from gymnasium's wrappers; `AtariVector` is ale-py's threaded vector env with
+the same settings, about 2.8x faster for 16 envs (benchmarks/atari_speed.py), which PPO uses. The two give
+the same pixels except the first three steps of an episode: gymnasium fills the first stack with the
+reset frame (as the reference's FrameStack does), ale-py with black frames.
 """
 
 from __future__ import annotations
 
 import ale_py
 import gymnasium as gym
+from ale_py.vector_env import AtariVectorEnv
 from gymnasium.wrappers import AtariPreprocessing, FrameStackObservation, TimeLimit
 
 gym.register_envs(ale_py)
@@ -44,3 +50,23 @@ def make_atari(game: str, sticky: bool = True, episode_cap: int = EPISODE_CAP, f
                              grayscale_obs=True, scale_obs=False)
     env = TimeLimit(env, max_episode_steps=episode_cap)
     return FrameStackObservation(env, frame_stack)
+
+
+class AtariVector(AtariVectorEnv):
+    """`n_envs` copies of `make_atari(game, sticky, episode_cap)` stepped by ale-py's threads, resetting a
+    finished episode in the same step (its last observation in info["final_obs"]).
+
+    The emulators cannot be pickled: a pickled AtariVector keeps its settings and, when loaded, starts new
+    episodes (the caller resets it).
+    """
+
+    def __init__(self, game: str, n_envs: int, sticky: bool = True, episode_cap: int = EPISODE_CAP):
+        self.settings = (game, n_envs, sticky, episode_cap)
+        super().__init__(gym.registry[atari_id(game)].kwargs["game"], n_envs,
+                         repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0, noop_max=0, use_fire_reset=False,
+                         reward_clipping=False, episodic_life=False, frameskip=FRAME_SKIP, maxpool=True, grayscale=True,
+                         img_height=SCREEN_SIZE, img_width=SCREEN_SIZE, stack_num=FRAME_STACK,
+                         max_num_frames_per_episode=episode_cap * FRAME_SKIP, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+
+    def __reduce__(self):
+        return AtariVector, self.settings

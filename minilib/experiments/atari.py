@@ -1,18 +1,20 @@
 """PPO on Atari driven by intrinsic reward alone (paper sections 5.1 and 5.2 C).
 
 The game's score is never shown to the agent (ext_coef 0): it is logged only, to measure exploration.
-Every reward works on fixed random features of the reference CNN; the forward models are the reference's
-residual nets at the paper budget and narrower below it.
+Every reward works on fixed random features of the reference CNN at every budget; the forward models are
+the reference's residual nets at the paper budget and narrower below it, and below the paper budget the
+policy's CNN is Mnih et al. 2013's smaller one (a third of the reference's multiply-adds: PPO's update over
+the policy is the largest cost of a CPU run).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import partial
-
 from minilib import budget, ppo, rewards
-from minilib.envs.atari import FRAME_SKIP, atari_id, make_atari
+from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id
 from minilib.experiments.runs import PPORun
+from minilib.nets import DQN_2013_CONV
 
 
 @dataclass
@@ -47,8 +49,8 @@ class AtariConfig:
     def for_budget(cls, name: str | None = None, **overrides) -> "AtariConfig":
         name = budget.validate(name) if name else budget.current()
         sized = budget.pick(
-            quick=dict(total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4),
-            course=dict(total_steps=65_536, forward_hidden=256, forward_blocks=2, reward_lr=3e-4),
+            quick=dict(total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4, ppo=dict(conv=DQN_2013_CONV)),
+            course=dict(total_steps=65_536, forward_hidden=256, forward_blocks=2, reward_lr=3e-4, ppo=dict(conv=DQN_2013_CONV)),
             paper=dict(),
             budget=name,
         )
@@ -59,16 +61,25 @@ class AtariConfig:
 
 
 class AtariRun(PPORun):
-    """A PPO agent on one game; rows also count raw frames."""
+    """A PPO agent on one game, its envs ale-py's threaded vector env; rows also count raw frames.
+
+    Loaded from a checkpoint, the emulators are new (they do not pickle), so every env starts a new
+    episode; the score of the episodes under way at the checkpoint is not logged.
+    """
 
     def __init__(self, config: AtariConfig):
         ppo_config = config.ppo_config()
-        envs = ppo.make_vector_env(partial(make_atari, config.game, config.sticky), ppo_config.n_envs)
+        envs = AtariVector(config.game, ppo_config.n_envs, config.sticky)
         obs_shape, n_actions = envs.single_observation_space.shape, envs.single_action_space.n
 
         build = partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
                         k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
         super().__init__(config, ppo.PPOTrainer(envs, ppo_config, build))
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.trainer.obs, _ = self.trainer.envs.reset(seed=self.config.seed + self.trainer.updates_done)
+        self.trainer.running_return[:] = 0.0
 
     def metrics(self) -> dict:
         return {"frames": self.trainer.steps_done * FRAME_SKIP}
