@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark clean
+.PHONY: setup run test unit notebooks lab benchmark atari-results clean
 
 setup: $(STAMP)
 
@@ -37,6 +37,16 @@ lab: $(STAMP)
 
 benchmark: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PYTHON) "$$b" || exit 1; done
+
+# The Atari runs that notebook 03 loads: 1M frames each at the course sizes, two at a time on one thread each
+# (about an hour on 2 cores). Run again to resume; FRAMES=4000000 extends every run.
+FRAMES ?= 1000000
+ATARI_RUNS = Breakout,disagreement,--sticky Breakout,prediction_error,--sticky Breakout,disagreement,--no-sticky \
+	Breakout,prediction_error,--no-sticky Pong,disagreement,--sticky Pong,prediction_error,--sticky \
+	Pong,disagreement,--no-sticky Pong,prediction_error,--no-sticky Breakout,icm,--sticky Breakout,dropout_disagreement,--sticky
+atari-results: $(STAMP)
+	@printf '%s\n' $(ATARI_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
+		'$(PYTHON) -m minilib --budget course atari --game $$0 --reward $$1 $$2 --seed 0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done $$0 $$1 $$2"'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

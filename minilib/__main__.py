@@ -57,8 +57,10 @@ def noisy_tv(args: argparse.Namespace) -> ResultsFile:
 def atari(args: argparse.Namespace) -> ResultsFile:
     """PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded."""
     overrides = {"total_steps": args.frames // FRAME_SKIP} if args.frames else {}
-    config = _valid(AtariConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed, **overrides)
-    run_name = f"{config.game.lower()}-{config.reward}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
+    config = _valid(AtariConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed,
+                    differentiable_coef=args.differentiable_coef, **overrides)
+    differentiable = f"-differentiable{config.differentiable_coef:g}" if config.differentiable_coef else ""
+    run_name = f"{config.game.lower()}-{config.reward}{differentiable}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
     return run_resumable("atari", run_name, config, AtariRun, args)
 
 
@@ -90,6 +92,8 @@ def parser() -> argparse.ArgumentParser:
     game.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions (--no-sticky: off)")
     game.add_argument("--seed", type=int, default=0)
     game.add_argument("--frames", type=int, default=None, help="raw frames in all, 4 per agent step (default: the budget's)")
+    game.add_argument("--differentiable-coef", type=float, default=0.0,
+                      help="weight of the differentiable disagreement term added to PPO's loss (default 0: PPO alone)")
     game.set_defaults(run=atari)
     return top
 

@@ -104,3 +104,34 @@ def check_tv_noise_answer(answer: str | None, pulls: dict[str, float]) -> CheckR
     if answer != grows_most:
         return _report(CheckResult(False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"))
     return _report(CheckResult(True, f"Correct ({measured}): {TV_NOISE_HINTS.get(answer, '')}"))
+
+
+STICKY_FRAME_MISTAKES: dict[str, tuple[Callable[[float, int], float], str]] = {
+    "independent frames": (lambda p, skip: p * skip,
+                           "you treated each frame as repeating the old action independently; once the new action "
+                           "has run, the 'previous action' is the new one, so the old one can persist only from the start."),
+    "all frames": (lambda p, skip: p ** skip, "that is the chance that the old action runs on all the frames, not the expected count."),
+    "first frame only": (lambda p, skip: p, "the old action can also persist past the first frame: on frame k it runs with chance p**k."),
+}
+
+
+def check_sticky_frames(candidate: Callable[[float, int], float]) -> CheckResult:
+    """Check a learner's expected number of the `skip` raw frames of one agent step that still run the
+    previous action, when each raw frame repeats the previously executed action with chance p."""
+    for p, skip in ((0.25, 4), (0.5, 3), (0.1, 8)):
+        expected = sum(p ** k for k in range(1, skip + 1))
+        try:
+            answer = float(candidate(p, skip))
+        except NotImplementedError:
+            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your formula."))
+        except Exception as error:  # a learner's code may fail in any way; say how
+            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        if abs(answer - expected) < 1e-9:
+            continue
+        for name, (mistake, hint) in STICKY_FRAME_MISTAKES.items():
+            if abs(answer - mistake(p, skip)) < 1e-9:
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, f"Not yet: for p = {p}, skip = {skip} the answer is not {answer:.4f}. The old "
+                                          "action runs on frame k only if it was repeated on frames 1 to k."))
+    return _report(CheckResult(True, "Correct: sum over k of p**k, about 0.33 of a frame per agent step at p = 0.25, "
+                                     "skip 4: a small, random delay that makes every step's outcome uncertain."))

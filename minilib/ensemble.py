@@ -9,6 +9,8 @@ at the tiny Noisy MNIST sizes, where a whole run takes seconds anyway (benchmark
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
 from torch import nn
 
@@ -16,20 +18,24 @@ from minilib.nets import ResidualForwardNet
 
 
 class ForwardEnsemble(nn.Module):
-    """K residual forward models over shared features; `forward` returns predictions [K, B, D]."""
+    """K forward models over shared inputs; `forward` returns predictions [K, B, D].
 
-    def __init__(self, k: int = 5, feat_dim: int = 512, n_actions: int = 1, hidden: int = 512, n_blocks: int = 4, keep_prob: float = 0.8):
+    The members are the reference's residual nets over features, or `member()` for other inputs (the
+    tabletop's pixel-action model over images).
+    """
+
+    def __init__(self, k: int = 5, feat_dim: int = 512, n_actions: int = 1, hidden: int = 512, n_blocks: int = 4, keep_prob: float = 0.8,
+                 member: Callable[[], nn.Module] | None = None):
         super().__init__()
         if k < 2:
             raise ValueError(f"an ensemble needs at least 2 members to disagree, got k={k}")
         if not 0.0 < keep_prob <= 1.0:
             raise ValueError(f"keep_prob must lie in (0, 1], got {keep_prob}")
         self.k, self.feat_dim, self.n_actions, self.keep_prob = k, feat_dim, n_actions, keep_prob
-        self.members = nn.ModuleList(ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks) for _ in range(k))
+        build = member or (lambda: ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks))
+        self.members = nn.ModuleList(build() for _ in range(k))
 
     def forward(self, feat: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        if feat.dim() != 2 or feat.shape[1] != self.feat_dim:
-            raise ValueError(f"features must have shape [B, {self.feat_dim}], got {tuple(feat.shape)}")
         return torch.stack([member(feat, act) for member in self.members])
 
     def masks(self, batch_size: int, device: torch.device | None = None) -> torch.Tensor:

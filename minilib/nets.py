@@ -1,6 +1,11 @@
-"""Networks: MLPs, the MNIST feature classifier and the residual forward model of the reference code."""
+"""Networks: MLPs, the MNIST feature classifier, the residual forward model of the reference code, CNN
+encoders, and the tabletop's pixel-action forward model and rotated fully convolutional policy."""
 
 from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+from typing import Iterator
 
 import torch
 from torch import nn
@@ -36,6 +41,29 @@ def one_hot_actions(act: torch.Tensor, n_actions: int) -> torch.Tensor:
     return act
 
 
+def straight_through(logits: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """A one-hot sample of Categorical(logits) [B, A] whose gradient is that of the probabilities.
+
+    Forward: the hard sample h. Backward: d h / d logits is taken to be d softmax(logits) / d logits.
+    """
+    probs = F.softmax(logits, dim=-1)
+    index = torch.multinomial(probs.detach(), 1, generator=generator)
+    hard = torch.zeros_like(probs).scatter_(-1, index, 1.0)
+    return hard + (probs - probs.detach())  # exactly `hard` forward: the bracket is zero
+
+
+@contextmanager
+def frozen(module: nn.Module) -> Iterator[nn.Module]:
+    """Within the block `module`'s parameters take no gradient; gradients still flow through it to its inputs."""
+    flags = [p.requires_grad for p in module.parameters()]
+    module.requires_grad_(False)
+    try:
+        yield module
+    finally:
+        for p, flag in zip(module.parameters(), flags):
+            p.requires_grad_(flag)
+
+
 class ResidualForwardNet(nn.Module):
     """Forward model f(phi(s), a) -> phi(s') of the reference code, with the action at every layer.
 
@@ -56,6 +84,8 @@ class ResidualForwardNet(nn.Module):
         self.out = nn.Linear(hidden + n_actions, feat_dim)
 
     def forward(self, feat: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        if feat.dim() != 2 or feat.shape[1] != self.feat_dim:
+            raise ValueError(f"features must have shape [B, {self.feat_dim}], got {tuple(feat.shape)}")
         a = one_hot_actions(act, self.n_actions)
         x = self.drop(F.leaky_relu(self.inp(torch.cat([feat, a], dim=-1)), LEAKY_SLOPE))
         for first, second in self.blocks:
@@ -138,3 +168,73 @@ class ConvTrunk(nn.Module):
 def random_feature_encoder(obs_shape: tuple[int, int, int], feat_dim: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float) -> nn.Sequential:
     """Fixed random features phi (Burda et al. 2019): standardised pixels -> an untrained ConvTrunk."""
     return nn.Sequential(Standardize(obs_mean, obs_std), ConvTrunk(obs_shape, feat_dim)).requires_grad_(False)
+
+
+class PixelActionForwardNet(nn.Module):
+    """Forward model f(x, a) -> phi(x') for image states and pixel actions (the tabletop of paper section 5.3).
+
+    The action, one-hot over (primitive x rotation) channels and pixels, is laid over the image as
+    `action_channels` more channels, so that each convolution sees the action where it acts; strided
+    convolutions then a linear layer give the predicted features. Float actions [B, A] (a straight-through
+    sample) pass through as they are, keeping the gradient path to the policy.
+    """
+
+    def __init__(self, obs_shape: tuple[int, int, int], action_channels: int, feat_dim: int, width: int = 32):
+        super().__init__()
+        channels, height, w = obs_shape
+        self.obs_shape, self.action_channels, self.feat_dim = tuple(obs_shape), action_channels, feat_dim
+        self.n_actions = action_channels * height * w
+        self.convs = nn.Sequential(
+            nn.Conv2d(channels + action_channels, width, 5, stride=2, padding=2), nn.LeakyReLU(LEAKY_SLOPE),
+            nn.Conv2d(width, width, 3, stride=2, padding=1), nn.LeakyReLU(LEAKY_SLOPE),
+            nn.Conv2d(width, width, 3, stride=2, padding=1), nn.LeakyReLU(LEAKY_SLOPE), nn.Flatten())
+        with torch.no_grad():
+            flat = self.convs(torch.zeros(1, channels + action_channels, height, w)).shape[1]
+        self.out = nn.Linear(flat, feat_dim)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
+            raise ValueError(f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}")
+        action_map = one_hot_actions(act, self.n_actions).view(-1, self.action_channels, *self.obs_shape[1:])
+        return self.out(self.convs(torch.cat([obs, action_map], dim=1)))
+
+
+def rotate(images: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+    """Rotate each image [B, C, H, W] by its angle [B] (radians, anticlockwise on screen) about its centre."""
+    cos, sin = torch.cos(angles), torch.sin(angles)
+    zero = torch.zeros_like(cos)
+    # grid_sample maps output pixels to input pixels, so the matrix is the inverse rotation; y points down on screen
+    theta = torch.stack([torch.stack([cos, -sin, zero], -1), torch.stack([sin, cos, zero], -1)], 1)
+    grid = F.affine_grid(theta, list(images.shape), align_corners=False)
+    return F.grid_sample(images, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+class RotatedFCNPolicy(nn.Module):
+    """Scores every pixel for a push and a grasp at each of R orientations (Zeng et al. 2018; paper section 5.3).
+
+    Each of R rotated copies of the image goes through one fully convolutional net that scores a push
+    and a grasp along +x at every pixel; rotating the two score maps back makes map r score the primitive
+    at angle r * 2 pi / R from +x towards +y (clockwise on the image: the tabletop's convention, y down).
+    Logits [B, 2 * R * H * W] in the order ((primitive * R + r) * H + y) * W + x.
+    """
+
+    def __init__(self, obs_shape: tuple[int, int, int], rotations: int, width: int = 16):
+        super().__init__()
+        self.obs_shape, self.rotations = tuple(obs_shape), rotations
+        self.fcn = nn.Sequential(
+            nn.Conv2d(obs_shape[0], width, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=2, dilation=2), nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(width, 2, 1))
+        self.register_buffer("angles", torch.arange(rotations) * (2 * math.pi / rotations))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
+            raise ValueError(f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}")
+        batch, R = obs.shape[0], self.rotations
+        copies = obs.repeat_interleave(R, dim=0)                      # [B * R, C, H, W], rotation fastest
+        angles = self.angles.repeat(batch)
+        # turning the image anticlockwise by angle r brings orientation r (clockwise from +x) onto +x
+        scores = rotate(self.fcn(rotate(copies, angles)), -angles)    # [B * R, 2, H, W]
+        scores = scores.view(batch, R, 2, *obs.shape[2:]).transpose(1, 2)  # [B, 2, R, H, W]
+        return scores.reshape(batch, -1)

@@ -66,4 +66,9 @@ class IntrinsicRewardScaler:
             raise ValueError(f"intrinsic rewards must be [T, n_envs] (time first), got shape {rewards_time_major.shape}")
         filtered = np.stack([self.filter.update(step) for step in rewards_time_major])
         self.returns_stats.update(filtered.reshape(-1))
-        return rewards_time_major / np.sqrt(self.returns_stats.var + 1e-8)
+        return rewards_time_major / self.scale
+
+    @property
+    def scale(self) -> float:
+        """What the rewards are divided by: the running std of the forward-filtered returns."""
+        return float(np.sqrt(self.returns_stats.var + 1e-8))

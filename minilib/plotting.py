@@ -28,6 +28,14 @@ def mean_with_band(ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0)
 
 
+def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """The mean of each value and the `window - 1` before it (fewer at the start), NaNs left out."""
+    values = np.asarray(values, dtype=float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.array([np.nanmean(values[max(0, i - window + 1):i + 1]) for i in range(len(values))])
+
+
 def save_figure(fig: plt.Figure, name: str) -> Path | None:
     """Write `figures/<name>.png` at the course and paper budgets; the quick budget (CI) writes nothing."""
     if budget.current() == "quick":

@@ -22,7 +22,7 @@ from torch.distributions import Categorical
 from tqdm.auto import tqdm
 
 from minilib import budget
-from minilib.nets import ConvTrunk, Standardize, mlp
+from minilib.nets import ConvTrunk, Standardize, mlp, straight_through
 from minilib.normalize import IntrinsicRewardScaler
 from minilib.rewards import IntrinsicReward
 from minilib.seeding import device as pick_device
@@ -47,6 +47,7 @@ class PPOConfig:
     vf_coef: float = 0.5  # weight of the (unclipped, MSE) value losses
     ext_coef: float = 0.0  # weight of the extrinsic reward (0: pure exploration, the reference default)
     int_coef: float = 1.0  # weight of the intrinsic reward
+    differentiable_coef: float = 0.0  # weight of the differentiable disagreement term (paper section 5.3 A; 0: off)
     clip_ext_reward: bool = True  # clip r_ext to [-1, 1] as the reference does
     hidden: int = 512  # width of the policy's two fully connected layers
     conv: tuple | None = None  # the policy CNN's (channels, kernel, stride) layers; None: nets.conv_spec_for(obs)
@@ -153,6 +154,8 @@ class PPOTrainer:
                                  torch.as_tensor(self.obs_mean), self.obs_std, config.conv).to(self.device)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr)
         self.reward = reward_builder(self.obs_mean, self.obs_std) if reward_builder is not None else None
+        if config.differentiable_coef and (self.reward is None or not hasattr(self.reward, "differentiable_reward") or self.reward.uses_next_state):
+            raise ValueError("differentiable_coef needs the disagreement reward, the one that does not depend on the next state")
         self.scaler = IntrinsicRewardScaler(config.gamma_int)
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
@@ -254,7 +257,7 @@ class PPOTrainer:
         sums: dict[str, float] = {}
         for _ in range(cfg.epochs):
             for index in np.array_split(np.random.permutation(B), cfg.n_minibatches):
-                losses = self._learn(flat, targets, index)
+                losses = self._learn(flat, targets, index, feats)
                 if self.reward is not None:
                     t0 = time.perf_counter()
                     losses.update(self._update_reward(flat, feats, index))
@@ -275,7 +278,8 @@ class PPOTrainer:
         self.history.append(row)
         return row
 
-    def _learn(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray) -> dict[str, float]:
+    def _learn(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray,
+               feats: dict[str, torch.Tensor]) -> dict[str, float]:
         cfg = self.config
         logits, value_ext, value_int = self.agent(self._tensor(flat["obs"][index]))
         dist = Categorical(logits=logits)
@@ -287,15 +291,27 @@ class PPOTrainer:
                      ((value_int - self._tensor(targets["return_int"][index])) ** 2).mean()
         entropy = dist.entropy().mean()
         losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy}
+        if cfg.differentiable_coef:
+            losses["differentiable_disagreement"] = self._differentiable_disagreement(logits, feats, index)
         for name, value in losses.items():
             if not torch.isfinite(value):
                 raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} is {value.item()}")
         self.optimiser.zero_grad(set_to_none=True)
-        (policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy).backward()
+        total = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+        if cfg.differentiable_coef:
+            total = total - cfg.differentiable_coef * losses["differentiable_disagreement"]
+        total.backward()
         self.optimiser.step()
         with torch.no_grad():
             approx_kl = ((ratio - 1) - log_ratio).mean().item()
         return {**{k: v.item() for k, v in losses.items()}, "approx_kl": approx_kl}
+
+    def _differentiable_disagreement(self, logits: torch.Tensor, feats: dict[str, torch.Tensor], index: np.ndarray) -> torch.Tensor:
+        """The disagreement of the policy's own straight-through actions on the minibatch's states, in units of the
+        intrinsic reward's running scale (so that it weighs like the normalised advantage), mean over states."""
+        rows = torch.as_tensor(index, device=feats["obs"].device)
+        reward = self.reward.differentiable_reward(feats["obs"][rows], straight_through(logits))
+        return reward.mean() / self.scaler.scale
 
     def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
         """Run updates up to `n_updates` in all (default: config.n_updates), with a progress bar; return the history."""

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import ResidualForwardNet, mlp, random_feature_encoder
+from minilib.nets import ResidualForwardNet, frozen, mlp, random_feature_encoder
 
 
 def disagreement(preds: torch.Tensor) -> torch.Tensor:
@@ -117,6 +117,12 @@ class DisagreementReward(IntrinsicReward):
     def reward_from_features(self, feat, act, next_feat=None) -> torch.Tensor:
         with torch.no_grad():
             return disagreement(self.ensemble(feat, self.actions(act)))
+
+    def differentiable_reward(self, feat: torch.Tensor, soft_actions: torch.Tensor) -> torch.Tensor:
+        """Eq. 1 for float actions [B, n_actions] (a straight-through sample), differentiable in the actions
+        and with no gradient into the frozen ensemble (paper section 3.3)."""
+        with frozen(self.ensemble):
+            return disagreement(self.ensemble(feat, soft_actions))
 
     def update_from_features(self, feat, act, next_feat) -> dict[str, float]:
         loss = self.ensemble.loss(feat, self.actions(act), next_feat)

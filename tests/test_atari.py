@@ -61,15 +61,17 @@ def test_the_measured_stickiness_rate_is_a_quarter_of_raw_frames_and_zero_when_o
 
 
 def test_without_sticky_actions_the_same_actions_replay_the_same_game_and_with_them_they_do_not():
-    actions = np.random.default_rng(0).integers(4, size=150)
+    from minilib.experiments.atari import replay_difference
 
-    def replay(sticky, seed):
-        env = make_atari("Breakout", sticky=sticky)
-        env.reset(seed=seed)
-        return np.stack([env.step(int(a))[0][-1] for a in actions])
+    assert (replay_difference("Breakout", sticky=False, n_steps=150) == 0).all()
+    assert replay_difference("Breakout", sticky=True, n_steps=150).max() > 0
 
-    assert np.array_equal(replay(False, 0), replay(False, 1))
-    assert not np.array_equal(replay(True, 0), replay(True, 1))
+
+def test_a_random_agent_scores_one_whole_episode_in_every_env():
+    from minilib.experiments.atari import random_agent_returns
+
+    scores = random_agent_returns("Breakout", n_episodes=4)
+    assert scores.shape == (4,) and np.isfinite(scores).all() and (scores >= 0).all()
 
 
 def test_episodes_are_capped_in_agent_steps():

@@ -157,3 +157,26 @@ def test_the_trainer_demands_same_step_autoreset_and_matching_env_count():
         ppo.PPOTrainer(next_step, config)
     with pytest.raises(ValueError, match="has 3 envs but config.n_envs = 2"):
         ppo.PPOTrainer(_cartpole(3), config)
+
+
+def test_the_differentiable_disagreement_term_sends_a_gradient_to_the_policy_and_none_to_the_ensemble():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4, differentiable_coef=1.0)
+    build = lambda m, s: rewards.make("disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    trainer = ppo.PPOTrainer(_cartpole(4), config, build)
+    row = trainer.run_update()
+    assert row["differentiable_disagreement"] > 0
+    buf = trainer.collect()
+    _, feats = trainer.intrinsic_rewards(buf)
+    obs = torch.as_tensor(buf["obs"].reshape(-1, 4)[:32])
+    trainer.agent.zero_grad()
+    trainer.reward.ensemble.zero_grad(set_to_none=True)
+    trainer._differentiable_disagreement(trainer.agent(obs)[0], feats, np.arange(32)).backward()
+    assert trainer.agent.logits.weight.grad.abs().max() > 0
+    assert all(p.grad is None for p in trainer.reward.ensemble.parameters())
+
+
+def test_the_differentiable_term_refuses_a_reward_that_needs_the_next_state():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, differentiable_coef=1.0)
+    build = lambda m, s: rewards.make("prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    with pytest.raises(ValueError, match="differentiable_coef needs the disagreement reward"):
+        ppo.PPOTrainer(_cartpole(4), config, build)

@@ -5,14 +5,18 @@ from gymnasium.envs.registration import register, registry
 from minilib.envs.atari import AtariVector, make_atari
 from minilib.envs.noisy_mnist import NoisyMNIST
 from minilib.envs.noisy_tv_maze import NoisyTVMaze
+from minilib.envs.tabletop2d import Tabletop2D
+from minilib.envs.tabletop3d import Tabletop3D
 
 ENVIRONMENTS = {
     "minilib/NoisyMNIST-v0": "minilib.envs.noisy_mnist:NoisyMNIST",
     "minilib/NoisyTVMaze-v0": "minilib.envs.noisy_tv_maze:NoisyTVMaze",
+    "minilib/Tabletop2D-v0": "minilib.envs.tabletop2d:Tabletop2D",
+    "minilib/Tabletop3D-v0": "minilib.envs.tabletop3d:Tabletop3D",
 }
 
 for _env_id, _entry_point in ENVIRONMENTS.items():
     if _env_id not in registry:
         register(id=_env_id, entry_point=_entry_point)
 
-__all__ = ["NoisyMNIST", "NoisyTVMaze", "make_atari", "AtariVector", "ENVIRONMENTS"]
+__all__ = ["NoisyMNIST", "NoisyTVMaze", "Tabletop2D", "Tabletop3D", "make_atari", "AtariVector", "ENVIRONMENTS"]

@@ -11,8 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import partial
+import numpy as np
+
 from minilib import budget, ppo, rewards
-from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id
+from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id, make_atari
+from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import PPORun
 from minilib.nets import DQN_2013_CONV
 
@@ -31,12 +34,15 @@ class AtariConfig:
     forward_hidden: int = 512  # width of each residual forward model (the reference's 512)
     forward_blocks: int = 4  # residual blocks of each forward model (the reference's 4)
     reward_lr: float = 1e-4  # Adam learning rate of the reward module (the reference's, shared with PPO)
+    differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (Enduro, paper section 5.3 A)
     ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
     budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
     def __post_init__(self):
         if self.reward not in rewards.REWARDS:
             raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+        if self.differentiable_coef and self.reward != "disagreement":
+            raise ValueError(f"differentiable_coef needs reward 'disagreement' (it does not depend on the next state), got {self.reward!r}")
         atari_id(self.game)
         budget.validate(self.budget)
         self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
@@ -57,7 +63,8 @@ class AtariConfig:
         return cls(**{**sized, "budget": name, **overrides})
 
     def ppo_config(self) -> ppo.PPOConfig:
-        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed, **self.ppo)
+        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed,
+                                        differentiable_coef=self.differentiable_coef, **self.ppo)
 
 
 class AtariRun(PPORun):
@@ -83,3 +90,39 @@ class AtariRun(PPORun):
 
     def metrics(self) -> dict:
         return {"frames": self.trainer.steps_done * FRAME_SKIP}
+
+
+def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, seed: int = 0) -> np.ndarray:
+    """The score of one whole episode of a uniformly random policy in each of `n_episodes` envs: the floor
+    that an exploring agent should rise above (one episode each, so that short ones are not overcounted)."""
+    envs = AtariVector(game, n_episodes, sticky)
+    envs.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    running, scores = np.zeros(n_episodes), np.full(n_episodes, np.nan)
+    while np.isnan(scores).any():
+        _, reward, terminated, truncated, _ = envs.step(rng.integers(envs.single_action_space.n, size=n_episodes))
+        running += reward
+        first_end = (terminated | truncated) & np.isnan(scores)
+        scores[first_end] = running[first_end]
+    return scores
+
+
+def replay_difference(game: str, sticky: bool, n_steps: int = 200, seeds: tuple[int, int] = (0, 1)) -> np.ndarray:
+    """Two plays of one random action sequence from two reset seeds: the mean absolute difference of their
+    newest frames at each agent step, [n_steps]. Zero throughout means the actions alone decide the game."""
+    actions = np.random.default_rng(0).integers(make_atari(game).action_space.n, size=n_steps)
+    plays = []
+    for seed in seeds:
+        env = make_atari(game, sticky=sticky, episode_cap=n_steps + 1)
+        env.reset(seed=seed)
+        plays.append(np.stack([env.step(int(a))[0][-1] for a in actions]).astype(np.int16))
+    return np.abs(plays[0] - plays[1]).mean(axis=(1, 2))
+
+
+def load_cli_results(results_dir=None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
+    """Every complete run of `python -m minilib atari`: (game, reward, sticky, seed) -> (CSV rows, manifest)."""
+    runs = {}
+    for name, (rows, manifest) in complete_runs("atari", results_dir).items():
+        config = manifest["config"]
+        runs[(config["game"], config["reward"], config["sticky"], config["seed"])] = (rows, manifest)
+    return runs

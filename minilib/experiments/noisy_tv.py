@@ -7,11 +7,8 @@ far, and the PPO history; and it keeps a heat map of where the agent spent its t
 
 from __future__ import annotations
 
-import csv
-import json
 from dataclasses import dataclass, field
 from functools import partial
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -20,7 +17,7 @@ from tqdm.auto import tqdm
 
 from minilib import budget, ppo, rewards
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
-from minilib.experiments.results import RESULTS_DIR
+from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import PPORun
 from minilib.seeding import seed_everything
 
@@ -239,12 +236,8 @@ def final(rows: list[dict], metric: str) -> float:
 
 def load_cli_results(results_dir=None) -> dict[tuple[str, bool, int], list[dict]]:
     """Every complete run that `python -m minilib noisy_tv` has written: (reward, tv, seed) -> its CSV rows."""
-    folder = Path(results_dir or RESULTS_DIR) / "noisy_tv"
     runs = {}
-    for path in sorted(folder.glob("*.csv")):
-        if json.loads(path.with_suffix(".json").read_text()).get("status") != "complete":
-            continue
-        reward, tv, seed = path.stem.rsplit("-", 2)
-        with path.open(newline="") as handle:
-            runs[(reward, tv == "tv", int(seed.removeprefix("seed")))] = list(csv.DictReader(handle))
+    for name, (rows, _) in complete_runs("noisy_tv", results_dir).items():
+        reward, tv, seed = name.rsplit("-", 2)
+        runs[(reward, tv == "tv", int(seed.removeprefix("seed")))] = rows
     return runs

@@ -36,6 +36,17 @@ def versions() -> dict[str, str]:
     return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__, "gymnasium": gymnasium.__version__}
 
 
+def complete_runs(experiment: str, results_dir: Path | None = None) -> dict[str, tuple[list[dict[str, str]], dict]]:
+    """Every finished run of `python -m minilib <experiment>`: run name -> (its CSV rows, its manifest)."""
+    runs = {}
+    for path in sorted((Path(results_dir or RESULTS_DIR) / experiment).glob("*.csv")):
+        manifest = json.loads(path.with_suffix(".json").read_text())
+        if manifest.get("status") == "complete":
+            with path.open(newline="") as handle:
+                runs[path.stem] = (list(csv.DictReader(handle)), manifest)
+    return runs
+
+
 class ResultsFile:
     """One run's CSV, manifest and checkpoint."""
 

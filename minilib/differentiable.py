@@ -1,0 +1,213 @@
+"""Exploration by gradients through the disagreement (paper sections 3.3 and 4), and the REINFORCE baselines.
+
+The disagreement r(x, a) = Var_k f_k(x, a) (eq. 1) does not depend on the next state, so it is a
+differentiable function of the action, and with a straight-through sample of the policy's action
+(Bengio et al. 2013) a differentiable function of the policy's parameters. Eq. 2 alternates two steps:
+
+    min over theta_1..k of  sum_k || f_k(x_t, a_t) - phi(x_{t+1}) ||^2   (policy frozen; observed transitions)
+    max over theta_P    of  Var_k f_k(x_t, a_t),  a_t = pi(x_t; theta_P)  (ensemble frozen)
+
+The policy step needs no new sample: every state seen so far can be asked "which action would the
+models disagree on?", and the answer is a gradient for every action at once, not one scalar per sample
+as REINFORCE gets.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from minilib.ensemble import ForwardEnsemble
+from minilib.nets import frozen, straight_through
+from minilib.normalize import RunningMeanStd
+from minilib.rewards import disagreement, prediction_error
+
+
+def policy_disagreement(ensemble: ForwardEnsemble, inputs: torch.Tensor, logits: torch.Tensor,
+                        generator: torch.Generator | None = None) -> torch.Tensor:
+    """The one-step objective of eq. 2 for each state [B]: the disagreement of the policy's own
+    straight-through action, differentiable in the policy's logits."""
+    return disagreement(ensemble(inputs, straight_through(logits, generator)))
+
+
+def multi_step_disagreement(ensemble: ForwardEnsemble, policy: Callable[[torch.Tensor], torch.Tensor], feat: torch.Tensor,
+                            horizon: int, discount: float = 1.0) -> torch.Tensor:
+    """The multi-step objective of section 3.3 for each start [B]: sum_t discount^t r(x_t, a_t), where x_0 = feat,
+    a_t is a straight-through sample of policy(x_t) and x_{t+1} is the ensemble's mean prediction.
+
+    The whole imagined trajectory is differentiable, so every action is pushed towards future disagreement.
+    """
+    if horizon < 1:
+        raise ValueError(f"horizon must be at least 1, got {horizon}")
+    total, state = torch.zeros(feat.shape[0], device=feat.device), feat
+    for t in range(horizon):
+        preds = ensemble(state, straight_through(policy(state)))
+        total = total + discount ** t * disagreement(preds)
+        state = preds.mean(dim=0)
+    return total
+
+
+class ForwardModel(nn.Module):
+    """One forward model with the ensemble's interface (predictions [1, B, D], a loss): curiosity's model."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+
+    def forward(self, inputs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.net(inputs, act).unsqueeze(0)
+
+    def loss(self, inputs: torch.Tensor, act: torch.Tensor, next_feat: torch.Tensor) -> torch.Tensor:
+        return prediction_error(self.net(inputs, act), next_feat.detach()).mean()
+
+
+class ReplayBuffer:
+    """The transitions seen so far (uint8 images), sampled uniformly for the models' and the policy's steps."""
+
+    def __init__(self, obs_shape: tuple[int, ...], capacity: int):
+        self.obs = np.zeros((capacity, *obs_shape), dtype=np.uint8)
+        self.next_obs = np.zeros_like(self.obs)
+        self.actions = np.zeros(capacity, dtype=np.int64)
+        self.capacity, self.size, self.cursor = capacity, 0, 0
+
+    def add(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> None:
+        for o, a, n in zip(obs, actions, next_obs):
+            self.obs[self.cursor], self.actions[self.cursor], self.next_obs[self.cursor] = o, a, n
+            self.cursor = (self.cursor + 1) % self.capacity
+            self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.integers(self.size, size=batch_size)
+
+
+class Explorer:
+    """A way to choose tabletop actions and to learn from their outcomes: `act`, then `learn` on the result."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Flat actions [B] for uint8 observations [B, C, H, W]."""
+        raise NotImplementedError
+
+    def learn(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> dict[str, float]:
+        """Learn from the latest transitions; returns the logged numbers."""
+        return {}
+
+
+class RandomExplorer(Explorer):
+    """Uniformly random actions: the floor every method should rise above."""
+
+    def __init__(self, n_actions: int, seed: int = 0):
+        self.n_actions, self.rng = n_actions, np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.integers(self.n_actions, size=len(obs))
+
+
+class ModelExplorer(Explorer):
+    """The parts shared by the learning explorers: a policy, forward models of the image and the action
+    predicting fixed random features phi(x') of the next image (as their change from phi(x)), a replay
+    buffer and the models' step."""
+
+    def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, target: nn.Module, lr_policy: float, lr_model: float,
+                 batch_size: int = 32, capacity: int = 100_000, seed: int = 0):
+        self.policy, self.models, self.target = policy, models, target.requires_grad_(False).eval()
+        self.policy_optimiser = torch.optim.Adam(policy.parameters(), lr=lr_policy)
+        self.model_optimiser = torch.optim.Adam(models.parameters(), lr=lr_model)
+        self.buffer = ReplayBuffer(policy.obs_shape, capacity)
+        self.batch_size, self.rng = batch_size, np.random.default_rng(seed)
+        self.generator = torch.Generator().manual_seed(seed)
+
+    @staticmethod
+    def scaled(obs: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """uint8 images to floats in [0, 1], the input of the policy and of the forward models."""
+        return torch.as_tensor(obs).float() / 255.0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            logits = self.policy(self.scaled(obs))
+        return torch.multinomial(F.softmax(logits, dim=-1), 1, generator=self.generator).squeeze(-1).numpy()
+
+    def feature_change(self, obs: np.ndarray, next_obs: np.ndarray) -> torch.Tensor:
+        """phi(x') - phi(x), what the forward models predict: f_k(x, a) = phi(x) + g_k(x, a), so that an
+        action that changes nothing is learnt at once, and the members differ only where actions act."""
+        with torch.no_grad():
+            return self.target(torch.as_tensor(next_obs)) - self.target(torch.as_tensor(obs))
+
+    def model_step(self) -> float:
+        """Eq. 2's first line on a minibatch of the buffer: the members' masked squared errors, summed."""
+        index = self.buffer.sample(self.batch_size, self.rng)
+        change = self.feature_change(self.buffer.obs[index], self.buffer.next_obs[index])
+        loss = self.models.loss(self.scaled(self.buffer.obs[index]), torch.as_tensor(self.buffer.actions[index]), change)
+        _step(self.model_optimiser, loss, "forward-model loss")
+        return loss.item()
+
+
+class DifferentiableDisagreement(ModelExplorer):
+    """Paper eq. 2: the policy ascends the ensemble's disagreement on its own straight-through actions."""
+
+    def __init__(self, *args, policy_batch: int = 8, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.policy_batch = policy_batch
+
+    def policy_step(self) -> float:
+        """Eq. 2's second line on `policy_batch` states of the buffer, the ensemble frozen: each state's
+        gradient speaks for every action at once, so a few states make a step."""
+        obs = self.scaled(self.buffer.obs[self.buffer.sample(self.policy_batch, self.rng)])
+        with frozen(self.models):
+            objective = policy_disagreement(self.models, obs, self.policy(obs), self.generator).mean()
+        # ascend log(mean disagreement): eq. 2's direction, free of the disagreement's scale, which falls by
+        # orders of magnitude as the models learn and would otherwise sink below Adam's epsilon
+        _step(self.policy_optimiser, -torch.log(objective + 1e-12), "disagreement of the policy's actions")
+        return objective.item()
+
+    def learn(self, obs, actions, next_obs) -> dict[str, float]:
+        self.buffer.add(obs, actions, next_obs)
+        return {"model_loss": self.model_step(), "policy_disagreement": self.policy_step()}
+
+
+class Reinforce(ModelExplorer):
+    """The baseline: the same policy trained by REINFORCE on one scalar intrinsic reward per sample,
+    prediction error (curiosity, the paper's baseline, with a `ForwardModel`) or disagreement (an ensemble).
+
+    The policy's loss is -(r - mean) / std * log pi(a | x) over the latest transitions, with the running
+    mean and std of r as the baseline; r is computed before the models learn from those transitions.
+    """
+
+    REWARDS = ("prediction_error", "disagreement")
+
+    def __init__(self, *args, reward: str = "prediction_error", **kwargs):
+        super().__init__(*args, **kwargs)
+        if reward not in self.REWARDS:
+            raise ValueError(f"unknown REINFORCE reward {reward!r}: choose one of {', '.join(self.REWARDS)}")
+        needs = ForwardEnsemble if reward == "disagreement" else ForwardModel
+        if not isinstance(self.models, needs):
+            raise ValueError(f"REINFORCE on {reward} takes its models as a {needs.__name__}, got {type(self.models).__name__}")
+        self.reward = reward
+        self.reward_stats = RunningMeanStd(shape=())
+
+    def intrinsic_reward(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> torch.Tensor:
+        with torch.no_grad():
+            preds = self.models(self.scaled(obs), torch.as_tensor(actions))
+            if self.reward == "disagreement":
+                return disagreement(preds)
+            return prediction_error(preds[0], self.feature_change(obs, next_obs))
+
+    def learn(self, obs, actions, next_obs) -> dict[str, float]:
+        reward = self.intrinsic_reward(obs, actions, next_obs)
+        self.reward_stats.update(reward.numpy())
+        advantage = (reward - float(self.reward_stats.mean)) / (float(np.sqrt(self.reward_stats.var)) + 1e-8)
+        log_prob = F.log_softmax(self.policy(self.scaled(obs)), dim=-1).gather(-1, torch.as_tensor(actions)[:, None]).squeeze(-1)
+        _step(self.policy_optimiser, -(advantage * log_prob).mean(), "REINFORCE loss")
+        self.buffer.add(obs, actions, next_obs)
+        return {"model_loss": self.model_step(), "intrinsic_reward": reward.mean().item()}
+
+
+def _step(optimiser: torch.optim.Optimizer, loss: torch.Tensor, name: str) -> None:
+    if not torch.isfinite(loss):
+        raise FloatingPointError(f"the {name} is {loss.item()}; lower the learning rate or check the inputs")
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    optimiser.step()

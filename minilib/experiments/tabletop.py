@@ -1,0 +1,181 @@
+"""Exploring a tabletop by touching objects (paper section 5.3): the differentiable disagreement policy
+against REINFORCE on curiosity or disagreement, and random actions.
+
+Every method sees the RGB-D image and picks one of 2 x R x H x W actions (push or grasp, orientation,
+pixel) with the same rotated fully convolutional policy; the learning ones predict fixed random features
+of the next image with forward models of the image and the action map. The metric is the paper's: the
+share of actions that touch an object, which no method is ever rewarded for.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+import minilib.envs  # noqa: F401  (registers the tabletop environments)
+from minilib import budget, differentiable
+from minilib.ensemble import ForwardEnsemble
+from minilib.nets import SMALL_CONV, ConvTrunk, PixelActionForwardNet, RotatedFCNPolicy, Standardize
+from minilib.seeding import seed_everything
+
+TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
+METHODS = ("differentiable", "reinforce_curiosity", "reinforce_disagreement", "random")
+
+
+@dataclass
+class TabletopConfig:
+    """One exploring agent on a table; `for_budget` gives the quick, course and paper sizes."""
+
+    table: str = "2d"  # "2d" (pymunk) or "3d" (MuJoCo)
+    method: str = "differentiable"  # one of METHODS
+    samples: int = 10_000  # actions taken on the table in all (the x axis of the paper's figure)
+    seed: int = 0
+    size: int = 224  # pixels a side of the image and of the action grid (the paper's 224)
+    rotations: int = 16  # orientations of each primitive (the paper's 16 push + 16 grasp)
+    n_objects: int = 1  # objects on the table (the MuJoCo figure's 1; the held-out test's 3)
+    object_set: str = "train"  # "train" (20 shapes) or "held_out" (10)
+    episode_steps: int = 10  # actions before the table is reset
+    n_envs: int = 4  # tables acted on at once, one policy call for all; each learning step sees their transitions
+    k: int = 5  # ensemble members (disagreement)
+    feat_dim: int = 64  # width of the fixed random features phi(x') that the models predict
+    model_width: int = 32  # channels of each forward model
+    policy_width: int = 16  # channels of the policy's FCN
+    lr_policy: float = 1e-3
+    lr_model: float = 1e-3
+    batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
+    policy_batch: int = 8  # states of the differentiable policy's steps, drawn from the replay buffer
+    log_every: int = 100  # samples per logged row
+
+    def __post_init__(self):
+        if self.table not in TABLES:
+            raise ValueError(f"unknown table {self.table!r}: choose one of {', '.join(TABLES)}")
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}: choose one of {', '.join(METHODS)}")
+        if self.log_every % self.n_envs or self.samples % self.log_every:
+            raise ValueError(f"samples ({self.samples}) must be a multiple of log_every ({self.log_every}), "
+                             f"and log_every of n_envs ({self.n_envs})")
+
+    @classmethod
+    def for_budget(cls, name: str | None = None, **overrides) -> "TabletopConfig":
+        name = budget.validate(name) if name else budget.current()
+        sized = budget.pick(
+            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, policy_batch=4, log_every=40),
+            course=dict(samples=2000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4),
+            paper=dict(),
+            budget=name,
+        )
+        return cls(**{**sized, **overrides})
+
+    def env_kwargs(self, **overrides) -> dict:
+        return {"size": self.size, "rotations": self.rotations, "n_objects": self.n_objects,
+                "object_set": self.object_set, "max_steps": self.episode_steps, **overrides}
+
+
+def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> differentiable.Explorer:
+    """The method's explorer: policy, forward models and target features at the config's sizes."""
+    if config.method == "random":
+        return differentiable.RandomExplorer(n_actions, config.seed)
+    action_channels = 2 * config.rotations
+    member = lambda: PixelActionForwardNet(obs_shape, action_channels, config.feat_dim, config.model_width)
+    if config.method == "reinforce_curiosity":
+        models = differentiable.ForwardModel(member())
+    else:
+        models = ForwardEnsemble(config.k, config.feat_dim, n_actions, member=member)
+    target = torch.nn.Sequential(Standardize(torch.zeros(obs_shape), 255.0), ConvTrunk(obs_shape, config.feat_dim, SMALL_CONV))
+    policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
+    common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size,
+                  capacity=max(config.samples, config.batch_size), seed=config.seed)
+    if config.method == "differentiable":
+        return differentiable.DifferentiableDisagreement(policy, models, target, policy_batch=config.policy_batch, **common)
+    reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
+    return differentiable.Reinforce(policy, models, target, reward=reward, **common)
+
+
+def make_tables(config: TabletopConfig, **env_overrides) -> gym.vector.SyncVectorEnv:
+    """`n_envs` tables, each reset in the same step when its episode ends."""
+    env_id, kwargs = TABLES[config.table], config.env_kwargs(**env_overrides)
+    return gym.vector.SyncVectorEnv([lambda: gym.make(env_id, **kwargs)] * config.n_envs,
+                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+
+
+def _step(tables: gym.vector.SyncVectorEnv, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Act on every table: (the next observations the explorer learns from, the observations to act on next,
+    which actions touched an object)."""
+    obs, _, terminated, truncated, info = tables.step(actions)
+    next_obs, touched, ended = obs.copy(), np.asarray(info["interaction"], dtype=bool), terminated | truncated
+    if ended.any():  # those tables were reset in this step: their transition ends in the final observation
+        next_obs[ended] = np.stack(info["final_obs"][ended])
+        touched[ended] = np.asarray(info["final_info"]["interaction"], dtype=bool)[ended]
+    return next_obs, obs, touched
+
+
+class TabletopRun:
+    """One method on one table: `train()` takes `config.samples` actions, logging a row every `log_every`."""
+
+    def __init__(self, config: TabletopConfig):
+        seed_everything(config.seed)
+        self.config = config
+        self.tables = make_tables(config)
+        self.obs, _ = self.tables.reset(seed=config.seed)
+        self.explorer = make_explorer(config, self.tables.single_observation_space.shape, int(self.tables.single_action_space.n))
+        self.samples_done, self.interactions, self.rows = 0, 0, []
+        self.wall_seconds = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.samples_done >= self.config.samples
+
+    def run_block(self) -> dict:
+        """`log_every` more actions, learning after each round of `n_envs`; returns the logged row."""
+        start, touched_in_block, logged = time.perf_counter(), 0, {}
+        for _ in range(self.config.log_every // self.config.n_envs):
+            actions = self.explorer.act(self.obs)
+            next_obs, following, touched = _step(self.tables, actions)
+            logged = self.explorer.learn(self.obs, actions, next_obs)
+            self.obs = following
+            touched_in_block += int(touched.sum())
+        self.samples_done += self.config.log_every
+        self.interactions += touched_in_block
+        seconds = time.perf_counter() - start
+        self.wall_seconds += seconds
+        row = {"samples": self.samples_done, "interaction_rate": touched_in_block / self.config.log_every,
+               "interactions": self.interactions, **logged, "samples_per_second": self.config.log_every / seconds}
+        self.rows.append(row)
+        return row
+
+    def train(self, progress: bool = True, desc: str | None = None) -> list[dict]:
+        n_blocks = self.config.samples // self.config.log_every
+        with tqdm(total=n_blocks, initial=len(self.rows), desc=desc or self.config.method, unit="block", disable=not progress) as bar:
+            while not self.done:
+                row = self.run_block()
+                bar.update(1)
+                bar.set_postfix(rate=f"{row['interaction_rate']:.2f}")
+        return self.rows
+
+
+def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3, steps: int = 80, reset_every: int = 10,
+             seed: int = 1000) -> float:
+    """The held-out test of section 5.3: the share of `steps` actions of the trained policy (sampled, no
+    learning) that touch one of `n_objects` objects of `object_set`, the table reset every `reset_every`."""
+    config = run.config
+    env = gym.make(TABLES[config.table], **config.env_kwargs(n_objects=n_objects, object_set=object_set, max_steps=reset_every))
+    touched = 0
+    for episode in range(steps // reset_every):
+        obs, _ = env.reset(seed=seed + episode)
+        for _ in range(reset_every):
+            obs, _, _, _, info = env.step(int(run.explorer.act(obs[None])[0]))
+            touched += info["interaction"]
+    return touched / (steps // reset_every * reset_every)
+
+
+def samples_to_reach(rows: list[dict], rate: float) -> float:
+    """The number of samples after which a run's logged interaction rate first reaches `rate` (NaN if never)."""
+    for row in rows:
+        if row["interaction_rate"] >= rate:
+            return float(row["samples"])
+    return float("nan")
