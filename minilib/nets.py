@@ -171,32 +171,40 @@ def random_feature_encoder(obs_shape: tuple[int, int, int], feat_dim: int, obs_m
 
 
 class PixelActionForwardNet(nn.Module):
-    """Forward model f(x, a) -> phi(x') for image states and pixel actions (the tabletop of paper section 5.3).
+    """Forward model for image states and pixel actions (the tabletop of paper section 5.3): the change of a
+    coarse image, [C, H/4, W/4] flattened, that the action will cause.
 
     The action, one-hot over (primitive x rotation) channels and pixels, is laid over the image as
-    `action_channels` more channels, so that each convolution sees the action where it acts; strided
-    convolutions then a linear layer give the predicted features. Float actions [B, A] (a straight-through
-    sample) pass through as they are, keeping the gradient path to the policy.
+    `action_channels` more channels; the net is fully convolutional (two stride-2 stages, then dilated
+    convolutions that reach a push's length), so what it learns about a push beside an object holds
+    wherever the object lies. Float actions [B, A] (a straight-through sample) pass through unchanged,
+    keeping the gradient path to the policy.
     """
 
-    def __init__(self, obs_shape: tuple[int, int, int], action_channels: int, feat_dim: int, width: int = 32):
+    POOL = 4  # the output is the image's resolution over this
+
+    def __init__(self, obs_shape: tuple[int, int, int], action_channels: int, width: int = 32):
         super().__init__()
         channels, height, w = obs_shape
-        self.obs_shape, self.action_channels, self.feat_dim = tuple(obs_shape), action_channels, feat_dim
+        if height % self.POOL or w % self.POOL:
+            raise ValueError(f"image sides must be multiples of {self.POOL}, got {obs_shape[1:]}")
+        self.obs_shape, self.action_channels = tuple(obs_shape), action_channels
         self.n_actions = action_channels * height * w
-        self.convs = nn.Sequential(
-            nn.Conv2d(channels + action_channels, width, 5, stride=2, padding=2), nn.LeakyReLU(LEAKY_SLOPE),
-            nn.Conv2d(width, width, 3, stride=2, padding=1), nn.LeakyReLU(LEAKY_SLOPE),
-            nn.Conv2d(width, width, 3, stride=2, padding=1), nn.LeakyReLU(LEAKY_SLOPE), nn.Flatten())
-        with torch.no_grad():
-            flat = self.convs(torch.zeros(1, channels + action_channels, height, w)).shape[1]
-        self.out = nn.Linear(flat, feat_dim)
+        self.feat_dim = channels * (height // self.POOL) * (w // self.POOL)
+        act = lambda: nn.LeakyReLU(LEAKY_SLOPE)
+        self.net = nn.Sequential(
+            nn.Conv2d(channels + action_channels, width, 5, padding=2), act(),
+            nn.Conv2d(width, width, 3, stride=2, padding=1), act(),
+            nn.Conv2d(width, width, 3, stride=2, padding=1), act(),
+            nn.Conv2d(width, width, 3, padding=1), act(),
+            nn.Conv2d(width, width, 3, padding=2, dilation=2), act(),
+            nn.Conv2d(width, channels, 1), nn.Flatten())
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
             raise ValueError(f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}")
         action_map = one_hot_actions(act, self.n_actions).view(-1, self.action_channels, *self.obs_shape[1:])
-        return self.out(self.convs(torch.cat([obs, action_map], dim=1)))
+        return self.net(torch.cat([obs, action_map], dim=1))
 
 
 def rotate(images: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:

@@ -116,6 +116,8 @@ def test_the_cli_runs_an_atari_agent_on_intrinsic_reward_alone(tmp_path):
 
 
 def test_an_atari_run_resumed_from_its_checkpoint_continues_its_rows_in_new_episodes(tmp_path):
+    import json
+
     from minilib.__main__ import main
 
     dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
@@ -125,6 +127,9 @@ def test_an_atari_run_resumed_from_its_checkpoint_continues_its_rows_in_new_epis
     assert [int(r["update"]) for r in results.rows()] == [1, 2, 3]
     assert [int(r["frames"]) for r in results.rows()] == [2048, 4096, 6144]
     assert all(np.isfinite(float(r["intrinsic_reward"])) for r in results.rows())
+    manifest = json.loads(results.manifest.read_text())
+    assert [session["from_update"] for session in manifest["sessions"]] == [0, 1]
+    assert manifest["git_commit"] == manifest["sessions"][0]["git_commit"] and manifest["status"] == "complete"
 
 
 def test_the_threaded_vector_env_gives_make_atari_pixels_after_the_first_stack():

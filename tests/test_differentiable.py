@@ -113,7 +113,7 @@ def test_the_pixel_action_model_sees_the_action_at_its_pixel_and_the_policy_scor
     policy = RotatedFCNPolicy(obs_shape, rotations)
     logits = policy(torch.rand(3, *obs_shape))
     assert logits.shape == (3, 2 * rotations * 16 * 16)
-    model = PixelActionForwardNet(obs_shape, 2 * rotations, feat_dim=8)
+    model = PixelActionForwardNet(obs_shape, 2 * rotations, width=8)
     obs = torch.rand(2, *obs_shape)
     left, right = model(obs, torch.tensor([0, 0])), model(obs, torch.tensor([15, 15]))
     assert not torch.allclose(left, right)  # a push at pixel (0, 0) and one at (0, 15) predict different outcomes

@@ -26,10 +26,13 @@ CHECKPOINTS_DIR = ROOT / "data" / "checkpoints"
 
 
 def git_commit() -> str:
+    """HEAD's hash, with "-dirty" when minilib/ differs from it (the code that runs is not exactly HEAD's)."""
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+        changed = subprocess.run(["git", "status", "--porcelain", "--", "minilib"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("-dirty" if changed.strip() else "")
 
 
 def versions() -> dict[str, str]:
@@ -107,9 +110,16 @@ class ResultsFile:
         torch.set_rng_state(saved["rngs"]["torch"])
         return saved["state"]
 
-    def write_manifest(self, **fields) -> None:
+    def write_manifest(self, start_update: int | None = None, **fields) -> None:
+        """Merge `fields` into the manifest. With `start_update` (a run starting or resuming at that update),
+        also record the session: its command and the commit of the code that makes the rows from there on;
+        `git_commit` stays the first session's."""
         previous = json.loads(self.manifest.read_text()) if self.manifest.exists() else {}
-        manifest = {**previous, **fields, "command": " ".join(["python -m minilib", *sys.argv[1:]]),
-                    "git_commit": git_commit(), "versions": versions()}
+        manifest = {**previous, **fields, "versions": versions()}
+        if start_update is not None:
+            session = {"command": " ".join(["python -m minilib", *sys.argv[1:]]), "git_commit": git_commit(), "from_update": start_update}
+            manifest["sessions"] = previous.get("sessions", []) + [session]
+            manifest.setdefault("git_commit", session["git_commit"])
+            manifest["command"] = session["command"]
         self.manifest.parent.mkdir(parents=True, exist_ok=True)
         self.manifest.write_text(json.dumps(manifest, indent=2, default=str) + "\n")

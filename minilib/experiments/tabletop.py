@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
 from minilib import budget, differentiable
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import SMALL_CONV, ConvTrunk, PixelActionForwardNet, RotatedFCNPolicy, Standardize
+from minilib.nets import PixelActionForwardNet, RotatedFCNPolicy, Standardize
 from minilib.seeding import seed_everything
 
 TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
@@ -42,7 +42,6 @@ class TabletopConfig:
     episode_steps: int = 10  # actions before the table is reset
     n_envs: int = 4  # tables acted on at once, one policy call for all; each learning step sees their transitions
     k: int = 5  # ensemble members (disagreement)
-    feat_dim: int = 64  # width of the fixed random features phi(x') that the models predict
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
     lr_policy: float = 1e-3
@@ -76,17 +75,27 @@ class TabletopConfig:
                 "object_set": self.object_set, "max_steps": self.episode_steps, **overrides}
 
 
+def coarse_image(obs_shape: tuple[int, int, int], pool: int) -> torch.nn.Module:
+    """phi(x) of the tabletop: the image in [0, 1] averaged over pool x pool blocks, flattened. A moved object
+    changes it by tenths; fixed random CNN features changed by thousandths, too little for the members to
+    disagree on (measured), so the tabletop's models predict this coarse image instead."""
+    if obs_shape[1] % pool or obs_shape[2] % pool:
+        raise ValueError(f"the pool {pool} must divide the image size {obs_shape[1:]}")
+    return torch.nn.Sequential(Standardize(torch.zeros(obs_shape), 255.0), torch.nn.AvgPool2d(pool), torch.nn.Flatten())
+
+
 def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> differentiable.Explorer:
     """The method's explorer: policy, forward models and target features at the config's sizes."""
     if config.method == "random":
         return differentiable.RandomExplorer(n_actions, config.seed)
     action_channels = 2 * config.rotations
-    member = lambda: PixelActionForwardNet(obs_shape, action_channels, config.feat_dim, config.model_width)
+    member = lambda: PixelActionForwardNet(obs_shape, action_channels, config.model_width)
+    feat_dim = member().feat_dim
     if config.method == "reinforce_curiosity":
         models = differentiable.ForwardModel(member())
     else:
-        models = ForwardEnsemble(config.k, config.feat_dim, n_actions, member=member)
-    target = torch.nn.Sequential(Standardize(torch.zeros(obs_shape), 255.0), ConvTrunk(obs_shape, config.feat_dim, SMALL_CONV))
+        models = ForwardEnsemble(config.k, feat_dim, n_actions, member=member)
+    target = coarse_image(obs_shape, PixelActionForwardNet.POOL)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
     common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size,
                   capacity=max(config.samples, config.batch_size), seed=config.seed)
