@@ -39,14 +39,17 @@ benchmark: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PYTHON) "$$b" || exit 1; done
 
 # The Atari runs that notebook 03 loads: 1M frames each at the course sizes, two at a time on one thread each
-# (about an hour on 2 cores). Run again to resume; FRAMES=4000000 extends every run.
+# (about 16 minutes a pair on 2 cores). Run again to resume; FRAMES=4000000 extends every run.
 FRAMES ?= 1000000
-ATARI_RUNS = Breakout,disagreement,--sticky Breakout,prediction_error,--sticky Breakout,disagreement,--no-sticky \
-	Breakout,prediction_error,--no-sticky Pong,disagreement,--sticky Pong,prediction_error,--sticky \
-	Pong,disagreement,--no-sticky Pong,prediction_error,--no-sticky Breakout,icm,--sticky Breakout,dropout_disagreement,--sticky
+ATARI_RUNS = Breakout,disagreement,--sticky,0 Breakout,prediction_error,--sticky,0 \
+	Breakout,disagreement,--no-sticky,0 Breakout,prediction_error,--no-sticky,0 \
+	Pong,disagreement,--sticky,0 Pong,prediction_error,--sticky,0 Pong,disagreement,--no-sticky,0 \
+	Pong,prediction_error,--no-sticky,0 Breakout,icm,--sticky,0 Breakout,dropout_disagreement,--sticky,0 \
+	Breakout,disagreement,--sticky,1 Breakout,prediction_error,--sticky,1 \
+	Pong,disagreement,--sticky,1 Pong,prediction_error,--sticky,1
 atari-results: $(STAMP)
 	@printf '%s\n' $(ATARI_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course atari --game $$0 --reward $$1 $$2 --seed 0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done $$0 $$1 $$2"'
+		'$(PYTHON) -m minilib --budget course atari --game $$0 --reward $$1 $$2 --seed $$3 --frames $(FRAMES) > /dev/null 2>&1 && echo "done $$0 $$1 $$2 seed $$3"'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -34,6 +34,8 @@ def run_resumable(experiment: str, run_name: str, config, build: Callable[[objec
                              f"with {config}, or pass the same arguments to resume it")
         run.extend(config.total_steps)
     results.keep_rows(run.trainer.updates_done)
+    if run.done and results.status() == "complete":  # finished already at this length: nothing to run or record
+        return results
     results.write_manifest(start_update=run.trainer.updates_done, experiment=experiment, run=run_name, seed=config.seed, budget=config.budget,
                            config=dataclasses.asdict(config), status="running")
     with tqdm(total=run.trainer.config.n_updates, initial=run.trainer.updates_done, desc=run_name, unit="update") as bar:

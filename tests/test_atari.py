@@ -166,3 +166,14 @@ def test_bad_cli_arguments_name_the_valid_choices(tmp_path):
         main(["--budget", "quick", "atari", "--game", "Breakfast", "--reward", "icm"])
     with pytest.raises(SystemExit, match="less than one rollout"):
         main(["--budget", "quick", "noisy_tv", "--reward", "icm", "--steps", "100"])
+
+
+def test_running_a_finished_run_again_changes_nothing(tmp_path):
+    from minilib.__main__ import main
+
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    run = ["atari", "--game", "Pong", "--reward", "disagreement", "--frames", "2048"]
+    results = main([*dirs, *run])
+    before = (results.csv.read_text(), results.manifest.read_text())
+    main([*dirs, *run])
+    assert (results.csv.read_text(), results.manifest.read_text()) == before

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 import minilib.envs  # noqa: F401  (registers the environments)
 from minilib.envs import Tabletop2D, Tabletop3D
 from minilib.envs.tabletop import (
-    BORDER, GRASP, HELD_OUT_OBJECTS, OBJECT_SETS, PUSH, PUSH_DISTANCE, PUSHER_RADIUS, TRAINING_OBJECTS,
+    BORDER, GRASP, HELD_OUT_OBJECTS, KNOCK_DISTANCE, OBJECT_SETS, PUSH, PUSH_DISTANCE, PUSHER_RADIUS, TRAINING_OBJECTS,
     WALL_HEIGHT, decode_action, effector_sweep, encode_action, height_level, pixel_to_table, segment_distance,
     table_to_pixel,
 )
@@ -108,7 +108,8 @@ def test_grasp_catches_an_object_across_the_fingers_and_lands_on_one_along_them(
     assert np.abs(env.poses()[0, :2] - 0.5).max() < 0.02
     obs, _ = env.reset(seed=0, options={"objects": ["long_bar"], "poses": [(0.5, 0.5, 0.0)]})
     next_obs, _, _, _, info = act(env, GRASP, 0, centre_pixel(env))  # the fingers come down on the 0.2 bar
-    assert info["interaction"] and not info["grasped"] and info["moved"] == 0.0 and np.array_equal(next_obs, obs)
+    assert info["interaction"] and not info["grasped"]
+    assert info["moved"] == pytest.approx(KNOCK_DISTANCE, abs=1e-6) and not np.array_equal(next_obs, obs)  # knocked aside
 
 
 @pytest.mark.parametrize("shape", ["square", "disc", "octagon"])

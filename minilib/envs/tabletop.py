@@ -14,7 +14,9 @@ close along that line (so r and r + R/2 are the same grasp). Height channel: one
 
 Rules of the primitives, the same in both simulations:
 - the end-effector comes down at the pixel; if its footprint (the pusher's disc, either finger's box)
-  lands on an object, that is an interaction and nothing moves: it rests on top and lifts again;
+  lands on an object, that is an interaction and the object is knocked `KNOCK_DISTANCE` straight away
+  from where the effector came down (unless that would overlap another object), so that every
+  interaction shows in the image, as the paper's robot detects interactions by a change of its RGB-D image;
 - else a push moves the pusher `PUSH_DISTANCE` along the orientation; a grasp closes the two fingers,
   `GRASP_WIDTH` apart, until their faces meet or both touch one object, which is then caught
   (`info["grasped"]`): held where the fingers centred it and set down again (the lift is not simulated);
@@ -45,6 +47,7 @@ FINGER_HALF = (0.01, 0.025)  # a finger box's half thickness (along the closing 
 HEIGHT_PER_LEVEL = 0.0005  # table units per level of the height channel: 0.08 tall -> level 160
 TABLE_RGB, BORDER_RGB = (205, 195, 175), (110, 90, 70)
 PLACEMENT_MARGIN = 0.03  # free space kept between objects, and between an object and the border
+KNOCK_DISTANCE = 0.04  # how far an object slides when the end-effector comes down on it
 
 
 @dataclass(frozen=True)
@@ -320,6 +323,7 @@ class TabletopEnv(gym.Env):
         polygons = [place_polygon(shape.vertices, pose) for shape, pose in zip(self.objects, poses)]
         landed = {i for i, polygon in enumerate(polygons) if any(convex_overlap(foot, polygon) for foot in feet)}
         if landed:
+            self._knock(sorted(landed), point, poses, polygons)
             return landed, None
         a, b, radius = effector_sweep(primitive, point, angle)
         reach = radius + np.array([shape.radius for shape in self.objects])
@@ -329,6 +333,18 @@ class TabletopEnv(gym.Env):
         if primitive == PUSH:
             return self._push(point, direction), None
         return self._grasp(point, direction)
+
+    def _knock(self, landed: list[int], point: np.ndarray, poses: np.ndarray, polygons: list[np.ndarray]) -> None:
+        """Slide each object the effector came down on KNOCK_DISTANCE away from `point`, where it stays clear of the others."""
+        poses, polygons = poses.copy(), list(polygons)
+        for i in landed:
+            away = poses[i, :2] - point
+            away = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-9 else np.array([1.0, 0.0])
+            pose = poses[i] + np.array([*(KNOCK_DISTANCE * away), 0.0])
+            moved = polygons[i] + KNOCK_DISTANCE * away
+            if not any(convex_overlap(moved, other) for j, other in enumerate(polygons) if j != i):
+                self._set_pose(i, pose)
+                polygons[i], poses[i] = moved, pose
 
     def _respawn_fallen(self) -> tuple[str, ...]:
         fallen = self._fallen()

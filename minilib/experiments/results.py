@@ -110,6 +110,10 @@ class ResultsFile:
         torch.set_rng_state(saved["rngs"]["torch"])
         return saved["state"]
 
+    def status(self) -> str | None:
+        """The manifest's status ("running" or "complete"), or None before the first write."""
+        return json.loads(self.manifest.read_text()).get("status") if self.manifest.exists() else None
+
     def write_manifest(self, start_update: int | None = None, **fields) -> None:
         """Merge `fields` into the manifest. With `start_update` (a run starting or resuming at that update),
         also record the session: its command and the commit of the code that makes the rows from there on;
