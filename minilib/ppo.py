@@ -70,7 +70,8 @@ class PPOConfig:
 
     @property
     def n_updates(self) -> int:
-        return self.total_steps // self.batch_size
+        """Whole rollouts, rounded up: a run is never shorter than asked."""
+        return -(-self.total_steps // self.batch_size)
 
     @classmethod
     def for_budget(cls, name: str | None = None, **overrides) -> "PPOConfig":

@@ -1,3 +1,4 @@
+import dataclasses
 from functools import partial
 
 import gymnasium as gym
@@ -180,3 +181,9 @@ def test_the_differentiable_term_refuses_a_reward_that_needs_the_next_state():
     build = lambda m, s: rewards.make("prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
     with pytest.raises(ValueError, match="differentiable_coef needs the disagreement reward"):
         ppo.PPOTrainer(_cartpole(4), config, build)
+
+
+def test_a_run_is_rounded_up_to_whole_rollouts_never_shorter_than_asked():
+    config = ppo.PPOConfig.for_budget("quick", n_envs=4, n_steps=64)
+    assert dataclasses.replace(config, total_steps=256).n_updates == 1
+    assert dataclasses.replace(config, total_steps=257).n_updates == 2
