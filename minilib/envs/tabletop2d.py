@@ -30,18 +30,11 @@ SHIFT = 4  # fractional bits of cv2's sub-pixel polygon coordinates
 class Tabletop2D(TabletopEnv):
     """Push and grasp convex prisms on a table: pymunk physics, OpenCV rasterisation (see TabletopEnv)."""
 
-    def __init__(
-        self,
-        size: int = 64,
-        rotations: int = 8,
-        n_objects: int = 1,
-        object_set: str = "train",
-        max_steps: int = 10,
-        render_mode: str | None = None,
-    ):
-        super().__init__(size, rotations, n_objects, object_set, max_steps, render_mode)
-        self.background = np.zeros((size, size), np.int32)  # label image: 0 table, 1 border, 2 + i object i
-        rim = round(BORDER * size)  # pixels whose centre lies on the border
+    def __init__(self, **settings):
+        """`settings`: TabletopEnv's (size, rotations, n_objects, object_set, max_steps, render_mode)."""
+        super().__init__(**settings)
+        self.background = np.zeros((self.size, self.size), np.int32)  # label image: 0 table, 1 border, 2 + i object i
+        rim = round(BORDER * self.size)  # pixels whose centre lies on the border
         self.background[:rim], self.background[-rim:], self.background[:, :rim], self.background[:, -rim:] = 1, 1, 1, 1
         self.space: pymunk.Space | None = None
         self.bodies: list[pymunk.Body] = []

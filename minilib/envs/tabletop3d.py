@@ -107,19 +107,12 @@ def _yaw_quat(yaw: float) -> np.ndarray:
 class Tabletop3D(TabletopEnv):
     """Push and grasp convex prisms on a table: MuJoCo physics, a top-down RGB-D camera (see TabletopEnv)."""
 
-    def __init__(
-        self,
-        size: int = 64,
-        rotations: int = 8,
-        n_objects: int = 1,
-        object_set: str = "train",
-        max_steps: int = 10,
-        render_mode: str | None = None,
-    ):
-        super().__init__(size, rotations, n_objects, object_set, max_steps, render_mode)
+    def __init__(self, **settings):
+        """`settings`: TabletopEnv's (size, rotations, n_objects, object_set, max_steps, render_mode)."""
+        super().__init__(**settings)
         self.model = mujoco.MjModel.from_xml_string(tabletop_mjcf(self.shapes))
         self.data = mujoco.MjData(self.model)
-        self.renderer = mujoco.Renderer(self.model, size, size)
+        self.renderer = mujoco.Renderer(self.model, self.size, self.size)
         body = lambda name: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
         self.object_bodies = np.array([body(f"object{i}") for i in range(len(self.shapes))])
         self.object_geoms = np.array([self.model.body_geomadr[b] for b in self.object_bodies])
