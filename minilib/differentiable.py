@@ -148,19 +148,22 @@ class ModelExplorer(Explorer):
 class DifferentiableDisagreement(ModelExplorer):
     """Paper eq. 2: the policy ascends the ensemble's disagreement on its own straight-through actions."""
 
-    def __init__(self, *args, policy_batch: int = 8, **kwargs):
+    def __init__(self, *args, policy_batch: int = 8, entropy_coef: float = 0.0, **kwargs):
         super().__init__(*args, **kwargs)
-        self.policy_batch = policy_batch
+        self.policy_batch, self.entropy_coef = policy_batch, entropy_coef
 
     def policy_step(self) -> float:
         """Eq. 2's second line on `policy_batch` states of the buffer, the ensemble frozen: each state's
         gradient speaks for every action at once, so a few states make a step."""
         obs = self.scaled(self.buffer.obs[self.buffer.sample(self.policy_batch, self.rng)])
+        logits = self.policy(obs)
         with frozen(self.models):
-            objective = policy_disagreement(self.models, obs, self.policy(obs), self.generator).mean()
+            objective = policy_disagreement(self.models, obs, logits, self.generator).mean()
         # ascend log(mean disagreement): eq. 2's direction, free of the disagreement's scale, which falls by
-        # orders of magnitude as the models learn and would otherwise sink below Adam's epsilon
-        _step(self.policy_optimiser, -torch.log(objective + 1e-12), "disagreement of the policy's actions")
+        # orders of magnitude as the models learn and would otherwise sink below Adam's epsilon; the entropy
+        # (in units of its maximum) keeps the straight-through gradient alive, which vanishes as the policy saturates
+        entropy = -(F.softmax(logits, -1) * F.log_softmax(logits, -1)).sum(-1).mean() / np.log(logits.shape[-1])
+        _step(self.policy_optimiser, -torch.log(objective + 1e-12) - self.entropy_coef * entropy, "disagreement of the policy's actions")
         return objective.item()
 
     def learn(self, obs, actions, next_obs) -> dict[str, float]:

@@ -48,6 +48,7 @@ class TabletopConfig:
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     policy_batch: int = 8  # states of the differentiable policy's steps, drawn from the replay buffer
+    entropy_coef: float = 0.1  # weight of the differentiable policy's entropy (in units of its maximum)
     log_every: int = 100  # samples per logged row
 
     def __post_init__(self):
@@ -100,7 +101,8 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
     common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size,
                   capacity=max(config.samples, config.batch_size), seed=config.seed)
     if config.method == "differentiable":
-        return differentiable.DifferentiableDisagreement(policy, models, target, policy_batch=config.policy_batch, **common)
+        return differentiable.DifferentiableDisagreement(policy, models, target, policy_batch=config.policy_batch,
+                                                         entropy_coef=config.entropy_coef, **common)
     reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
     return differentiable.Reinforce(policy, models, target, reward=reward, **common)
 
