@@ -108,8 +108,8 @@ class RandomExplorer(Explorer):
 
 class ModelExplorer(Explorer):
     """The parts shared by the learning explorers: a policy, forward models of the image and the action
-    predicting fixed random features phi(x') of the next image (as their change from phi(x)), a replay
-    buffer and the models' step."""
+    predicting fixed features phi(x') of the next image (as their change from phi(x); `target` is phi),
+    a replay buffer and the models' step."""
 
     def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, target: nn.Module, lr_policy: float, lr_model: float,
                  batch_size: int = 32, capacity: int = 100_000, seed: int = 0):

@@ -24,7 +24,8 @@ def mean_with_band(ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str
     with warnings.catch_warnings():  # a point where no seed has a value stays NaN, silently
         warnings.simplefilter("ignore", RuntimeWarning)
         mean, std = np.nanmean(per_seed, axis=0), np.nanstd(per_seed, axis=0)
-    (line,) = ax.plot(x, mean, label=f"{label} ({per_seed.shape[0]} seeds)", color=color, **line_kwargs)
+    n = per_seed.shape[0]
+    (line,) = ax.plot(x, mean, label=f"{label} ({n} seed{'' if n == 1 else 's'})", color=color, **line_kwargs)
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0)
 
 
