@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark atari-results clean
+.PHONY: setup run test unit notebooks lab benchmark atari-results enduro-results clean
 
 setup: $(STAMP)
 
@@ -45,11 +45,16 @@ ATARI_RUNS = Breakout,disagreement,--sticky,0 Breakout,prediction_error,--sticky
 	Breakout,disagreement,--no-sticky,0 Breakout,prediction_error,--no-sticky,0 \
 	Pong,disagreement,--sticky,0 Pong,prediction_error,--sticky,0 Pong,disagreement,--no-sticky,0 \
 	Pong,prediction_error,--no-sticky,0 Breakout,icm,--sticky,0 Breakout,dropout_disagreement,--sticky,0 \
-	Breakout,disagreement,--sticky,1 Breakout,prediction_error,--sticky,1 \
-	Pong,disagreement,--sticky,1 Pong,prediction_error,--sticky,1
+	Breakout,disagreement,--sticky,1 Breakout,prediction_error,--sticky,1
 atari-results: $(STAMP)
 	@printf '%s\n' $(ATARI_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
 		'$(PYTHON) -m minilib --budget course atari --game $$0 --reward $$1 $$2 --seed $$3 --frames $(FRAMES) > /dev/null 2>&1 && echo "done $$0 $$1 $$2 seed $$3"'
+
+# The paper's Enduro experiment (section 5.3 A, for notebook 04): PPO on disagreement, alone and with the
+# differentiable disagreement term, sticky actions, the same sizes and length as atari-results.
+enduro-results: $(STAMP)
+	@printf '%s\n' 0 1 | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
+		'$(PYTHON) -m minilib --budget course atari --game Enduro --reward disagreement --sticky --seed 0 --differentiable-coef $$0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done Enduro differentiable-coef $$0"'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info
