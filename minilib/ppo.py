@@ -6,6 +6,8 @@ ext_coef * A_ext + int_coef * A_int is the advantage of the total reward ext_coe
 with each part discounted over its own horizon. The intrinsic reward is scaled by the running std of its
 forward-filtered return (`normalize.IntrinsicRewardScaler`), and the reward module is trained on every
 minibatch of every rollout, alongside the policy, as the reference trains it jointly with the PPO loss.
+With `differentiable_coef` > 0 the policy's loss also ascends the disagreement of its own straight-through
+action (paper section 5.3 A, Enduro): the gradient through the ensemble that PPO alone does not use.
 """
 
 from __future__ import annotations
