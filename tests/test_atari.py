@@ -177,3 +177,18 @@ def test_running_a_finished_run_again_changes_nothing(tmp_path):
     before = (results.csv.read_text(), results.manifest.read_text())
     main([*dirs, *run])
     assert (results.csv.read_text(), results.manifest.read_text()) == before
+
+
+def test_cli_results_are_told_apart_by_game_and_by_the_differentiable_term(tmp_path):
+    from minilib.__main__ import main
+    from minilib.experiments.atari import load_cli_results
+
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    for extra in ([], ["--differentiable-coef", "1"]):
+        main([*dirs, "atari", "--game", "Pong", "--reward", "disagreement", "--frames", "2048", *extra])
+    plain = load_cli_results(tmp_path / "r")
+    differentiable = load_cli_results(tmp_path / "r", differentiable_coef=1.0)
+    assert list(plain) == list(differentiable) == [("Pong", "disagreement", True, 0)]
+    assert "differentiable_disagreement" in differentiable["Pong", "disagreement", True, 0][0][0]
+    assert "differentiable_disagreement" not in plain["Pong", "disagreement", True, 0][0][0]
+    assert load_cli_results(tmp_path / "r", games=("Breakout",)) == {}

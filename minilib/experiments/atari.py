@@ -119,10 +119,14 @@ def replay_difference(game: str, sticky: bool, n_steps: int = 200, seeds: tuple[
     return np.abs(plays[0] - plays[1]).mean(axis=(1, 2))
 
 
-def load_cli_results(results_dir=None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
-    """Every complete run of `python -m minilib atari`: (game, reward, sticky, seed) -> (CSV rows, manifest)."""
+def load_cli_results(results_dir=None, games: tuple[str, ...] | None = None,
+                     differentiable_coef: float = 0.0) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib atari` (of `games`, all by default) made with this weight of the
+    differentiable term (0: PPO alone): (game, reward, sticky, seed) -> (CSV rows, manifest)."""
     runs = {}
     for name, (rows, manifest) in complete_runs("atari", results_dir).items():
         config = manifest["config"]
+        if config.get("differentiable_coef", 0.0) != differentiable_coef or (games and config["game"] not in games):
+            continue
         runs[(config["game"], config["reward"], config["sticky"], config["seed"])] = (rows, manifest)
     return runs
