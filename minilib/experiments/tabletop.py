@@ -91,12 +91,13 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
         return differentiable.RandomExplorer(n_actions, config.seed)
     action_channels = 2 * config.rotations
     member = lambda: PixelActionForwardNet(obs_shape, action_channels, config.model_width)
-    feat_dim = member().feat_dim
+    pool = PixelActionForwardNet.POOL
+    feat_dim = obs_shape[0] * (obs_shape[1] // pool) * (obs_shape[2] // pool)  # the coarse image's size
     if config.method == "reinforce_curiosity":
         models = differentiable.ForwardModel(member())
     else:
         models = ForwardEnsemble(config.k, feat_dim, n_actions, member=member)
-    target = coarse_image(obs_shape, PixelActionForwardNet.POOL)
+    target = coarse_image(obs_shape, pool)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
     common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size,
                   capacity=max(config.samples, config.batch_size), seed=config.seed)
