@@ -1,7 +1,7 @@
 """python -m minilib <experiment> [options]: run a named experiment headless into data/results/.
 
-It resumes from its checkpoint when run again with the same arguments; a larger --steps (or --frames)
-extends a run.
+It resumes from its checkpoint when run again with the same arguments; a larger --steps (or --frames,
+--samples) extends a run.
 """
 
 from __future__ import annotations
@@ -19,32 +19,34 @@ from minilib.envs.atari import FRAME_SKIP
 from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
 from minilib.experiments.results import ResultsFile
-from minilib.experiments.runs import PPORun
+from minilib.experiments.tabletop import METHODS, TABLES, TabletopConfig, TabletopRun
+from minilib.experiments.runs import ResumableRun
 
 
-def run_resumable(experiment: str, run_name: str, config, build: Callable[[object], PPORun], args: argparse.Namespace) -> ResultsFile:
-    """Start `build(config)`, or resume its checkpoint, and append one CSV row per PPO update until done."""
+def run_resumable(experiment: str, run_name: str, config, build: Callable[[object], ResumableRun], args: argparse.Namespace) -> ResultsFile:
+    """Start `build(config)`, or resume its checkpoint, and append its rows to the CSV until done,
+    checkpointing after each (one per PPO update, or per logged block of tabletop samples)."""
     results = ResultsFile(experiment, run_name, args.results_dir, args.checkpoints_dir)
     run = results.load_checkpoint()
     if run is None:
         run = build(config)
     else:
-        if dataclasses.replace(run.config, total_steps=config.total_steps) != config:
+        length = getattr(config, run.LENGTH)
+        if dataclasses.replace(run.config, **{run.LENGTH: length}) != config:
             raise SystemExit(f"the checkpoint {results.checkpoint} was made with {run.config}; delete it to start afresh "
                              f"with {config}, or pass the same arguments to resume it")
-        run.extend(config.total_steps)
-    results.keep_rows(run.trainer.updates_done)
+        run.extend(length)
+    results.keep_rows(run.rows_done)
     if run.done and results.status() == "complete":  # finished already at this length: nothing to run or record
         return results
-    results.write_manifest(start_update=run.trainer.updates_done, experiment=experiment, run=run_name, seed=config.seed, budget=config.budget,
+    results.write_manifest(start_row=run.rows_done, experiment=experiment, run=run_name, seed=config.seed, budget=args.budget,
                            config=dataclasses.asdict(config), status="running")
-    with tqdm(total=run.trainer.config.n_updates, initial=run.trainer.updates_done, desc=run_name, unit="update") as bar:
+    with tqdm(total=run.rows_total, initial=run.rows_done, desc=run_name, unit="row") as bar:
         while not run.done:
-            results.append(run.run_update())
+            results.append(run.next_row())
             results.save_checkpoint(run)
             bar.update(1)
-    results.write_manifest(status="complete", steps=run.trainer.steps_done, updates=run.trainer.updates_done,
-                           wall_seconds=round(run.wall_seconds, 1), **run.summary())
+    results.write_manifest(status="complete", **run.length(), wall_seconds=round(run.wall_seconds, 1), **run.summary())
     return results
 
 
@@ -64,6 +66,13 @@ def atari(args: argparse.Namespace) -> ResultsFile:
     differentiable = f"-differentiable{config.differentiable_coef:g}" if config.differentiable_coef else ""
     run_name = f"{config.game.lower()}-{config.reward}{differentiable}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
     return run_resumable("atari", run_name, config, AtariRun, args)
+
+
+def tabletop(args: argparse.Namespace) -> ResultsFile:
+    """One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end."""
+    overrides = {"samples": args.samples} if args.samples else {}
+    config = _valid(TabletopConfig.for_budget, args.budget, table=args.table, method=args.method, seed=args.seed, **overrides)
+    return run_resumable("tabletop", f"{config.table}-{config.method}-seed{config.seed}", config, TabletopRun, args)
 
 
 def _valid(make_config, *args, **kwargs):
@@ -97,6 +106,13 @@ def parser() -> argparse.ArgumentParser:
     game.add_argument("--differentiable-coef", type=float, default=0.0,
                       help="weight of the differentiable disagreement term added to PPO's loss (default 0: PPO alone)")
     game.set_defaults(run=atari)
+
+    table = experiments.add_parser("tabletop", help=tabletop.__doc__)
+    table.add_argument("--table", choices=sorted(TABLES), required=True, help="2d (pymunk) or 3d (MuJoCo)")
+    table.add_argument("--method", choices=METHODS, required=True)
+    table.add_argument("--seed", type=int, default=0)
+    table.add_argument("--samples", type=int, default=None, help="actions on the table in all (default: the budget's)")
+    table.set_defaults(run=tabletop)
     return top
 
 

@@ -135,3 +135,49 @@ def check_sticky_frames(candidate: Callable[[float, int], float]) -> CheckResult
                                           "action runs on frame k only if it was repeated on frames 1 to k."))
     return _report(CheckResult(True, "Correct: sum over k of p**k, about 0.33 of a frame per agent step at p = 0.25, "
                                      "skip 4: a small, random delay that makes every step's outcome uncertain."))
+
+
+EXPECTED_DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
+    "logits as weights": (lambda d, logits: (logits * d).sum(-1),
+                          "the weights must be the policy's probabilities, softmax(logits), which are positive and sum to 1."),
+    "log-probabilities as weights": (lambda d, logits: (torch.log_softmax(logits, -1) * d).sum(-1),
+                                     "that is REINFORCE's log pi times a reward; eq. 2's objective weighs each action's "
+                                     "disagreement by pi itself."),
+    "mean over actions": (lambda d, logits: d.mean(-1),
+                          "the plain mean over actions does not depend on the policy, so it gives the policy no gradient."),
+}
+
+
+def check_expected_disagreement(candidate: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> CheckResult:
+    """Check a learner's E_{a ~ pi(x)} r(x, a) for disagreements [B, A] and policy logits [B, A]: its values
+    [B] and its gradient in the logits must be minilib's `differentiable.expected_disagreement`'s."""
+    from minilib.differentiable import expected_disagreement
+
+    generator = torch.Generator().manual_seed(0)
+    disagreements = torch.rand(3, 10, generator=generator) ** 3
+    logits = torch.randn(3, 10, generator=generator, requires_grad=True)
+    expected = expected_disagreement(disagreements, logits)
+    expected_grad, = torch.autograd.grad(expected.sum(), logits)
+    try:
+        answer = candidate(disagreements, logits)
+    except NotImplementedError:
+        return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your objective."))
+    except Exception as error:  # a learner's code may fail in any way; say how
+        return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+    if not isinstance(answer, torch.Tensor) or answer.shape != expected.shape:
+        return _report(CheckResult(False, f"Return one number per state, a tensor of shape {tuple(expected.shape)}; got "
+                                          f"{tuple(answer.shape) if isinstance(answer, torch.Tensor) else type(answer).__name__}."))
+    if not torch.allclose(answer.detach(), expected.detach(), atol=1e-6):
+        for name, (mistake, hint) in EXPECTED_DISAGREEMENT_MISTAKES.items():
+            if torch.allclose(answer.detach(), mistake(disagreements, logits.detach()), atol=1e-6):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, "Not yet: the values differ. Weigh each action's disagreement by the policy's "
+                                          "probability of it and sum over actions."))
+    if not answer.requires_grad:
+        return _report(CheckResult(False, "The values are right but carry no gradient to the logits: did you sample an "
+                                          "action, detach, or use NumPy? The policy learns through this gradient."))
+    answer_grad, = torch.autograd.grad(answer.sum(), logits)
+    if not torch.allclose(answer_grad, expected_grad, atol=1e-6):
+        return _report(CheckResult(False, "The values are right but the gradient is not: keep the whole computation in torch."))
+    return _report(CheckResult(True, "Correct: sum_a softmax(logits)_a r(x, a). Its gradient raises the logit of every "
+                                     "action whose disagreement is above the policy's average, all from one state."))

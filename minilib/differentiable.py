@@ -34,6 +34,35 @@ def policy_disagreement(ensemble: ForwardEnsemble, inputs: torch.Tensor, logits:
     return disagreement(ensemble(inputs, straight_through(logits, generator)))
 
 
+def outcome_maps(ensemble: ForwardEnsemble, inputs: torch.Tensor) -> torch.Tensor:
+    """Every member's prediction for every action, [K, B, A, D], in one pass each (`ActionMapForwardNet`);
+    without gradients: in the policy's step the ensemble is a constant."""
+    with torch.no_grad():
+        return torch.stack([member.outcome_map(inputs) for member in ensemble.members])
+
+
+def disagreement_map(maps: torch.Tensor) -> torch.Tensor:
+    """r(x, a) of eq. 1 for every action, [B, A], from `outcome_maps` [K, B, A, D]."""
+    return disagreement(maps.flatten(1, 2)).view(maps.shape[1], maps.shape[2])
+
+
+def straight_through_disagreement(maps: torch.Tensor, logits: torch.Tensor, samples: int,
+                                  generator: torch.Generator | None = None) -> torch.Tensor:
+    """`policy_disagreement` from `outcome_maps`, `samples` straight-through actions per state, [B, samples]:
+    f_k(x, a) = onehot(a) . F_k(x), so the maps are computed once for all the samples."""
+    batch, n_actions = logits.shape
+    actions = straight_through(logits.repeat_interleave(samples, 0), generator).view(batch, samples, n_actions)
+    preds = torch.einsum("bsa,kbad->kbsd", actions, maps).flatten(1, 2)
+    return disagreement(preds).view(batch, samples)
+
+
+def expected_disagreement(disagreements: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+    """E_{a ~ pi(x)} r(x, a) = sum_a pi(a | x) r(x, a) for each state [B]: eq. 2's objective in expectation over
+    the policy's action, exact when r is known for every action, so its gradient has no sampling noise
+    (the straight-through estimate, `policy_disagreement`, converges to it)."""
+    return (F.softmax(logits, dim=-1) * disagreements).sum(dim=-1)
+
+
 def multi_step_disagreement(ensemble: ForwardEnsemble, policy: Callable[[torch.Tensor], torch.Tensor], feat: torch.Tensor,
                             horizon: int, discount: float = 1.0) -> torch.Tensor:
     """The multi-step objective of section 3.3 for each start [B]: sum_t discount^t r(x_t, a_t), where x_0 = feat,
@@ -65,6 +94,17 @@ class ForwardModel(nn.Module):
         return prediction_error(self.net(inputs, act), next_feat.detach()).mean()
 
 
+def image_change(obs: np.ndarray, next_obs: np.ndarray, scale: float = 256.0) -> torch.Tensor:
+    """What a tabletop action did, [B, 2C]: per channel of the uint8 images, the mean absolute and the mean
+    signed change, times `scale` (a 1/64 of the image changed from black to white reads 1).
+
+    It is the same wherever on the table the action acts, as the fully convolutional models are; it is 0
+    exactly for an action that touched nothing, and it differs between objects, primitives and angles.
+    """
+    change = (torch.as_tensor(next_obs).float() - torch.as_tensor(obs).float()) / 255.0
+    return scale * torch.cat([change.abs().mean(dim=(2, 3)), change.mean(dim=(2, 3))], dim=1)
+
+
 class ReplayBuffer:
     """The transitions seen so far (uint8 images), sampled uniformly for the models' and the policy's steps."""
 
@@ -72,16 +112,26 @@ class ReplayBuffer:
         self.obs = np.zeros((capacity, *obs_shape), dtype=np.uint8)
         self.next_obs = np.zeros_like(self.obs)
         self.actions = np.zeros(capacity, dtype=np.int64)
-        self.capacity, self.size, self.cursor = capacity, 0, 0
+        self.capacity, self.size, self.cursor, self.last_added = capacity, 0, 0, 0
 
     def add(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> None:
+        self.last_added = len(obs)
         for o, a, n in zip(obs, actions, next_obs):
             self.obs[self.cursor], self.actions[self.cursor], self.next_obs[self.cursor] = o, a, n
             self.cursor = (self.cursor + 1) % self.capacity
             self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
-        return rng.integers(self.size, size=batch_size)
+    def sample(self, batch_size: int, rng: np.random.Generator, with_latest: bool = False) -> np.ndarray:
+        """Indices of a minibatch drawn uniformly, after those of the last `add` if `with_latest`."""
+        newest = (self.cursor - 1 - np.arange(min(self.last_added, batch_size) if with_latest else 0)) % self.capacity
+        return np.concatenate([newest, rng.integers(self.size, size=batch_size - len(newest))])
+
+
+def sample_actions(policy: nn.Module, obs: np.ndarray, generator: torch.Generator | None = None) -> np.ndarray:
+    """Flat actions [B] sampled from the policy's softmax on uint8 observations [B, C, H, W]."""
+    with torch.no_grad():
+        logits = policy(ModelExplorer.scaled(obs))
+    return torch.multinomial(F.softmax(logits, dim=-1), 1, generator=generator).squeeze(-1).numpy()
 
 
 class Explorer:
@@ -107,17 +157,16 @@ class RandomExplorer(Explorer):
 
 
 class ModelExplorer(Explorer):
-    """The parts shared by the learning explorers: a policy, forward models of the image and the action
-    predicting fixed features phi(x') of the next image (as their change from phi(x); `target` is phi),
-    a replay buffer and the models' step."""
+    """The parts shared by the learning explorers: a policy, forward models f(x, a) of what an action does
+    (`outcome(x, x')`, e.g. `image_change`), a replay buffer and the models' step."""
 
-    def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, target: nn.Module, lr_policy: float, lr_model: float,
-                 batch_size: int = 32, capacity: int = 100_000, seed: int = 0):
-        self.policy, self.models, self.target = policy, models, target.requires_grad_(False).eval()
+    def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, outcome: Callable[[np.ndarray, np.ndarray], torch.Tensor],
+                 lr_policy: float, lr_model: float, batch_size: int = 32, model_steps: int = 1, capacity: int = 100_000, seed: int = 0):
+        self.policy, self.models, self.outcome = policy, models, outcome
         self.policy_optimiser = torch.optim.Adam(policy.parameters(), lr=lr_policy)
         self.model_optimiser = torch.optim.Adam(models.parameters(), lr=lr_model)
         self.buffer = ReplayBuffer(policy.obs_shape, capacity)
-        self.batch_size, self.rng = batch_size, np.random.default_rng(seed)
+        self.batch_size, self.model_steps, self.rng = batch_size, model_steps, np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)
 
     @staticmethod
@@ -126,42 +175,50 @@ class ModelExplorer(Explorer):
         return torch.as_tensor(obs).float() / 255.0
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            logits = self.policy(self.scaled(obs))
-        return torch.multinomial(F.softmax(logits, dim=-1), 1, generator=self.generator).squeeze(-1).numpy()
-
-    def feature_change(self, obs: np.ndarray, next_obs: np.ndarray) -> torch.Tensor:
-        """phi(x') - phi(x), what the forward models predict: f_k(x, a) = phi(x) + g_k(x, a), so that an
-        action that changes nothing is learnt at once, and the members differ only where actions act."""
-        with torch.no_grad():
-            return self.target(torch.as_tensor(next_obs)) - self.target(torch.as_tensor(obs))
+        return sample_actions(self.policy, obs, self.generator)
 
     def model_step(self) -> float:
-        """Eq. 2's first line on a minibatch of the buffer: the members' masked squared errors, summed."""
-        index = self.buffer.sample(self.batch_size, self.rng)
-        change = self.feature_change(self.buffer.obs[index], self.buffer.next_obs[index])
-        loss = self.models.loss(self.scaled(self.buffer.obs[index]), torch.as_tensor(self.buffer.actions[index]), change)
-        _step(self.model_optimiser, loss, "forward-model loss")
+        """Eq. 2's first line, `model_steps` times on minibatches of the buffer: the members' masked squared
+        errors, summed; returns the last loss."""
+        for _ in range(self.model_steps):
+            # the newest transitions in every minibatch: where the policy has just gone is learnt at once
+            index = self.buffer.sample(self.batch_size, self.rng, with_latest=True)
+            outcome = self.outcome(self.buffer.obs[index], self.buffer.next_obs[index])
+            loss = self.models.loss(self.scaled(self.buffer.obs[index]), torch.as_tensor(self.buffer.actions[index]), outcome)
+            _step(self.model_optimiser, loss, "forward-model loss")
         return loss.item()
 
 
 class DifferentiableDisagreement(ModelExplorer):
-    """Paper eq. 2: the policy ascends the ensemble's disagreement on its own straight-through actions."""
+    """Paper eq. 2: the policy ascends the ensemble's disagreement on its own actions, the ensemble frozen.
 
-    def __init__(self, *args, policy_batch: int = 8, entropy_coef: float = 0.0, **kwargs):
+    The members score every action in one pass (`ActionMapForwardNet`). With `policy_samples=None` the
+    objective is `expected_disagreement` over every action; with an integer S it is the paper's
+    straight-through estimate from S sampled actions per state (`straight_through_disagreement`).
+    """
+
+    def __init__(self, *args, policy_batch: int = 8, policy_samples: int | None = None, entropy_coef: float = 0.0, **kwargs):
         super().__init__(*args, **kwargs)
-        self.policy_batch, self.entropy_coef = policy_batch, entropy_coef
+        if policy_samples is not None and policy_samples < 1:
+            raise ValueError(f"policy_samples must be None (the exact expectation) or at least 1, got {policy_samples}")
+        self.policy_batch, self.policy_samples, self.entropy_coef = policy_batch, policy_samples, entropy_coef
+
+    def objective(self, obs: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
+        """The mean disagreement of the policy's actions on these states, differentiable in the logits."""
+        maps = outcome_maps(self.models, obs)
+        if self.policy_samples is None:
+            return expected_disagreement(disagreement_map(maps), logits).mean()
+        return straight_through_disagreement(maps, logits, self.policy_samples, self.generator).mean()
 
     def policy_step(self) -> float:
-        """Eq. 2's second line on `policy_batch` states of the buffer, the ensemble frozen: each state's
-        gradient speaks for every action at once, so a few states make a step."""
+        """Eq. 2's second line on `policy_batch` states of the buffer: each state's gradient speaks for every
+        action at once, so a few states make a step, and no new sample is needed."""
         obs = self.scaled(self.buffer.obs[self.buffer.sample(self.policy_batch, self.rng)])
         logits = self.policy(obs)
-        with frozen(self.models):
-            objective = policy_disagreement(self.models, obs, logits, self.generator).mean()
+        objective = self.objective(obs, logits)
         # ascend log(mean disagreement): eq. 2's direction, free of the disagreement's scale, which falls by
         # orders of magnitude as the models learn and would otherwise sink below Adam's epsilon; the entropy
-        # (in units of its maximum) keeps the straight-through gradient alive, which vanishes as the policy saturates
+        # (in units of its maximum) keeps the policy from settling on one action before the models know it
         entropy = -(F.softmax(logits, -1) * F.log_softmax(logits, -1)).sum(-1).mean() / np.log(logits.shape[-1])
         _step(self.policy_optimiser, -torch.log(objective + 1e-12) - self.entropy_coef * entropy, "disagreement of the policy's actions")
         return objective.item()
@@ -196,7 +253,7 @@ class Reinforce(ModelExplorer):
             preds = self.models(self.scaled(obs), torch.as_tensor(actions))
             if self.reward == "disagreement":
                 return disagreement(preds)
-            return prediction_error(preds[0], self.feature_change(obs, next_obs))
+            return prediction_error(preds[0], self.outcome(obs, next_obs))
 
     def learn(self, obs, actions, next_obs) -> dict[str, float]:
         reward = self.intrinsic_reward(obs, actions, next_obs)

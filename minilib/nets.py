@@ -7,6 +7,7 @@ import math
 from contextlib import contextmanager
 from typing import Iterator
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -170,79 +171,89 @@ def random_feature_encoder(obs_shape: tuple[int, int, int], feat_dim: int, obs_m
     return nn.Sequential(Standardize(obs_mean, obs_std), ConvTrunk(obs_shape, feat_dim)).requires_grad_(False)
 
 
-class PixelActionForwardNet(nn.Module):
-    """Forward model for image states and pixel actions (the tabletop of paper section 5.3): the change of a
-    coarse image, [C, H/4, W/4] flattened, that the action will cause.
-
-    The action, one-hot over (primitive x rotation) channels and pixels, is laid over the image as
-    `action_channels` more channels; the net is fully convolutional (two stride-2 stages, then dilated
-    convolutions that reach a push's length), so what it learns about a push beside an object holds
-    wherever the object lies. Float actions [B, A] (a straight-through sample) pass through unchanged,
-    keeping the gradient path to the policy.
-    """
-
-    POOL = 4  # the output is the image's resolution over this
-
-    def __init__(self, obs_shape: tuple[int, int, int], action_channels: int, width: int = 32):
-        super().__init__()
-        channels, height, w = obs_shape
-        if height % self.POOL or w % self.POOL:
-            raise ValueError(f"image sides must be multiples of {self.POOL}, got {obs_shape[1:]}")
-        self.obs_shape, self.action_channels = tuple(obs_shape), action_channels
-        self.n_actions = action_channels * height * w
-        self.feat_dim = channels * (height // self.POOL) * (w // self.POOL)
-        act = lambda: nn.LeakyReLU(LEAKY_SLOPE)
-        self.net = nn.Sequential(
-            nn.Conv2d(channels + action_channels, width, 5, padding=2), act(),
-            nn.Conv2d(width, width, 3, stride=2, padding=1), act(),
-            nn.Conv2d(width, width, 3, stride=2, padding=1), act(),
-            nn.Conv2d(width, width, 3, padding=1), act(),
-            nn.Conv2d(width, width, 3, padding=2, dilation=2), act(),
-            nn.Conv2d(width, channels, 1), nn.Flatten())
-
-    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
-            raise ValueError(f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}")
-        action_map = one_hot_actions(act, self.n_actions).view(-1, self.action_channels, *self.obs_shape[1:])
-        return self.net(torch.cat([obs, action_map], dim=1))
-
-
-def rotate(images: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
-    """Rotate each image [B, C, H, W] by its angle [B] (radians, anticlockwise on screen) about its centre."""
+def rotate(images: torch.Tensor, angles: torch.Tensor, padding_mode: str = "zeros") -> torch.Tensor:
+    """Rotate each image [B, C, H, W] by its angle [B] (radians, anticlockwise on screen) about its centre;
+    what comes in from outside the image is 0, or with padding_mode="border" the nearest edge pixel."""
     cos, sin = torch.cos(angles), torch.sin(angles)
     zero = torch.zeros_like(cos)
     # grid_sample maps output pixels to input pixels, so the matrix is the inverse rotation; y points down on screen
     theta = torch.stack([torch.stack([cos, -sin, zero], -1), torch.stack([sin, cos, zero], -1)], 1)
     grid = F.affine_grid(theta, list(images.shape), align_corners=False)
-    return F.grid_sample(images, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return F.grid_sample(images, grid, mode="bilinear", padding_mode=padding_mode, align_corners=False)
 
 
-class RotatedFCNPolicy(nn.Module):
+class RotatedFCN(nn.Module):
     """Scores every pixel for a push and a grasp at each of R orientations (Zeng et al. 2018; paper section 5.3).
 
-    Each of R rotated copies of the image goes through one fully convolutional net that scores a push
-    and a grasp along +x at every pixel; rotating the two score maps back makes map r score the primitive
-    at angle r * 2 pi / R from +x towards +y (clockwise on the image: the tabletop's convention, y down).
-    Logits [B, 2 * R * H * W] in the order ((primitive * R + r) * H + y) * W + x.
+    Each of R rotated copies of the image goes through one fully convolutional net that gives `outputs`
+    numbers for a push and for a grasp along +x at every pixel; rotating the maps back makes map r speak
+    for the primitive at angle r * 2 pi / R from +x towards +y (clockwise on the image: the tabletop's
+    convention, y down). Returns [B, 2 * R * H * W, outputs] in the env's flat action order
+    ((primitive * R + r) * H + y) * W + x.
     """
 
-    def __init__(self, obs_shape: tuple[int, int, int], rotations: int, width: int = 16):
+    def __init__(self, obs_shape: tuple[int, int, int], rotations: int, width: int = 16, outputs: int = 1):
         super().__init__()
-        self.obs_shape, self.rotations = tuple(obs_shape), rotations
+        self.obs_shape, self.rotations, self.outputs = tuple(obs_shape), rotations, outputs
+        self.n_actions = 2 * rotations * obs_shape[1] * obs_shape[2]
+        # the image's edge is padded with itself, on rotation and in every convolution, so that no pixel
+        # near it looks new to the nets (with zeros, the corners drew the ensemble's disagreement: measured)
+        same = dict(padding_mode="replicate")
         self.fcn = nn.Sequential(
-            nn.Conv2d(obs_shape[0], width, 3, padding=1), nn.ReLU(),
-            nn.Conv2d(width, width, 3, padding=2, dilation=2), nn.ReLU(),
-            nn.Conv2d(width, width, 3, padding=1), nn.ReLU(),
-            nn.Conv2d(width, 2, 1))
+            nn.Conv2d(obs_shape[0], width, 3, padding=1, **same), nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=2, dilation=2, **same), nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=1, **same), nn.ReLU(),
+            nn.Conv2d(width, 2 * outputs, 1))
         self.register_buffer("angles", torch.arange(rotations) * (2 * math.pi / rotations))
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+    def check(self, obs: torch.Tensor) -> None:
         if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
             raise ValueError(f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}")
-        batch, R = obs.shape[0], self.rotations
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        self.check(obs)
+        batch, R, (H, W) = obs.shape[0], self.rotations, obs.shape[2:]
         copies = obs.repeat_interleave(R, dim=0)                      # [B * R, C, H, W], rotation fastest
         angles = self.angles.repeat(batch)
         # turning the image anticlockwise by angle r brings orientation r (clockwise from +x) onto +x
-        scores = rotate(self.fcn(rotate(copies, angles)), -angles)    # [B * R, 2, H, W]
-        scores = scores.view(batch, R, 2, *obs.shape[2:]).transpose(1, 2)  # [B, 2, R, H, W]
-        return scores.reshape(batch, -1)
+        maps = rotate(self.fcn(rotate(copies, angles, "border")), -angles)  # [B * R, 2 * outputs, H, W]
+        maps = maps.view(batch, R, 2, self.outputs, H, W).permute(0, 2, 1, 4, 5, 3)  # [B, 2, R, H, W, outputs]
+        return maps.reshape(batch, -1, self.outputs)
+
+    def at_actions(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """`forward(obs)` at one integer action per image, [B, outputs], from one rotated copy each: R times less work."""
+        self.check(obs)
+        if actions.dim() != 1 or actions.shape[0] != obs.shape[0]:
+            raise ValueError(f"actions must have shape [{obs.shape[0]}], got {tuple(actions.shape)}")
+        H, W = self.obs_shape[1:]
+        primitive, rotation, y, x = (torch.as_tensor(part) for part in np.unravel_index(actions.numpy(), (2, self.rotations, H, W)))
+        angles = self.angles[rotation]
+        maps = rotate(self.fcn(rotate(obs, angles, "border")), -angles).view(obs.shape[0], 2, self.outputs, H, W)
+        return maps[torch.arange(obs.shape[0]), primitive, :, y, x]
+
+
+class RotatedFCNPolicy(RotatedFCN):
+    """The tabletop policy: one logit per action, [B, 2 * R * H * W], from a `RotatedFCN`."""
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return super().forward(obs).squeeze(-1)
+
+
+class ActionMapForwardNet(RotatedFCN):
+    """Forward model of the tabletop (paper section 5.3): f(x, a), the outcome [D] that action a will have
+    on image x, read from an outcome map that a `RotatedFCN` computes for every action at once.
+
+    f(x, a) = sum_a' onehot(a)_a' F(x)_a', so a straight-through action [B, A] of floats selects its row
+    and passes the gradient to the policy; `outcome_map` gives F(x), [B, A, D], for the disagreement of
+    every action in one pass.
+    """
+
+    def outcome_map(self, obs: torch.Tensor) -> torch.Tensor:
+        return super().forward(obs)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        if act.dtype == torch.int64:  # observed actions: only their own rotated copy is needed
+            if act.numel() and (act.min() < 0 or act.max() >= self.n_actions):
+                raise ValueError(f"actions must lie in [0, {self.n_actions}), got values in [{int(act.min())}, {int(act.max())}]")
+            return self.at_actions(obs, act)
+        return torch.einsum("ba,bad->bd", one_hot_actions(act, self.n_actions), self.outcome_map(obs))

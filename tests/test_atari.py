@@ -128,7 +128,7 @@ def test_an_atari_run_resumed_from_its_checkpoint_continues_its_rows_in_new_epis
     assert [int(r["frames"]) for r in results.rows()] == [2048, 4096, 6144]
     assert all(np.isfinite(float(r["intrinsic_reward"])) for r in results.rows())
     manifest = json.loads(results.manifest.read_text())
-    assert [session["from_update"] for session in manifest["sessions"]] == [0, 1]
+    assert [session["from_row"] for session in manifest["sessions"]] == [0, 1]
     assert manifest["git_commit"] == manifest["sessions"][0]["git_commit"] and manifest["status"] == "complete"
 
 

@@ -61,3 +61,20 @@ def test_a_rolling_mean_averages_the_window_before_each_point_and_skips_nans():
     from minilib.plotting import rolling_mean
 
     np.testing.assert_allclose(rolling_mean(np.array([1.0, 3.0, np.nan, 5.0]), 2), [1.0, 2.0, 3.0, 5.0])
+
+
+def test_the_expected_disagreement_check_passes_minilibs_and_names_the_usual_slips():
+    from minilib.differentiable import expected_disagreement
+
+    assert checks.check_expected_disagreement(expected_disagreement)
+    assert checks.check_expected_disagreement(lambda d, logits: (torch.softmax(logits, -1) * d).sum(-1))
+    for name, (mistake, _) in checks.EXPECTED_DISAGREEMENT_MISTAKES.items():
+        result = checks.check_expected_disagreement(mistake)
+        assert not result and name in result.message
+    detached = checks.check_expected_disagreement(lambda d, logits: (torch.softmax(logits.detach(), -1) * d).sum(-1))
+    assert not detached and "no gradient" in detached.message
+
+    def not_yet(d, logits):
+        raise NotImplementedError
+
+    assert "Not attempted" in checks.check_expected_disagreement(not_yet).message

@@ -5,7 +5,7 @@ from torch import nn
 
 from minilib import differentiable
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import PixelActionForwardNet, RotatedFCNPolicy
+from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.rewards import disagreement
 
 
@@ -108,24 +108,94 @@ def test_multi_step_disagreement_is_the_one_step_objective_at_horizon_one_and_re
         differentiable.multi_step_disagreement(ensemble, policy, feat, horizon=0)
 
 
-def test_the_pixel_action_model_sees_the_action_at_its_pixel_and_the_policy_scores_every_action():
+def _map_ensemble(obs_shape=(4, 16, 16), rotations=4, seed=0):
+    torch.manual_seed(seed)
+    return ForwardEnsemble(k=3, feat_dim=2, n_actions=2 * rotations * obs_shape[1] * obs_shape[2],
+                           member=lambda: ActionMapForwardNet(obs_shape, rotations, width=8, outputs=2))
+
+
+def test_the_action_map_model_predicts_each_action_from_its_row_of_the_outcome_map():
     obs_shape, rotations = (4, 16, 16), 4
-    policy = RotatedFCNPolicy(obs_shape, rotations)
-    logits = policy(torch.rand(3, *obs_shape))
-    assert logits.shape == (3, 2 * rotations * 16 * 16)
-    model = PixelActionForwardNet(obs_shape, 2 * rotations, width=8)
-    obs = torch.rand(2, *obs_shape)
-    left, right = model(obs, torch.tensor([0, 0])), model(obs, torch.tensor([15, 15]))
-    assert not torch.allclose(left, right)  # a push at pixel (0, 0) and one at (0, 15) predict different outcomes
+    model = _map_ensemble(obs_shape, rotations).members[0]
+    obs, actions = torch.rand(6, *obs_shape), torch.tensor([0, 15, 300, 1023, 1500, 2047])
+    every = model.outcome_map(obs)
+    assert every.shape == (6, 2 * rotations * 16 * 16, 2)
+    rows = every[torch.arange(6), actions]
+    torch.testing.assert_close(model(obs, actions), rows)  # one rotated copy per action gives the same outcome
+    torch.testing.assert_close(model(obs, nn.functional.one_hot(actions, every.shape[1]).float()), rows)  # so does a one-hot
+    assert not torch.allclose(rows[0], rows[1])  # a push at pixel (0, 0) and one at (0, 15) predict different outcomes
     with pytest.raises(ValueError, match="observations must have shape"):
         model(torch.rand(2, 3, 16, 16), torch.tensor([0, 0]))
+    with pytest.raises(ValueError, match="actions must lie in"):
+        model(obs[:1], torch.tensor([every.shape[1]]))
+    assert RotatedFCNPolicy(obs_shape, rotations)(obs).shape == (6, every.shape[1])  # the policy scores every action
+
+
+def test_the_disagreement_map_is_eq_1_for_every_action_and_zero_where_members_agree():
+    ensemble, obs = _map_ensemble(), torch.rand(2, 4, 16, 16)
+    maps = differentiable.outcome_maps(ensemble, obs)
+    actions = torch.tensor([7, 1234])
+    every = differentiable.disagreement_map(maps)
+    torch.testing.assert_close(every[torch.arange(2), actions], disagreement(ensemble(obs, actions)))
+    assert (every >= 0).all() and every.max() > 0
+    assert differentiable.disagreement_map(maps[:1].expand(3, -1, -1, -1)).abs().max() == 0  # identical members
+
+
+def test_straight_through_from_the_maps_is_the_straight_through_of_the_ensemble():
+    ensemble, obs = _map_ensemble(), torch.rand(2, 4, 16, 16)
+    logits = torch.randn(2, ensemble.n_actions, requires_grad=True)
+    from_maps = differentiable.straight_through_disagreement(differentiable.outcome_maps(ensemble, obs), logits, 3, torch.Generator().manual_seed(5))
+    with differentiable.frozen(ensemble):
+        direct = differentiable.policy_disagreement(ensemble, obs.repeat_interleave(3, 0), logits.repeat_interleave(3, 0), torch.Generator().manual_seed(5))
+    torch.testing.assert_close(from_maps.flatten(), direct)
+    grad_maps, = torch.autograd.grad(from_maps.sum(), logits)
+    grad_direct, = torch.autograd.grad(direct.sum(), logits)
+    torch.testing.assert_close(grad_maps, grad_direct)
+    assert grad_maps.abs().max() > 0
+
+
+def test_the_expected_disagreement_has_the_exact_gradient_and_a_policy_climbs_it_to_the_most_uncertain_action():
+    disagreements = torch.tensor([[0.1, 0.2, 3.0, 0.0]])
+    logits = torch.zeros(1, 4, requires_grad=True)
+    objective = differentiable.expected_disagreement(disagreements, logits)
+    torch.testing.assert_close(objective, disagreements.mean(-1))  # uniform policy: the mean over actions
+    objective.sum().backward()
+    probs = torch.full((1, 4), 0.25)
+    torch.testing.assert_close(logits.grad, probs * (disagreements - (probs * disagreements).sum()))  # d/d logits of E_pi r
+    optimiser = torch.optim.Adam([logits], lr=0.1)
+    for _ in range(100):
+        optimiser.zero_grad()
+        (-differentiable.expected_disagreement(disagreements, logits).sum()).backward()
+        optimiser.step()
+    assert torch.softmax(logits, -1)[0, 2] > 0.9
+
+
+def test_the_image_change_is_zero_for_an_untouched_table_and_tells_a_move_from_a_removal():
+    before = np.zeros((2, 4, 8, 8), dtype=np.uint8)
+    before[:, :, 2:4, 2:4] = 200
+    moved, removed = before.copy(), before.copy()
+    moved[0, :, 2:4, 2:4], moved[0, :, 2:4, 4:6] = 0, 200
+    removed[1, :, 2:4, 2:4] = 0
+    assert differentiable.image_change(before, before).abs().max() == 0
+    change = differentiable.image_change(before, np.stack([moved[0], removed[1]]))
+    assert change.shape == (2, 8) and (change[:, :4] > 0).all()
+    assert change[0, 4:].abs().max() < 1e-6 and (change[1, 4:] < 0).all()  # a move keeps the sum, a removal lowers it
+
+
+def test_every_minibatch_of_the_models_holds_the_newest_transitions():
+    buffer = differentiable.ReplayBuffer((1, 2, 2), capacity=10)
+    for step in range(4):  # 12 transitions into 10 places: the newest three lie at 9, 0, 1
+        buffer.add(np.full((3, 1, 2, 2), step, np.uint8), np.arange(3) + 3 * step, np.zeros((3, 1, 2, 2), np.uint8))
+    index = buffer.sample(8, np.random.default_rng(0), with_latest=True)
+    assert list(index[:3]) == [1, 0, 9] and set(buffer.actions[index[:3]]) == {9, 10, 11}
+    assert len(index) == 8 and (index < buffer.size).all()
 
 
 def test_reinforce_refuses_a_reward_it_does_not_know_or_models_that_do_not_fit_it():
     obs_shape = (4, 8, 8)
-    policy, target = RotatedFCNPolicy(obs_shape, 2), nn.Sequential(nn.Flatten(), nn.Linear(256, 4))
-    single = differentiable.ForwardModel(PixelActionForwardNet(obs_shape, 4, 4))
+    policy = RotatedFCNPolicy(obs_shape, 2)
+    single = differentiable.ForwardModel(ActionMapForwardNet(obs_shape, 2, 4, outputs=8))
     with pytest.raises(ValueError, match="choose one of prediction_error, disagreement"):
-        differentiable.Reinforce(policy, single, target, 1e-3, 1e-3, reward="surprise")
+        differentiable.Reinforce(policy, single, differentiable.image_change, 1e-3, 1e-3, reward="surprise")
     with pytest.raises(ValueError, match="ForwardEnsemble"):
-        differentiable.Reinforce(policy, single, target, 1e-3, 1e-3, reward="disagreement")
+        differentiable.Reinforce(policy, single, differentiable.image_change, 1e-3, 1e-3, reward="disagreement")

@@ -1,11 +1,15 @@
+import json
+
 import numpy as np
 import pytest
+import torch
 
+from minilib.__main__ import main
 from minilib.experiments import tabletop
 
 
 def test_bad_tabletop_configs_name_the_valid_choices():
-    with pytest.raises(ValueError, match="choose one of differentiable, reinforce_curiosity, reinforce_disagreement, random"):
+    with pytest.raises(ValueError, match="choose one of differentiable, differentiable_straight_through, reinforce_curiosity"):
         tabletop.TabletopConfig.for_budget("quick", method="dqn")
     with pytest.raises(ValueError, match="choose one of 2d, 3d"):
         tabletop.TabletopConfig.for_budget("quick", table="4d")
@@ -25,6 +29,35 @@ def test_every_method_logs_interaction_rates_that_add_up_to_its_interactions(met
         assert np.isfinite(rows[-1]["model_loss"]) and run.explorer.buffer.size == 80
     rate = tabletop.evaluate(run, steps=20, reset_every=10)
     assert 0.0 <= rate <= 1.0
+
+
+def test_the_policy_is_kept_for_the_held_out_test_when_the_run_reaches_its_interactions():
+    config = tabletop.TabletopConfig.for_budget("quick", samples=120, log_every=40, evaluate_after=1)
+    run = tabletop.TabletopRun(config)
+    run.train(progress=False)
+    assert run.kept_at is not None and run.kept_at <= run.samples_done
+    kept, last = torch.nn.utils.parameters_to_vector(run.kept_policy.parameters()), torch.nn.utils.parameters_to_vector(run.explorer.policy.parameters())
+    assert run.kept_policy is not run.explorer.policy and not torch.equal(kept, last)  # the copy stopped learning
+    never = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=40, log_every=40, evaluate_after=10**6))
+    never.train(progress=False)
+    assert never.kept_at is None and never.summary()["reached_evaluate_after"] is False
+
+
+def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path, capsys):
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    run = ["tabletop", "--table", "2d", "--method", "reinforce_curiosity"]
+    main([*dirs, *run, "--samples", "80"])
+    results = main([*dirs, *run, "--samples", "160"])  # loads the checkpoint of the first and extends it
+    rows = results.rows()
+    assert results.csv.name == "2d-reinforce_curiosity-seed0.csv"
+    assert [int(r["samples"]) for r in rows] == [40, 80, 120, 160]
+    assert [int(r["interactions"]) for r in rows] == sorted(int(r["interactions"]) for r in rows)
+    manifest = json.loads(results.manifest.read_text())
+    assert [session["from_row"] for session in manifest["sessions"]] == [0, 2] and manifest["status"] == "complete"
+    assert manifest["samples"] == 160 and 0.0 <= manifest["held_out_rate"] <= 1.0
+    with pytest.raises(SystemExit):
+        main([*dirs, "tabletop", "--table", "4d", "--method", "random"])
+    assert "invalid choice: '4d' (choose from '2d', '3d')" in capsys.readouterr().err
 
 
 def test_samples_to_reach_finds_the_first_row_at_the_rate():

@@ -222,7 +222,7 @@ def run_grid(reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[
             agent = NoisyTVRun(config)
             bar.set_postfix_str(f"{config.reward}, {'TV' if config.tv else 'no TV'}, seed {config.seed}")
             while not agent.done:
-                agent.run_update()
+                agent.next_row()
                 bar.update(1)
             runs[(config.reward, config.tv, config.seed)] = agent
     return runs

@@ -114,14 +114,14 @@ class ResultsFile:
         """The manifest's status ("running" or "complete"), or None before the first write."""
         return json.loads(self.manifest.read_text()).get("status") if self.manifest.exists() else None
 
-    def write_manifest(self, start_update: int | None = None, **fields) -> None:
-        """Merge `fields` into the manifest. With `start_update` (a run starting or resuming at that update),
+    def write_manifest(self, start_row: int | None = None, **fields) -> None:
+        """Merge `fields` into the manifest. With `start_row` (a run starting or resuming at that CSV row),
         also record the session: its command and the commit of the code that makes the rows from there on;
         `git_commit` stays the first session's."""
         previous = json.loads(self.manifest.read_text()) if self.manifest.exists() else {}
         manifest = {**previous, **fields, "versions": versions()}
-        if start_update is not None:
-            session = {"command": " ".join(["python -m minilib", *sys.argv[1:]]), "git_commit": git_commit(), "from_update": start_update}
+        if start_row is not None:
+            session = {"command": " ".join(["python -m minilib", *sys.argv[1:]]), "git_commit": git_commit(), "from_row": start_row}
             manifest["sessions"] = previous.get("sessions", []) + [session]
             manifest.setdefault("git_commit", session["git_commit"])
             manifest["command"] = session["command"]

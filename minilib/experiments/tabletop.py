@@ -2,13 +2,14 @@
 against REINFORCE on curiosity or disagreement, and random actions.
 
 Every method sees the RGB-D image and picks one of 2 x R x H x W actions (push or grasp, orientation,
-pixel) with the same rotated fully convolutional policy; the learning ones predict fixed random features
-of the next image with forward models of the image and the action map. The metric is the paper's: the
-share of actions that touch an object, which no method is ever rewarded for.
+pixel) with the same rotated fully convolutional policy; the learning ones predict what each action does
+to the image (`differentiable.image_change`) with forward models that score every action in one pass.
+The metric is the paper's: the share of actions that touch an object, which no method is rewarded for.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass
 
@@ -20,11 +21,12 @@ from tqdm.auto import tqdm
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
 from minilib import budget, differentiable
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import PixelActionForwardNet, RotatedFCNPolicy, Standardize
+from minilib.experiments.runs import ResumableRun
+from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import seed_everything
 
 TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
-METHODS = ("differentiable", "reinforce_curiosity", "reinforce_disagreement", "random")
+METHODS = ("differentiable", "differentiable_straight_through", "reinforce_curiosity", "reinforce_disagreement", "random")
 
 
 @dataclass
@@ -47,9 +49,12 @@ class TabletopConfig:
     lr_policy: float = 1e-3
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
+    model_steps: int = 1  # the models' minibatch steps after each round of n_envs samples
     policy_batch: int = 8  # states of the differentiable policy's steps, drawn from the replay buffer
+    policy_samples: int = 16  # straight-through samples per state of "differentiable_straight_through"
     entropy_coef: float = 0.1  # weight of the differentiable policy's entropy (in units of its maximum)
     log_every: int = 100  # samples per logged row
+    evaluate_after: int = 700  # interactions after which the policy is kept for the held-out test (the paper's 700)
 
     def __post_init__(self):
         if self.table not in TABLES:
@@ -64,7 +69,7 @@ class TabletopConfig:
     def for_budget(cls, name: str | None = None, **overrides) -> "TabletopConfig":
         name = budget.validate(name) if name else budget.current()
         sized = budget.pick(
-            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, policy_batch=4, log_every=40),
+            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, policy_batch=4, log_every=40, evaluate_after=40),
             course=dict(samples=2000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4),
             paper=dict(),
             budget=name,
@@ -76,36 +81,25 @@ class TabletopConfig:
                 "object_set": self.object_set, "max_steps": self.episode_steps, **overrides}
 
 
-def coarse_image(obs_shape: tuple[int, int, int], pool: int) -> torch.nn.Module:
-    """phi(x) of the tabletop: the image in [0, 1] averaged over pool x pool blocks, flattened. A moved object
-    changes it by tenths; fixed random CNN features changed by thousandths, too little for the members to
-    disagree on (measured), so the tabletop's models predict this coarse image instead."""
-    if obs_shape[1] % pool or obs_shape[2] % pool:
-        raise ValueError(f"the pool {pool} must divide the image size {obs_shape[1:]}")
-    return torch.nn.Sequential(Standardize(torch.zeros(obs_shape), 255.0), torch.nn.AvgPool2d(pool), torch.nn.Flatten())
-
-
 def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> differentiable.Explorer:
     """The method's explorer: policy, forward models and target features at the config's sizes."""
     if config.method == "random":
         return differentiable.RandomExplorer(n_actions, config.seed)
-    action_channels = 2 * config.rotations
-    member = lambda: PixelActionForwardNet(obs_shape, action_channels, config.model_width)
-    pool = PixelActionForwardNet.POOL
-    feat_dim = obs_shape[0] * (obs_shape[1] // pool) * (obs_shape[2] // pool)  # the coarse image's size
+    outcome_dim = 2 * obs_shape[0]  # differentiable.image_change's
+    member = lambda: ActionMapForwardNet(obs_shape, config.rotations, config.model_width, outputs=outcome_dim)
     if config.method == "reinforce_curiosity":
         models = differentiable.ForwardModel(member())
     else:
-        models = ForwardEnsemble(config.k, feat_dim, n_actions, member=member)
-    target = coarse_image(obs_shape, pool)
+        models = ForwardEnsemble(config.k, outcome_dim, n_actions, member=member)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
-    common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size,
+    common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size, model_steps=config.model_steps,
                   capacity=max(config.samples, config.batch_size), seed=config.seed)
-    if config.method == "differentiable":
-        return differentiable.DifferentiableDisagreement(policy, models, target, policy_batch=config.policy_batch,
-                                                         entropy_coef=config.entropy_coef, **common)
+    if config.method.startswith("differentiable"):
+        samples = config.policy_samples if config.method == "differentiable_straight_through" else None
+        return differentiable.DifferentiableDisagreement(policy, models, differentiable.image_change, policy_batch=config.policy_batch,
+                                                         policy_samples=samples, entropy_coef=config.entropy_coef, **common)
     reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
-    return differentiable.Reinforce(policy, models, target, reward=reward, **common)
+    return differentiable.Reinforce(policy, models, differentiable.image_change, reward=reward, **common)
 
 
 def make_tables(config: TabletopConfig, **env_overrides) -> gym.vector.SyncVectorEnv:
@@ -126,23 +120,40 @@ def _step(tables: gym.vector.SyncVectorEnv, actions: np.ndarray) -> tuple[np.nda
     return next_obs, obs, touched
 
 
-class TabletopRun:
-    """One method on one table: `train()` takes `config.samples` actions, logging a row every `log_every`."""
+class TabletopRun(ResumableRun):
+    """One method on one table: `train()` takes `config.samples` actions, logging a row every `log_every`.
+
+    The policy is kept as it was when the run's interactions first reached `config.evaluate_after`, for
+    `evaluate`. A run pickles without its tables (MuJoCo's renderer does not pickle): loaded from a
+    checkpoint it sets new tables.
+    """
+
+    LENGTH = "samples"
 
     def __init__(self, config: TabletopConfig):
         seed_everything(config.seed)
         self.config = config
-        self.tables = make_tables(config)
-        self.obs, _ = self.tables.reset(seed=config.seed)
-        self.explorer = make_explorer(config, self.tables.single_observation_space.shape, int(self.tables.single_action_space.n))
         self.samples_done, self.interactions, self.rows = 0, 0, []
-        self.wall_seconds = 0.0
+        self.wall_seconds, self.kept_policy, self.kept_at = 0.0, None, None
+        self._set_tables()
+        self.explorer = make_explorer(config, self.tables.single_observation_space.shape, int(self.tables.single_action_space.n))
+
+    def _set_tables(self) -> None:
+        self.tables = make_tables(self.config)
+        self.obs, _ = self.tables.reset(seed=self.config.seed + len(self.rows))
+
+    def __getstate__(self) -> dict:
+        return {name: value for name, value in self.__dict__.items() if name not in ("tables", "obs")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._set_tables()
 
     @property
-    def done(self) -> bool:
-        return self.samples_done >= self.config.samples
+    def rows_total(self) -> int:
+        return self.config.samples // self.config.log_every
 
-    def run_block(self) -> dict:
+    def next_row(self) -> dict:
         """`log_every` more actions, learning after each round of `n_envs`; returns the logged row."""
         start, touched_in_block, logged = time.perf_counter(), 0, {}
         for _ in range(self.config.log_every // self.config.n_envs):
@@ -151,8 +162,10 @@ class TabletopRun:
             logged = self.explorer.learn(self.obs, actions, next_obs)
             self.obs = following
             touched_in_block += int(touched.sum())
-        self.samples_done += self.config.log_every
-        self.interactions += touched_in_block
+            self.interactions += int(touched.sum())
+            self.samples_done += self.config.n_envs
+            if self.kept_at is None and self.interactions >= self.config.evaluate_after:
+                self.kept_policy, self.kept_at = copy.deepcopy(getattr(self.explorer, "policy", None)), self.samples_done
         seconds = time.perf_counter() - start
         self.wall_seconds += seconds
         row = {"samples": self.samples_done, "interaction_rate": touched_in_block / self.config.log_every,
@@ -161,27 +174,39 @@ class TabletopRun:
         return row
 
     def train(self, progress: bool = True, desc: str | None = None) -> list[dict]:
-        n_blocks = self.config.samples // self.config.log_every
-        with tqdm(total=n_blocks, initial=len(self.rows), desc=desc or self.config.method, unit="block", disable=not progress) as bar:
+        with tqdm(total=self.rows_total, initial=self.rows_done, desc=desc or self.config.method, unit="block", disable=not progress) as bar:
             while not self.done:
-                row = self.run_block()
+                row = self.next_row()
                 bar.update(1)
                 bar.set_postfix(rate=f"{row['interaction_rate']:.2f}")
         return self.rows
 
+    def length(self) -> dict:
+        return {"samples": self.samples_done, "interactions": self.interactions}
+
+    def summary(self) -> dict:
+        """The held-out test of the kept policy (or of the last, if the run never reached `evaluate_after`)."""
+        return {"held_out_rate": evaluate(self), "evaluated_after_samples": self.kept_at or self.samples_done,
+                "reached_evaluate_after": self.kept_at is not None}
+
 
 def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3, steps: int = 80, reset_every: int = 10,
              seed: int = 1000) -> float:
-    """The held-out test of section 5.3: the share of `steps` actions of the trained policy (sampled, no
-    learning) that touch one of `n_objects` objects of `object_set`, the table reset every `reset_every`."""
+    """The held-out test of section 5.3: the share of `steps` actions of the run's kept policy (sampled, no
+    learning; the last policy if none was kept) that touch one of `n_objects` objects of `object_set`, the
+    table reset every `reset_every`. Random actions for the random method."""
     config = run.config
     env = gym.make(TABLES[config.table], **config.env_kwargs(n_objects=n_objects, object_set=object_set, max_steps=reset_every))
+    policy = run.kept_policy or getattr(run.explorer, "policy", None)
+    generator, rng = torch.Generator().manual_seed(seed), np.random.default_rng(seed)
     touched = 0
     for episode in range(steps // reset_every):
         obs, _ = env.reset(seed=seed + episode)
         for _ in range(reset_every):
-            obs, _, _, _, info = env.step(int(run.explorer.act(obs[None])[0]))
+            action = differentiable.sample_actions(policy, obs[None], generator)[0] if policy is not None else rng.integers(env.action_space.n)
+            obs, _, _, _, info = env.step(int(action))
             touched += info["interaction"]
+    env.close()
     return touched / (steps // reset_every * reset_every)
 
 
