@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark atari-results enduro-results clean
+.PHONY: setup run test unit notebooks lab benchmark atari-results enduro-results tabletop-results clean
 
 setup: $(STAMP)
 
@@ -55,6 +55,14 @@ atari-results: $(STAMP)
 enduro-results: $(STAMP)
 	@printf '%s\n' 0 1 | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
 		'$(PYTHON) -m minilib --budget course atari --game Enduro --reward disagreement --sticky --seed 0 --differentiable-coef $$0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done Enduro differentiable-coef $$0"'
+
+# The tabletop runs that notebook 04 loads (course sizes, 2,000 samples each, about 2 minutes a run on one
+# thread): the 3D table's three methods, and the 2D table's two other estimators, three seeds each.
+TABLETOP_RUNS = $(foreach seed,0 1 2,$(foreach method,differentiable reinforce_curiosity random,3d,$(method),$(seed)) \
+	$(foreach method,differentiable_straight_through reinforce_disagreement,2d,$(method),$(seed)))
+tabletop-results: $(STAMP)
+	@printf '%s\n' $(TABLETOP_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
+		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2"'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

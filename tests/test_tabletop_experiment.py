@@ -31,11 +31,11 @@ def test_every_method_logs_interaction_rates_that_add_up_to_its_interactions(met
     assert 0.0 <= rate <= 1.0
 
 
-def test_the_policy_is_kept_for_the_held_out_test_when_the_run_reaches_its_interactions():
-    config = tabletop.TabletopConfig.for_budget("quick", samples=120, log_every=40, evaluate_after=1)
+def test_the_policy_is_kept_for_the_held_out_test_after_its_samples():
+    config = tabletop.TabletopConfig.for_budget("quick", samples=120, log_every=40, evaluate_after=40)
     run = tabletop.TabletopRun(config)
     run.train(progress=False)
-    assert run.kept_at is not None and run.kept_at <= run.samples_done
+    assert run.kept_at == 40 and run.summary()["evaluated_after_samples"] == 40
     kept, last = torch.nn.utils.parameters_to_vector(run.kept_policy.parameters()), torch.nn.utils.parameters_to_vector(run.explorer.policy.parameters())
     assert run.kept_policy is not run.explorer.policy and not torch.equal(kept, last)  # the copy stopped learning
     never = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=40, log_every=40, evaluate_after=10**6))

@@ -54,7 +54,7 @@ class TabletopConfig:
     policy_samples: int = 16  # straight-through samples per state of "differentiable_straight_through"
     entropy_coef: float = 0.1  # weight of the differentiable policy's entropy (in units of its maximum)
     log_every: int = 100  # samples per logged row
-    evaluate_after: int = 700  # interactions after which the policy is kept for the held-out test (the paper's 700)
+    evaluate_after: int = 700  # samples after which the policy is kept for the held-out test (the paper's 700)
 
     def __post_init__(self):
         if self.table not in TABLES:
@@ -69,7 +69,7 @@ class TabletopConfig:
     def for_budget(cls, name: str | None = None, **overrides) -> "TabletopConfig":
         name = budget.validate(name) if name else budget.current()
         sized = budget.pick(
-            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, policy_batch=4, log_every=40, evaluate_after=40),
+            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, policy_batch=4, log_every=40, evaluate_after=120),
             course=dict(samples=2000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4),
             paper=dict(),
             budget=name,
@@ -123,8 +123,9 @@ def _step(tables: gym.vector.SyncVectorEnv, actions: np.ndarray) -> tuple[np.nda
 class TabletopRun(ResumableRun):
     """One method on one table: `train()` takes `config.samples` actions, logging a row every `log_every`.
 
-    The policy is kept as it was when the run's interactions first reached `config.evaluate_after`, for
-    `evaluate`. A run pickles without its tables (MuJoCo's renderer does not pickle): loaded from a
+    The policy is kept as it was after `config.evaluate_after` samples, for `evaluate` (the paper keeps its
+    robot's checkpoint "after 700 robot interactions with the environment": actions, which every method
+    spends alike). A run pickles without its tables (MuJoCo's renderer does not pickle): loaded from a
     checkpoint it sets new tables.
     """
 
@@ -164,7 +165,7 @@ class TabletopRun(ResumableRun):
             touched_in_block += int(touched.sum())
             self.interactions += int(touched.sum())
             self.samples_done += self.config.n_envs
-            if self.kept_at is None and self.interactions >= self.config.evaluate_after:
+            if self.kept_at is None and self.samples_done >= self.config.evaluate_after:
                 self.kept_policy, self.kept_at = copy.deepcopy(getattr(self.explorer, "policy", None)), self.samples_done
         seconds = time.perf_counter() - start
         self.wall_seconds += seconds
