@@ -58,8 +58,9 @@ def straight_through_disagreement(maps: torch.Tensor, logits: torch.Tensor, samp
 
 def expected_disagreement(disagreements: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
     """E_{a ~ pi(x)} r(x, a) = sum_a pi(a | x) r(x, a) for each state [B]: eq. 2's objective in expectation over
-    the policy's action, exact when r is known for every action, so its gradient has no sampling noise
-    (the straight-through estimate, `policy_disagreement`, converges to it)."""
+    the policy's action, exact when r is known for every action, so its gradient has no sampling noise.
+    The straight-through estimate (`policy_disagreement`) is a biased one of this gradient, as r is quadratic
+    in the one-hot action: at a sampled action it follows the members' covariances, not each action's r."""
     return (F.softmax(logits, dim=-1) * disagreements).sum(dim=-1)
 
 

@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
 from minilib import budget, differentiable
 from minilib.ensemble import ForwardEnsemble
+from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import ResumableRun
 from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import seed_everything
@@ -209,6 +210,12 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
             touched += info["interaction"]
     env.close()
     return touched / (steps // reset_every * reset_every)
+
+
+def load_cli_results(results_dir=None) -> dict[tuple[str, str, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib tabletop`: (table, method, seed) -> (CSV rows, manifest)."""
+    return {(manifest["config"]["table"], manifest["config"]["method"], manifest["config"]["seed"]): (rows, manifest)
+            for rows, manifest in complete_runs("tabletop", results_dir).values()}
 
 
 def samples_to_reach(rows: list[dict], rate: float) -> float:
