@@ -70,9 +70,11 @@ def atari(args: argparse.Namespace) -> ResultsFile:
 
 def tabletop(args: argparse.Namespace) -> ResultsFile:
     """One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end."""
-    overrides = {"samples": args.samples} if args.samples else {}
+    overrides = {name: getattr(args, name) for name in ("samples", "size", "rotations") if getattr(args, name)}
     config = _valid(TabletopConfig.for_budget, args.budget, table=args.table, method=args.method, seed=args.seed, **overrides)
-    return run_resumable("tabletop", f"{config.table}-{config.method}-seed{config.seed}", config, TabletopRun, args)
+    sized = TabletopConfig.for_budget(args.budget)
+    resized = f"-{config.size}px-r{config.rotations}" if (config.size, config.rotations) != (sized.size, sized.rotations) else ""
+    return run_resumable("tabletop", f"{config.table}-{config.method}{resized}-seed{config.seed}", config, TabletopRun, args)
 
 
 def _valid(make_config, *args, **kwargs):
@@ -112,6 +114,8 @@ def parser() -> argparse.ArgumentParser:
     table.add_argument("--method", choices=METHODS, required=True)
     table.add_argument("--seed", type=int, default=0)
     table.add_argument("--samples", type=int, default=None, help="actions on the table in all (default: the budget's)")
+    table.add_argument("--size", type=int, default=None, help="pixels a side of the image and the action grid (default: the budget's)")
+    table.add_argument("--rotations", type=int, default=None, help="orientations of each primitive (default: the budget's)")
     table.set_defaults(run=tabletop)
     return top
 

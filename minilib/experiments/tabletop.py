@@ -47,7 +47,7 @@ class TabletopConfig:
     k: int = 5  # ensemble members (disagreement)
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
-    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for every method on the 2D table (measured, 2-3 seeds each)
+    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for differentiable and REINFORCE curiosity on the 2D table (3 seeds each)
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     model_steps: int = 1  # the models' minibatch steps after each round of n_envs samples
@@ -212,10 +212,15 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     return touched / (steps // reset_every * reset_every)
 
 
-def load_cli_results(results_dir=None) -> dict[tuple[str, str, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib tabletop`: (table, method, seed) -> (CSV rows, manifest)."""
-    return {(manifest["config"]["table"], manifest["config"]["method"], manifest["config"]["seed"]): (rows, manifest)
-            for rows, manifest in complete_runs("tabletop", results_dir).values()}
+def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8) -> dict[tuple[str, str, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib tabletop` on tables of this size and number of orientations (by
+    default the course budget's): (table, method, seed) -> (CSV rows, manifest)."""
+    runs = {}
+    for rows, manifest in complete_runs("tabletop", results_dir).values():
+        config = manifest["config"]
+        if (config["size"], config["rotations"]) == (size, rotations):
+            runs[config["table"], config["method"], config["seed"]] = (rows, manifest)
+    return runs
 
 
 def samples_to_reach(rows: list[dict], rate: float) -> float:
