@@ -64,3 +64,34 @@ def test_samples_to_reach_finds_the_first_row_at_the_rate():
     rows = [{"samples": 100, "interaction_rate": 0.1}, {"samples": 200, "interaction_rate": 0.4}, {"samples": 300, "interaction_rate": 0.3}]
     assert tabletop.samples_to_reach(rows, 0.3) == 200.0
     assert np.isnan(tabletop.samples_to_reach(rows, 0.5))
+
+
+def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_disagree():
+    from minilib import differentiable
+    from minilib.ensemble import ForwardEnsemble
+    from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
+
+    torch.manual_seed(0)
+    obs_shape, rotations = (4, 32, 32), 2
+    obs = np.full((1, *obs_shape), 120, np.uint8)
+    obs[0, :, 10:16, 18:24] = 230  # a bright object: 36 of 1,024 pixels
+    on_object = torch.zeros(2, rotations, 32, 32, dtype=torch.bool)
+    on_object[..., 10:16, 18:24] = True
+    member = lambda: ActionMapForwardNet(obs_shape, rotations, width=8, outputs=2)
+    models = ForwardEnsemble(k=3, feat_dim=2, n_actions=on_object.numel(), member=member)
+    x = torch.as_tensor(obs).float() / 255
+    for k, net in enumerate(models.members):  # members agree (0) on the table and disagree (k - 1) on the object
+        target = torch.where(on_object.flatten()[None, :, None], float(k - 1), 0.0).expand(1, -1, 2)
+        optimiser = torch.optim.Adam(net.parameters(), lr=1e-2)
+        for _ in range(150):
+            optimiser.zero_grad()
+            ((net.outcome_map(x) - target) ** 2).mean().backward()
+            optimiser.step()
+    explorer = differentiable.DifferentiableDisagreement(RotatedFCNPolicy(obs_shape, rotations, width=8), models, differentiable.image_change,
+                                                         lr_policy=3e-3, lr_model=0.0, policy_batch=1)
+    explorer.buffer.add(obs, np.zeros(1, np.int64), obs)
+    share = lambda: torch.softmax(explorer.policy(x), -1)[0, on_object.flatten()].sum().item()
+    before = share()
+    for _ in range(100):
+        explorer.policy_step()
+    assert before < 0.1 and share() > 0.8, (before, share())
