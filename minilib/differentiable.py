@@ -22,7 +22,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import frozen, straight_through
+from minilib.nets import straight_through
 from minilib.normalize import RunningMeanStd
 from minilib.rewards import disagreement, prediction_error
 

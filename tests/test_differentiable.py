@@ -5,13 +5,13 @@ from torch import nn
 
 from minilib import differentiable
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
+from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy, frozen, straight_through
 from minilib.rewards import disagreement
 
 
 def test_a_straight_through_sample_is_one_hot_and_carries_the_gradient_of_the_probabilities():
     logits = torch.randn(6, 5, requires_grad=True)
-    sample = differentiable.straight_through(logits, torch.Generator().manual_seed(0))
+    sample = straight_through(logits, torch.Generator().manual_seed(0))
     assert torch.equal(sample.detach().sum(-1), torch.ones(6)) and set(sample.detach().unique().tolist()) <= {0.0, 1.0}
     weights = torch.randn(6, 5)
     (sample * weights).sum().backward()
@@ -30,7 +30,7 @@ def _tiny_problem(seed=0):
 
 def test_the_policy_gradient_of_the_disagreement_is_nonzero_and_matches_finite_differences():
     ensemble, policy, feat = _tiny_problem()
-    hard = differentiable.straight_through(policy(feat), torch.Generator().manual_seed(1)).detach()
+    hard = straight_through(policy(feat), torch.Generator().manual_seed(1)).detach()
     params = [policy.weight, policy.bias]
     start = [p.detach().clone() for p in params]
 
@@ -41,7 +41,7 @@ def test_the_policy_gradient_of_the_disagreement_is_nonzero_and_matches_finite_d
     with torch.no_grad():
         probs_start = torch.softmax(policy(feat), -1)
     policy.zero_grad()
-    with differentiable.frozen(ensemble):
+    with frozen(ensemble):
         objective().backward()
     analytic = torch.cat([p.grad.flatten() for p in params])
     assert analytic.abs().max() > 1e-4, "no gradient reached the policy"
@@ -79,7 +79,7 @@ def test_it_learns_the_policy_moves_to_the_action_the_members_disagree_on():
                 p -= 0.05 * p.grad
     logits = torch.zeros(4, requires_grad=True)
     optimiser = torch.optim.Adam([logits], lr=0.05)
-    with differentiable.frozen(ensemble):
+    with frozen(ensemble):
         for _ in range(100):
             objective = differentiable.policy_disagreement(ensemble, feat, logits.expand(64, 4)).mean()
             optimiser.zero_grad()
@@ -93,7 +93,7 @@ def test_multi_step_disagreement_is_the_one_step_objective_at_horizon_one_and_re
     torch.manual_seed(3)
     one = differentiable.multi_step_disagreement(ensemble, policy, feat, horizon=1)
     torch.manual_seed(3)
-    same = disagreement(ensemble(feat, differentiable.straight_through(policy(feat))))
+    same = disagreement(ensemble(feat, straight_through(policy(feat))))
     torch.testing.assert_close(one, same)
     torch.manual_seed(3)
     undiscounted_later = differentiable.multi_step_disagreement(ensemble, policy, feat, horizon=3, discount=0.0)
@@ -145,7 +145,7 @@ def test_straight_through_from_the_maps_is_the_straight_through_of_the_ensemble(
     ensemble, obs = _map_ensemble(), torch.rand(2, 4, 16, 16)
     logits = torch.randn(2, ensemble.n_actions, requires_grad=True)
     from_maps = differentiable.straight_through_disagreement(differentiable.outcome_maps(ensemble, obs), logits, 3, torch.Generator().manual_seed(5))
-    with differentiable.frozen(ensemble):
+    with frozen(ensemble):
         direct = differentiable.policy_disagreement(ensemble, obs.repeat_interleave(3, 0), logits.repeat_interleave(3, 0), torch.Generator().manual_seed(5))
     torch.testing.assert_close(from_maps.flatten(), direct)
     grad_maps, = torch.autograd.grad(from_maps.sum(), logits)
