@@ -83,7 +83,7 @@ class TabletopConfig:
 
 
 def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> differentiable.Explorer:
-    """The method's explorer: policy, forward models and target features at the config's sizes."""
+    """The method's explorer: its policy and forward models at the config's sizes, predicting `differentiable.image_change`."""
     if config.method == "random":
         return differentiable.RandomExplorer(n_actions, config.seed)
     outcome_dim = 2 * obs_shape[0]  # differentiable.image_change's
