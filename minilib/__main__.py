@@ -19,8 +19,8 @@ from minilib.envs.atari import FRAME_SKIP
 from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
 from minilib.experiments.results import ResultsFile
-from minilib.experiments.tabletop import METHODS, TABLES, TabletopConfig, TabletopRun
 from minilib.experiments.runs import ResumableRun
+from minilib.experiments.tabletop import METHODS, TABLES, TabletopConfig, TabletopRun
 
 
 def run_resumable(experiment: str, run_name: str, config, build: Callable[[object], ResumableRun], args: argparse.Namespace) -> ResultsFile:

@@ -7,7 +7,6 @@ import math
 from contextlib import contextmanager
 from typing import Iterator
 
-import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -225,8 +224,11 @@ class RotatedFCN(nn.Module):
         self.check(obs)
         if actions.dim() != 1 or actions.shape[0] != obs.shape[0]:
             raise ValueError(f"actions must have shape [{obs.shape[0]}], got {tuple(actions.shape)}")
+        if actions.numel() and (actions.min() < 0 or actions.max() >= self.n_actions):
+            raise ValueError(f"actions must lie in [0, {self.n_actions}), got values in [{int(actions.min())}, {int(actions.max())}]")
         H, W = self.obs_shape[1:]
-        primitive, rotation, y, x = (torch.as_tensor(part) for part in np.unravel_index(actions.numpy(), (2, self.rotations, H, W)))
+        channel, pixel = actions.long() // (H * W), actions.long() % (H * W)  # the flat order's (primitive * R + r, y * W + x)
+        primitive, rotation, y, x = channel // self.rotations, channel % self.rotations, pixel // W, pixel % W
         angles = self.angles[rotation]
         maps = rotate(self.fcn(rotate(obs, angles, "border")), -angles).view(obs.shape[0], 2, self.outputs, H, W)
         return maps[torch.arange(obs.shape[0]), primitive, :, y, x]
@@ -252,8 +254,6 @@ class ActionMapForwardNet(RotatedFCN):
         return super().forward(obs)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        if act.dtype == torch.int64:  # observed actions: only their own rotated copy is needed
-            if act.numel() and (act.min() < 0 or act.max() >= self.n_actions):
-                raise ValueError(f"actions must lie in [0, {self.n_actions}), got values in [{int(act.min())}, {int(act.max())}]")
+        if not act.is_floating_point():  # observed actions: only their own rotated copy is needed
             return self.at_actions(obs, act)
         return torch.einsum("ba,bad->bd", one_hot_actions(act, self.n_actions), self.outcome_map(obs))

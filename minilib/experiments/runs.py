@@ -17,7 +17,7 @@ class ResumableRun:
     """What `python -m minilib` needs of a run: `config` (a dataclass whose `LENGTH` field is the run's
     length), `rows`, `rows_total`, `next_row()`, `wall_seconds`, `summary()` and `length()`."""
 
-    LENGTH = "total_steps"
+    LENGTH: str
 
     @property
     def rows_done(self) -> int:
@@ -38,6 +38,8 @@ class ResumableRun:
 
 class PPORun(ResumableRun):
     """One row per PPO update; subclasses add their metrics to each row by overriding `metrics()`."""
+
+    LENGTH = "total_steps"
 
     def __init__(self, config, trainer: PPOTrainer):
         self.config, self.trainer = config, trainer
