@@ -56,16 +56,17 @@ enduro-results: $(STAMP)
 	@printf '%s\n' 0 1 | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
 		'$(PYTHON) -m minilib --budget course atari --game Enduro --reward disagreement --sticky --seed 0 --differentiable-coef $$0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done Enduro differentiable-coef $$0"'
 
-# The tabletop runs that notebook 04 loads, 2,000 samples each: at the course sizes (32 px, R 8; about 2
-# minutes a run on one thread) the 3D table's three methods and the 2D table's two other estimators; on a
-# 2D table with 8x the actions (64 px, R 16; up to 13 minutes a run) the three methods; three seeds each.
-TABLETOP_RUNS = $(foreach seed,0 1 2,$(foreach method,differentiable reinforce_curiosity random,3d,$(method),$(seed),32,8) \
-	$(foreach method,differentiable_straight_through reinforce_disagreement,2d,$(method),$(seed),32,8)) \
-	2d,differentiable,0,64,16 $(foreach seed,0 1 2,2d,reinforce_curiosity,$(seed),64,16) 2d,differentiable,1,64,16 \
-	2d,differentiable,2,64,16 $(foreach seed,0 1 2,2d,random,$(seed),64,16)
+# The tabletop runs that notebook 04 loads, 2,000 samples each at the course sizes (32 px, R 8), three seeds
+# each: the 3D table's three methods (about 8 minutes a differentiable run on one thread); on the 2D table
+# the two other estimators, and REINFORCE curiosity reusing each round's samples for 4 and 16 policy steps
+# beside the differentiable policy and REINFORCE with their own steps (4 and 1).
+TABLETOP_RUNS = $(foreach seed,0 1 2,3d,differentiable,$(seed),4 3d,reinforce_curiosity,$(seed),1 3d,random,$(seed),1 \
+	2d,differentiable_straight_through,$(seed),4 2d,reinforce_disagreement,$(seed),1 \
+	2d,reinforce_curiosity,$(seed),4 2d,reinforce_curiosity,$(seed),16) \
+	$(foreach seed,0 1 2,2d,differentiable,$(seed),4 2d,reinforce_curiosity,$(seed),1)
 tabletop-results: $(STAMP)
 	@printf '%s\n' $(TABLETOP_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 --size $$3 --rotations $$4 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2 $$3 px R $$4"'
+		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 --policy-steps $$3 --samples 2000 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2, $$3 policy steps"'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -20,7 +20,7 @@ from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
 from minilib.experiments.results import ResultsFile
 from minilib.experiments.runs import ResumableRun
-from minilib.experiments.tabletop import METHODS, TABLES, TabletopConfig, TabletopRun
+from minilib.experiments.tabletop import METHODS, POLICY_STEPS, TABLES, TabletopConfig, TabletopRun
 
 
 def run_resumable(experiment: str, run_name: str, config, build: Callable[[object], ResumableRun], args: argparse.Namespace) -> ResultsFile:
@@ -70,11 +70,13 @@ def atari(args: argparse.Namespace) -> ResultsFile:
 
 def tabletop(args: argparse.Namespace) -> ResultsFile:
     """One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end."""
-    overrides = {name: getattr(args, name) for name in ("samples", "size", "rotations") if getattr(args, name)}
+    overrides = {name: getattr(args, name) for name in ("samples", "size", "rotations", "policy_steps")
+                 if getattr(args, name) is not None}
     config = _valid(TabletopConfig.for_budget, args.budget, table=args.table, method=args.method, seed=args.seed, **overrides)
     sized = TabletopConfig.for_budget(args.budget)
     resized = f"-{config.size}px-r{config.rotations}" if (config.size, config.rotations) != (sized.size, sized.rotations) else ""
-    return run_resumable("tabletop", f"{config.table}-{config.method}{resized}-seed{config.seed}", config, TabletopRun, args)
+    stepped = f"-{config.policy_steps}steps" if config.policy_steps != POLICY_STEPS[config.method] else ""
+    return run_resumable("tabletop", f"{config.table}-{config.method}{resized}{stepped}-seed{config.seed}", config, TabletopRun, args)
 
 
 def _valid(make_config, *args, **kwargs):
@@ -116,6 +118,8 @@ def parser() -> argparse.ArgumentParser:
     table.add_argument("--samples", type=int, default=None, help="actions on the table in all (default: the budget's)")
     table.add_argument("--size", type=int, default=None, help="pixels a side of the image and the action grid (default: the budget's)")
     table.add_argument("--rotations", type=int, default=None, help="orientations of each primitive (default: the budget's)")
+    table.add_argument("--policy-steps", type=int, default=None,
+                       help="the policy's steps after each round of samples (default: the method's, 4 differentiable, 1 REINFORCE)")
     table.set_defaults(run=tabletop)
     return top
 

@@ -162,12 +162,16 @@ class ModelExplorer(Explorer):
     (`outcome(x, x')`, e.g. `image_change`), a replay buffer and the models' step."""
 
     def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, outcome: Callable[[np.ndarray, np.ndarray], torch.Tensor],
-                 lr_policy: float, lr_model: float, batch_size: int = 32, model_steps: int = 1, capacity: int = 100_000, seed: int = 0):
+                 lr_policy: float, lr_model: float, batch_size: int = 32, model_steps: int = 1, policy_steps: int = 1,
+                 capacity: int = 100_000, seed: int = 0):
+        if model_steps < 1 or policy_steps < 1:
+            raise ValueError(f"model_steps and policy_steps must be at least 1, got {model_steps} and {policy_steps}")
         self.policy, self.models, self.outcome = policy, models, outcome
+        self.model_steps, self.policy_steps = model_steps, policy_steps
         self.policy_optimiser = torch.optim.Adam(policy.parameters(), lr=lr_policy)
         self.model_optimiser = torch.optim.Adam(models.parameters(), lr=lr_model)
         self.buffer = ReplayBuffer(policy.obs_shape, capacity)
-        self.batch_size, self.model_steps, self.rng = batch_size, model_steps, np.random.default_rng(seed)
+        self.batch_size, self.rng = batch_size, np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)
 
     @staticmethod
@@ -226,7 +230,10 @@ class DifferentiableDisagreement(ModelExplorer):
 
     def learn(self, obs, actions, next_obs) -> dict[str, float]:
         self.buffer.add(obs, actions, next_obs)
-        return {"model_loss": self.model_step(), "policy_disagreement": self.policy_step()}
+        model_loss = self.model_step()
+        for _ in range(self.policy_steps):
+            policy_disagreement = self.policy_step()
+        return {"model_loss": model_loss, "policy_disagreement": policy_disagreement}
 
 
 class Reinforce(ModelExplorer):
@@ -260,8 +267,9 @@ class Reinforce(ModelExplorer):
         reward = self.intrinsic_reward(obs, actions, next_obs)
         self.reward_stats.update(reward.numpy())
         advantage = (reward - float(self.reward_stats.mean)) / (float(np.sqrt(self.reward_stats.var)) + 1e-8)
-        log_prob = F.log_softmax(self.policy(self.scaled(obs)), dim=-1).gather(-1, torch.as_tensor(actions)[:, None]).squeeze(-1)
-        _step(self.policy_optimiser, -(advantage * log_prob).mean(), "REINFORCE loss")
+        for _ in range(self.policy_steps):
+            log_prob = F.log_softmax(self.policy(self.scaled(obs)), dim=-1).gather(-1, torch.as_tensor(actions)[:, None]).squeeze(-1)
+            _step(self.policy_optimiser, -(advantage * log_prob).mean(), "REINFORCE loss")
         self.buffer.add(obs, actions, next_obs)
         return {"model_loss": self.model_step(), "intrinsic_reward": reward.mean().item()}
 

@@ -15,6 +15,21 @@ def test_bad_tabletop_configs_name_the_valid_choices():
         tabletop.TabletopConfig.for_budget("quick", table="4d")
     with pytest.raises(ValueError, match="multiple of log_every"):
         tabletop.TabletopConfig.for_budget("quick", samples=50)
+    with pytest.raises(ValueError, match="policy_steps and model_steps must be at least 1, got 0"):
+        tabletop.TabletopConfig.for_budget("quick", policy_steps=0)
+
+
+def test_the_differentiable_policy_steps_several_times_a_round_and_reinforce_once_unless_told():
+    steps_taken = {}
+    for method, policy_steps in (("differentiable", None), ("reinforce_curiosity", None), ("reinforce_curiosity", 3)):
+        run = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", method=method, policy_steps=policy_steps, samples=40, log_every=40))
+        run.train(progress=False)
+        first_weight = next(run.explorer.policy.parameters())
+        steps_taken[method, policy_steps] = int(run.explorer.policy_optimiser.state[first_weight]["step"])
+    rounds = 40 // run.config.n_envs
+    assert steps_taken == {("differentiable", None): tabletop.POLICY_STEPS["differentiable"] * rounds,
+                           ("reinforce_curiosity", None): rounds, ("reinforce_curiosity", 3): 3 * rounds}
+    assert tabletop.POLICY_STEPS["differentiable"] > 1 and tabletop.POLICY_STEPS["reinforce_curiosity"] == 1
 
 
 @pytest.mark.parametrize("method", tabletop.METHODS)
@@ -58,6 +73,13 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
     with pytest.raises(SystemExit):
         main([*dirs, "tabletop", "--table", "4d", "--method", "random"])
     assert "invalid choice: '4d' (choose from '2d', '3d')" in capsys.readouterr().err
+    reused = main([*dirs, *run, "--samples", "40", "--policy-steps", "4"])  # not the method's own steps: a run of its own
+    assert reused.csv.name == "2d-reinforce_curiosity-4steps-seed0.csv" and len(reused.rows()) == 1
+    loaded = tabletop.load_cli_results(tmp_path / "r", size=32, rotations=4)  # the quick budget's sizes
+    assert sorted(loaded) == [("2d", "reinforce_curiosity", 1, 0), ("2d", "reinforce_curiosity", 4, 0)]
+    assert len(loaded["2d", "reinforce_curiosity", 1, 0][0]) == 4 and tabletop.load_cli_results(tmp_path / "r") == {}
+    with pytest.raises(SystemExit, match="policy_steps and model_steps must be at least 1, got 0"):
+        main([*dirs, *run, "--policy-steps", "0"])
 
 
 def test_samples_to_reach_finds_the_first_row_at_the_rate():

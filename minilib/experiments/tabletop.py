@@ -28,6 +28,11 @@ from minilib.seeding import seed_everything
 
 TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
 METHODS = ("differentiable", "differentiable_straight_through", "reinforce_curiosity", "reinforce_disagreement", "random")
+# The policy's steps after each round of samples: the disagreement's gradient needs no new sample, so the
+# differentiable policy takes several, on states from the replay buffer; REINFORCE's gradient is for the
+# policy that drew the samples, so it takes one (more reuse the samples of an older policy: an ablation)
+POLICY_STEPS = {"differentiable": 4, "differentiable_straight_through": 4, "reinforce_curiosity": 1, "reinforce_disagreement": 1,
+                "random": 1}
 
 
 @dataclass
@@ -50,7 +55,8 @@ class TabletopConfig:
     lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for differentiable and REINFORCE curiosity on the 2D table (3 seeds each)
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
-    model_steps: int = 1  # the models' minibatch steps after each round of n_envs samples
+    model_steps: int = 4  # the models' minibatch steps after each round of n_envs samples, for every method
+    policy_steps: int | None = None  # the policy's steps after each round; None: the method's own (`POLICY_STEPS`)
     policy_batch: int = 8  # states of the differentiable policy's steps, drawn from the replay buffer
     policy_samples: int = 16  # straight-through samples per state of "differentiable_straight_through"
     entropy_coef: float = 0.1  # weight of the differentiable policy's entropy (in units of its maximum)
@@ -62,6 +68,10 @@ class TabletopConfig:
             raise ValueError(f"unknown table {self.table!r}: choose one of {', '.join(TABLES)}")
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}: choose one of {', '.join(METHODS)}")
+        if self.policy_steps is None:
+            self.policy_steps = POLICY_STEPS[self.method]
+        if self.policy_steps < 1 or self.model_steps < 1:
+            raise ValueError(f"policy_steps and model_steps must be at least 1, got {self.policy_steps} and {self.model_steps}")
         if self.log_every % self.n_envs or self.samples % self.log_every:
             raise ValueError(f"samples ({self.samples}) must be a multiple of log_every ({self.log_every}), "
                              f"and log_every of n_envs ({self.n_envs})")
@@ -70,8 +80,9 @@ class TabletopConfig:
     def for_budget(cls, name: str | None = None, **overrides) -> "TabletopConfig":
         name = budget.validate(name) if name else budget.current()
         sized = budget.pick(
-            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, policy_batch=4, log_every=40, evaluate_after=120),
-            course=dict(samples=2000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4),
+            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, model_steps=1, policy_batch=4, log_every=40,
+                       evaluate_after=120),
+            course=dict(samples=1000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4, log_every=40),
             paper=dict(),
             budget=name,
         )
@@ -94,7 +105,7 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
         models = ForwardEnsemble(config.k, outcome_dim, n_actions, member=member)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
     common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size, model_steps=config.model_steps,
-                  capacity=max(config.samples, config.batch_size), seed=config.seed)
+                  policy_steps=config.policy_steps, capacity=max(config.samples, config.batch_size), seed=config.seed)
     if config.method.startswith("differentiable"):
         samples = config.policy_samples if config.method == "differentiable_straight_through" else None
         return differentiable.DifferentiableDisagreement(policy, models, differentiable.image_change, policy_batch=config.policy_batch,
@@ -212,14 +223,14 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     return touched / (steps // reset_every * reset_every)
 
 
-def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8) -> dict[tuple[str, str, int], tuple[list[dict], dict]]:
+def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8) -> dict[tuple[str, str, int, int], tuple[list[dict], dict]]:
     """The complete runs of `python -m minilib tabletop` on tables of this size and number of orientations (by
-    default the course budget's): (table, method, seed) -> (CSV rows, manifest)."""
+    default the course budget's): (table, method, policy steps, seed) -> (CSV rows, manifest)."""
     runs = {}
     for rows, manifest in complete_runs("tabletop", results_dir).values():
         config = manifest["config"]
         if (config["size"], config["rotations"]) == (size, rotations):
-            runs[config["table"], config["method"], config["seed"]] = (rows, manifest)
+            runs[config["table"], config["method"], config["policy_steps"], config["seed"]] = (rows, manifest)
     return runs
 
 
