@@ -59,11 +59,11 @@ enduro-results: $(STAMP)
 # The tabletop runs that notebook 04 loads, 2,000 samples each at the course sizes (32 px, R 8), three seeds
 # each: the 3D table's three methods (about 8 minutes a differentiable run on one thread); on the 2D table
 # the two other estimators, and REINFORCE curiosity reusing each round's samples for 4 and 16 policy steps
-# beside the differentiable policy and REINFORCE with their own steps (4 and 1).
+# beside the three methods with their own steps (4 for the differentiable policy, 1 for REINFORCE).
 TABLETOP_RUNS = $(foreach seed,0 1 2,3d,differentiable,$(seed),4 3d,reinforce_curiosity,$(seed),1 3d,random,$(seed),1 \
 	2d,differentiable_straight_through,$(seed),4 2d,reinforce_disagreement,$(seed),1 \
 	2d,reinforce_curiosity,$(seed),4 2d,reinforce_curiosity,$(seed),16) \
-	$(foreach seed,0 1 2,2d,differentiable,$(seed),4 2d,reinforce_curiosity,$(seed),1)
+	$(foreach seed,0 1 2,2d,differentiable,$(seed),4 2d,reinforce_curiosity,$(seed),1 2d,random,$(seed),1)
 tabletop-results: $(STAMP)
 	@printf '%s\n' $(TABLETOP_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
 		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 --policy-steps $$3 --samples 2000 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2, $$3 policy steps"'

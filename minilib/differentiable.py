@@ -199,7 +199,9 @@ class DifferentiableDisagreement(ModelExplorer):
 
     The members score every action in one pass (`ActionMapForwardNet`). With `policy_samples=None` the
     objective is `expected_disagreement` over every action; with an integer S it is the paper's
-    straight-through estimate from S sampled actions per state (`straight_through_disagreement`).
+    straight-through estimate from S sampled actions per state (`straight_through_disagreement`). The
+    policy takes `policy_steps` steps after each model step: they ask the frozen models about states
+    already seen, so they need no new sample.
     """
 
     def __init__(self, *args, policy_batch: int = 8, policy_samples: int | None = None, entropy_coef: float = 0.0, **kwargs):
@@ -242,6 +244,8 @@ class Reinforce(ModelExplorer):
 
     The policy's loss is -(r - mean) / std * log pi(a | x) over the latest transitions, with the running
     mean and std of r as the baseline; r is computed before the models learn from those transitions.
+    REINFORCE's gradient is an expectation under the policy that drew the samples, so it takes one step
+    on them; `policy_steps` > 1 reuses them for more, which that gradient does not license (an ablation).
     """
 
     REWARDS = ("prediction_error", "disagreement")

@@ -52,7 +52,7 @@ class TabletopConfig:
     k: int = 5  # ensemble members (disagreement)
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
-    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for differentiable and REINFORCE curiosity on the 2D table (3 seeds each)
+    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for differentiable and REINFORCE curiosity (2D table, 3 seeds, 1 step a round each)
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     model_steps: int = 4  # the models' minibatch steps after each round of n_envs samples, for every method
