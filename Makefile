@@ -57,7 +57,7 @@ enduro-results: $(STAMP)
 		'$(PYTHON) -m minilib --budget course atari --game Enduro --reward disagreement --sticky --seed 0 --differentiable-coef $$0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done Enduro differentiable-coef $$0"'
 
 # The tabletop runs that notebook 04 loads, 2,000 samples each at the course sizes (32 px, R 8), three seeds
-# each: the 3D table's three methods (about 8 minutes a differentiable run on one thread); on the 2D table
+# each: the 3D table's three methods (about 7 minutes a differentiable run on one thread); on the 2D table
 # the two other estimators, and REINFORCE curiosity reusing each round's samples for 4 and 16 policy steps
 # beside the three methods with their own steps (4 for the differentiable policy, 1 for REINFORCE).
 TABLETOP_RUNS = $(foreach seed,0 1 2,3d,differentiable,$(seed),4 3d,reinforce_curiosity,$(seed),1 3d,random,$(seed),1 \
