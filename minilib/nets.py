@@ -165,9 +165,36 @@ class ConvTrunk(nn.Module):
         return self.linear(self.convs(x))
 
 
+def normc_(weight: torch.Tensor, scale: float = 1.0) -> torch.Tensor:
+    """The reference's `normc_initializer(scale)` for a dense kernel [out, in]: each output unit's weights a
+    random direction of norm `scale`."""
+    with torch.no_grad():
+        weight.normal_()
+        return weight.mul_(scale / weight.norm(dim=1, keepdim=True))
+
+
+def reference_init_(module: nn.Module) -> nn.Module:
+    """Initialise as the reference's TF1 layers do: Glorot-uniform conv kernels (`tf.layers.conv2d`), normc(1.0)
+    dense kernels (large-scale-curiosity's `utils.fc`), zero biases.
+
+    PyTorch's defaults (Kaiming-uniform, non-zero biases) give a fixed random CNN a constant part of the
+    features, the same for every input, that dwarfs the part that tells inputs apart.
+    """
+    for layer in module.modules():
+        if isinstance(layer, nn.Conv2d):
+            nn.init.xavier_uniform_(layer.weight)
+        elif isinstance(layer, nn.Linear):
+            normc_(layer.weight)
+        if isinstance(layer, (nn.Conv2d, nn.Linear)) and layer.bias is not None:
+            nn.init.zeros_(layer.bias)
+    return module
+
+
 def random_feature_encoder(obs_shape: tuple[int, int, int], feat_dim: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float) -> nn.Sequential:
-    """Fixed random features phi (Burda et al. 2019): standardised pixels -> an untrained ConvTrunk."""
-    return nn.Sequential(Standardize(obs_mean, obs_std), ConvTrunk(obs_shape, feat_dim)).requires_grad_(False)
+    """Random features phi (Burda et al. 2019): standardised pixels -> a ConvTrunk initialised as the reference's
+    TF1 code (`reference_init_`), no parameter taking a gradient. ICM switches them on to learn its own."""
+    trunk = reference_init_(ConvTrunk(obs_shape, feat_dim))
+    return nn.Sequential(Standardize(obs_mean, obs_std), trunk).requires_grad_(False)
 
 
 def rotate(images: torch.Tensor, angles: torch.Tensor, padding_mode: str = "zeros") -> torch.Tensor:

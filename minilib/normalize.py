@@ -1,12 +1,28 @@
 """Running statistics: observation normalisation and the intrinsic-reward scaling of the reference code.
 
-The reference divides intrinsic rewards by the running std of a discounted return that a per-env
+The reference standardises observations by a random agent's per-pixel mean and one scalar std, the mean of
+the per-pixel stds; it divides intrinsic rewards by the running std of a discounted return that a per-env
 forward filter accumulates forward in time and keeps across updates; no mean is subtracted.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def observation_mean_std(observations: np.ndarray) -> tuple[np.ndarray, float]:
+    """The reference's observation statistics of `observations` [N, ...]: the per-pixel mean [...] and one scalar
+    std, the mean over pixels of each pixel's std over the N samples (`np.std(obs, 0).mean()` in
+    large-scale-curiosity's `random_agent_ob_mean_std`).
+
+    One std over all pixels and samples instead would count the fixed differences between pixels (a wall
+    against the floor) as variation: 4-12x larger on Atari and in the maze, which shrinks every standardised
+    input, and the random features' informative part with it, by as much.
+    """
+    observations = np.asarray(observations, dtype=np.float32)
+    if observations.ndim < 2 or len(observations) < 2:
+        raise ValueError(f"observations must be [N, ...] with N >= 2 samples, got shape {observations.shape}")
+    return observations.mean(axis=0), float(observations.std(axis=0).mean())
 
 
 class RunningMeanStd:

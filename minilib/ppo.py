@@ -1,9 +1,11 @@
 """PPO (Schulman et al. 2017) driven by intrinsic reward, in the manner of CleanRL: one config, one flat loop.
 
-Two value heads, as exploration needs: the extrinsic return is episodic, the intrinsic return is not (the
-end of an episode does not end what the agent has yet to learn, as in the reference code). The advantage
-ext_coef * A_ext + int_coef * A_int is the advantage of the total reward ext_coef * r_ext + int_coef * r_int
-with each part discounted over its own horizon. The intrinsic reward is scaled by the running std of its
+The intrinsic return is non-episodic (the end of an episode does not end what the agent has yet to learn,
+as in the reference code). With intrinsic reward alone (ext_coef = 0, the reference default) the agent has
+one value head, V_int, as the reference's, so that the game's score reaches no parameter of the agent. With
+ext_coef > 0 (the maze's goal) it has a second, V_ext, for the episodic extrinsic return, and the advantage
+ext_coef * A_ext + int_coef * A_int is that of the total reward ext_coef * r_ext + int_coef * r_int with each
+part discounted over its own horizon. The intrinsic reward is scaled by the running std of its
 forward-filtered return (`normalize.IntrinsicRewardScaler`), and the reward module is trained on every
 minibatch of every rollout, alongside the policy, as the reference trains it jointly with the PPO loss.
 With `differentiable_coef` > 0 the policy's loss also ascends the disagreement of its own straight-through
@@ -25,10 +27,10 @@ from tqdm.auto import tqdm
 
 from minilib import budget
 from minilib.nets import ConvTrunk, Standardize, mlp, straight_through
-from minilib.normalize import IntrinsicRewardScaler
+from minilib.normalize import IntrinsicRewardScaler, observation_mean_std
 from minilib.rewards import IntrinsicReward
+from minilib.seeding import derived_seeds, seed_everything
 from minilib.seeding import device as pick_device
-from minilib.seeding import seed_everything
 
 
 @dataclass
@@ -47,9 +49,9 @@ class PPOConfig:
     clip: float = 0.1  # PPO's probability-ratio clip
     ent_coef: float = 0.001  # entropy bonus
     vf_coef: float = 0.5  # weight of the (unclipped, MSE) value losses
-    ext_coef: float = 0.0  # weight of the extrinsic reward (0: pure exploration, the reference default)
+    ext_coef: float = 0.0  # weight of the extrinsic reward (0: pure exploration, the reference default, one value head)
     int_coef: float = 1.0  # weight of the intrinsic reward
-    differentiable_coef: float = 0.0  # weight of the differentiable disagreement term (paper section 5.3 A; 0: off)
+    differentiable_coef: float = 0.0  # weight of the differentiable disagreement term, in units of the surrogate's gradient (section 5.3 A; 0: off)
     clip_ext_reward: bool = True  # clip r_ext to [-1, 1] as the reference does
     hidden: int = 512  # width of the policy's two fully connected layers
     conv: tuple | None = None  # the policy CNN's (channels, kernel, stride) layers; None: nets.conv_spec_for(obs)
@@ -88,31 +90,37 @@ class PPOConfig:
 
 
 class ActorCritic(nn.Module):
-    """The policy: standardised observation -> CNN (or MLP) -> 2 x fc ReLU -> action logits, V_ext, V_int."""
+    """The policy: standardised observation -> CNN (or MLP) -> 2 x fc ReLU -> action logits, V_ext, V_int.
+
+    With `extrinsic_value=False` there is no V_ext head (`value_ext` is None, and so is the V_ext returned):
+    nothing of the extrinsic reward can reach the shared body.
+    """
 
     def __init__(self, obs_shape: tuple[int, ...], n_actions: int, hidden: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float,
-                 conv: tuple | None = None):
+                 conv: tuple | None = None, extrinsic_value: bool = True):
         super().__init__()
         trunk = ConvTrunk(obs_shape, hidden, conv) if len(obs_shape) == 3 else mlp(int(np.prod(obs_shape)), hidden, hidden, n_hidden=1)
         self.body = nn.Sequential(Standardize(obs_mean, obs_std), trunk, nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
-        self.logits, self.value_ext, self.value_int = nn.Linear(hidden, n_actions), nn.Linear(hidden, 1), nn.Linear(hidden, 1)
+        self.logits, self.value_int = nn.Linear(hidden, n_actions), nn.Linear(hidden, 1)
+        self.value_ext = nn.Linear(hidden, 1) if extrinsic_value else None
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
         h = self.body(obs)
-        return self.logits(h), self.value_ext(h).squeeze(-1), self.value_int(h).squeeze(-1)
+        value_ext = self.value_ext(h).squeeze(-1) if self.value_ext is not None else None
+        return self.logits(h), value_ext, self.value_int(h).squeeze(-1)
 
 
 def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tuple[np.ndarray, float]:
-    """Per-pixel mean and one scalar std of the observations of a random agent (the reference's normaliser)."""
+    """The reference's normaliser from about `n_steps` observations of a random agent: the per-pixel mean and
+    one scalar std, the mean of the per-pixel stds (`normalize.observation_mean_std`)."""
     rng = np.random.default_rng(seed)
-    obs, _ = envs.reset(seed=seed)
+    obs, _ = envs.reset(seed=derived_seeds(seed, envs.num_envs, "observation_stats"))
     seen = [obs]
     n_actions = envs.single_action_space.n
     for _ in range(max(1, n_steps // envs.num_envs)):
         obs, *_ = envs.step(rng.integers(n_actions, size=envs.num_envs))
         seen.append(obs)
-    seen = np.concatenate(seen).astype(np.float32)
-    return seen.mean(axis=0), float(seen.std())
+    return observation_mean_std(np.concatenate(seen))
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
@@ -152,9 +160,9 @@ class PPOTrainer:
         self.device = pick_device(config.device)
         self.obs_shape = envs.single_observation_space.shape
         self.obs_mean, self.obs_std = observation_stats(envs, config.obs_norm_steps, config.seed)
-        self.obs, _ = envs.reset(seed=config.seed)
-        self.agent = ActorCritic(self.obs_shape, envs.single_action_space.n, config.hidden,
-                                 torch.as_tensor(self.obs_mean), self.obs_std, config.conv).to(self.device)
+        self.obs, _ = envs.reset(seed=derived_seeds(config.seed, envs.num_envs, "training"))
+        self.agent = ActorCritic(self.obs_shape, envs.single_action_space.n, config.hidden, torch.as_tensor(self.obs_mean),
+                                 self.obs_std, config.conv, extrinsic_value=config.ext_coef != 0).to(self.device)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr)
         self.reward = reward_builder(self.obs_mean, self.obs_std) if reward_builder is not None else None
         if config.differentiable_coef and (self.reward is None or not hasattr(self.reward, "differentiable_reward") or self.reward.uses_next_state):
@@ -173,7 +181,7 @@ class PPOTrainer:
         buf = {
             "obs": np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype),
             "next_obs": np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype),
-            **{k: np.empty((T, N), dtype=np.float32) for k in ("logp", "value_ext", "value_int", "reward_ext")},
+            **{k: np.empty((T, N), dtype=np.float32) for k in ("logp", "value_int", "reward_ext")},
             "action": np.empty((T, N), dtype=np.int64), "done": np.empty((T, N), dtype=bool),
         }
         finished = []
@@ -189,7 +197,9 @@ class PPOTrainer:
                 real_next[done] = np.stack(info["final_obs"][done])
             buf["obs"][t], buf["next_obs"][t], buf["action"][t], buf["done"][t] = self.obs, real_next, action.cpu().numpy(), done
             buf["logp"][t] = dist.log_prob(action).cpu().numpy()
-            buf["value_ext"][t], buf["value_int"][t] = value_ext.cpu().numpy(), value_int.cpu().numpy()
+            buf["value_int"][t] = value_int.cpu().numpy()
+            if value_ext is not None:
+                buf.setdefault("value_ext", np.empty((T, N), dtype=np.float32))[t] = value_ext.cpu().numpy()
             buf["reward_ext"][t] = reward
             self.running_return += reward
             finished.extend(self.running_return[done].tolist())
@@ -243,30 +253,37 @@ class PPOTrainer:
         raw_int, feats = self.intrinsic_rewards(buf)
         reward_seconds = time.perf_counter() - reward_seconds
         scaled_int = self.scaler(raw_int).astype(np.float32)
-        reward_ext = np.clip(buf["reward_ext"], -1, 1) if cfg.clip_ext_reward else buf["reward_ext"]
         with torch.no_grad():
             _, last_ext, last_int = self.agent(self._tensor(self.obs))
-        adv_ext, ret_ext = gae(reward_ext, buf["value_ext"], last_ext.cpu().numpy(), buf["done"], cfg.gamma, cfg.gae_lambda)
         adv_int, ret_int = gae(scaled_int, buf["value_int"], last_int.cpu().numpy(), np.zeros_like(buf["done"]), cfg.gamma_int, cfg.gae_lambda)
-        advantages = cfg.ext_coef * adv_ext + cfg.int_coef * adv_int
-        for name, value in (("extrinsic value", buf["value_ext"]), ("intrinsic value", buf["value_int"]), ("advantage", advantages)):
+        advantages, checked = cfg.int_coef * adv_int, [("intrinsic value", buf["value_int"])]
+        B = cfg.batch_size
+        targets = {"return_int": ret_int.reshape(B)}
+        if self.agent.value_ext is not None:  # ext_coef > 0: the episodic extrinsic return has its own head
+            reward_ext = np.clip(buf["reward_ext"], -1, 1) if cfg.clip_ext_reward else buf["reward_ext"]
+            adv_ext, ret_ext = gae(reward_ext, buf["value_ext"], last_ext.cpu().numpy(), buf["done"], cfg.gamma, cfg.gae_lambda)
+            advantages = advantages + cfg.ext_coef * adv_ext
+            checked.append(("extrinsic value", buf["value_ext"]))
+            targets["return_ext"] = ret_ext.reshape(B)
+        for name, value in checked + [("advantage", advantages)]:
             if not np.all(np.isfinite(value)):
                 raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} holds NaN or inf")
         advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        targets["advantage"] = advantages.reshape(B)
 
-        B = cfg.batch_size
         flat = {k: buf[k].reshape(B, *buf[k].shape[2:]) for k in ("obs", "next_obs", "action", "logp")}
-        targets = {"advantage": advantages.reshape(B), "return_ext": ret_ext.reshape(B), "return_int": ret_int.reshape(B)}
         sums: dict[str, float] = {}
-        for _ in range(cfg.epochs):
-            for index in np.array_split(np.random.permutation(B), cfg.n_minibatches):
-                losses = self._learn(flat, targets, index, feats)
+        counts: dict[str, int] = {}
+        for epoch in range(cfg.epochs):
+            for minibatch, index in enumerate(np.array_split(np.random.permutation(B), cfg.n_minibatches)):
+                # the differentiable term's gradient norm against the surrogate's is measured on the first minibatch
+                losses = self._learn(flat, targets, index, feats, measure=epoch == minibatch == 0)
                 if self.reward is not None:
                     t0 = time.perf_counter()
                     losses.update(self._update_reward(flat, feats, index))
                     reward_seconds += time.perf_counter() - t0
                 for k, v in losses.items():
-                    sums[k] = sums.get(k, 0.0) + v / (cfg.epochs * cfg.n_minibatches)
+                    sums[k], counts[k] = sums.get(k, 0.0) + v, counts.get(k, 0) + 1
 
         self.updates_done += 1
         self.steps_done += B
@@ -276,13 +293,16 @@ class PPOTrainer:
             "update": self.updates_done, "steps": self.steps_done,
             "episodes": len(returns), "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
             "intrinsic_reward": float(raw_int.mean()), "intrinsic_reward_scaled": float(scaled_int.mean()),
-            **sums, "steps_per_second": B / seconds, "reward_module_share": reward_seconds / seconds,
+            **{k: v / counts[k] for k, v in sums.items()}, "steps_per_second": B / seconds,
+            "reward_module_share": reward_seconds / seconds,
         }
         self.history.append(row)
         return row
 
-    def _learn(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray,
-               feats: dict[str, torch.Tensor]) -> dict[str, float]:
+    def losses(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray,
+               feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """PPO's losses on one minibatch: the clipped surrogate, the value losses (V_int's, and V_ext's where it
+        exists), the entropy; with differentiable_coef, the differentiable term and its disagreement."""
         cfg = self.config
         logits, value_ext, value_int = self.agent(self._tensor(flat["obs"][index]))
         dist = Categorical(logits=logits)
@@ -290,31 +310,63 @@ class PPOTrainer:
         ratio = log_ratio.exp()
         advantage = self._tensor(targets["advantage"][index])
         policy_loss = -torch.min(ratio * advantage, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * advantage).mean()
-        value_loss = ((value_ext - self._tensor(targets["return_ext"][index])) ** 2).mean() + \
-                     ((value_int - self._tensor(targets["return_int"][index])) ** 2).mean()
-        entropy = dist.entropy().mean()
-        losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": entropy}
+        value_loss = ((value_int - self._tensor(targets["return_int"][index])) ** 2).mean()
+        if value_ext is not None:
+            value_loss = value_loss + ((value_ext - self._tensor(targets["return_ext"][index])) ** 2).mean()
+        losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": dist.entropy().mean()}
         if cfg.differentiable_coef:
-            losses["differentiable_disagreement"] = self._differentiable_disagreement(logits, feats, index)
+            losses.update(self._differentiable_term(logits, policy_loss, feats, index))
+        with torch.no_grad():
+            losses["approx_kl"] = ((ratio - 1) - log_ratio).mean()
+        return losses
+
+    def _learn(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray,
+               feats: dict[str, torch.Tensor], measure: bool = False) -> dict[str, float]:
+        """One Adam step of the agent on a minibatch; with `measure`, also the differentiable term's gradient
+        norm on the agent's parameters over the surrogate's (two more backward passes)."""
+        cfg = self.config
+        losses = self.losses(flat, targets, index, feats)
         for name, value in losses.items():
             if not torch.isfinite(value):
                 raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} is {value.item()}")
+        logged = {k: v.item() for k, v in losses.items()}
+        if cfg.differentiable_coef and measure:
+            logged["differentiable_grad_ratio"] = self.gradient_ratio(cfg.differentiable_coef * losses["differentiable_term"], losses["policy_loss"])
         self.optimiser.zero_grad(set_to_none=True)
-        total = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+        total = losses["policy_loss"] + cfg.vf_coef * losses["value_loss"] - cfg.ent_coef * losses["entropy"]
         if cfg.differentiable_coef:
-            total = total - cfg.differentiable_coef * losses["differentiable_disagreement"]
+            total = total - cfg.differentiable_coef * losses["differentiable_term"]
         total.backward()
         self.optimiser.step()
-        with torch.no_grad():
-            approx_kl = ((ratio - 1) - log_ratio).mean().item()
-        return {**{k: v.item() for k, v in losses.items()}, "approx_kl": approx_kl}
+        return logged
 
-    def _differentiable_disagreement(self, logits: torch.Tensor, feats: dict[str, torch.Tensor], index: np.ndarray) -> torch.Tensor:
-        """The disagreement of the policy's own straight-through actions on the minibatch's states, in units of the
-        intrinsic reward's running scale (so that it weighs like the normalised advantage), mean over states."""
+    def gradient_ratio(self, loss: torch.Tensor, reference: torch.Tensor) -> float:
+        """||d loss / d theta|| / ||d reference / d theta|| over the agent's parameters theta."""
+        params = [p for p in self.agent.parameters() if p.requires_grad]
+        norms = [torch.sqrt(sum((g ** 2).sum() for g in torch.autograd.grad(x, params, retain_graph=True, allow_unused=True)
+                                if g is not None)) for x in (loss, reference)]
+        return float(norms[0] / norms[1].clamp_min(1e-12))
+
+    def _differentiable_term(self, logits: torch.Tensor, policy_loss: torch.Tensor, feats: dict[str, torch.Tensor],
+                             index: np.ndarray) -> dict[str, torch.Tensor]:
+        """The disagreement of the policy's own straight-through actions on the minibatch's states (mean over
+        states), weighted so that its gradient on the policy has the norm of the surrogate's.
+
+        The raw disagreement's gradient is 0.003-0.01 of the surrogate's (measured on Enduro at the course sizes,
+        even divided by the reward's running scale as an advantage is), so at weight 1 "PPO + differentiable" was PPO;
+        balanced on every minibatch, differentiable_coef says how much it counts against the surrogate (1: as
+        much). Both reach the parameters only through the logits, so their gradients on the logits layer's
+        weight, one matrix product each, measure them: balanced there, the ratio on all the agent's parameters
+        was 0.97-0.98 on Enduro (balanced on the logits themselves, 2.5-4.8). It is logged once an update.
+        """
         rows = torch.as_tensor(index, device=feats["obs"].device)
-        reward = self.reward.differentiable_reward(feats["obs"][rows], straight_through(logits))
-        return reward.mean() / self.scaler.scale
+        disagreement = self.reward.differentiable_reward(feats["obs"][rows], straight_through(logits)).mean()
+        head = self.agent.logits.weight
+        surrogate_grad, = torch.autograd.grad(policy_loss, head, retain_graph=True)
+        disagreement_grad, = torch.autograd.grad(disagreement, head, retain_graph=True)
+        weight = surrogate_grad.norm() / disagreement_grad.norm().clamp_min(1e-12)
+        return {"differentiable_disagreement": disagreement, "differentiable_weight": weight.detach(),
+                "differentiable_term": weight.detach() * disagreement}
 
     def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
         """Run updates up to `n_updates` in all (default: config.n_updates), with a progress bar; return the history."""

@@ -57,7 +57,9 @@ class IntrinsicReward(nn.Module):
 
     def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, lr: float, device: str | torch.device = "cpu"):
         super().__init__()
-        self.encoder = encoder if self.learns_features else encoder.requires_grad_(False).eval()
+        # a learning reward (ICM) trains every parameter of the encoder it is given, even one built frozen
+        # (`nets.random_feature_encoder`); the others freeze it
+        self.encoder = encoder.requires_grad_(self.learns_features).train(self.learns_features)
         self.feat_dim, self.n_actions, self.lr = feat_dim, n_actions, lr
         self.device = torch.device(device)
 
@@ -205,12 +207,18 @@ class ICMReward(IntrinsicReward):
         with torch.no_grad():
             return prediction_error(self.forward_model(feat, self.actions(act)), next_feat)
 
-    def update(self, obs, act, next_obs) -> dict[str, float]:
+    def losses(self, obs, act, next_obs) -> dict[str, torch.Tensor]:
+        """The inverse loss (cross-entropy of the action, through the encoder) and the forward loss (on
+        detached features: the forward model's gradient never reaches the encoder)."""
         feat, next_feat, a = self._encode(obs), self._encode(next_obs), self.actions(act)
         inverse_loss = nn.functional.cross_entropy(self.inverse_model(torch.cat([feat, next_feat], dim=-1)), a.long())
         forward_loss = prediction_error(self.forward_model(feat.detach(), a), next_feat.detach()).mean()
-        total = (1 - self.beta) * inverse_loss + self.beta * forward_loss
-        return self._step(total, forward_loss=forward_loss, inverse_loss=inverse_loss)
+        return {"forward_loss": forward_loss, "inverse_loss": inverse_loss}
+
+    def update(self, obs, act, next_obs) -> dict[str, float]:
+        losses = self.losses(obs, act, next_obs)
+        total = (1 - self.beta) * losses["inverse_loss"] + self.beta * losses["forward_loss"]
+        return self._step(total, **losses)
 
 
 REWARDS: dict[str, Callable[..., IntrinsicReward]] = {
@@ -234,9 +242,12 @@ ENSEMBLE_REWARDS = ("disagreement", "pred_error_variance")  # the rewards that t
 
 def make_on_random_features(name: str, obs_shape: tuple[int, int, int], n_actions: int, obs_mean: np.ndarray,
                             obs_std: float, feat_dim: int, k: int = 5, **kwargs) -> IntrinsicReward:
-    """`make(name)` on fixed random CNN features of the standardised image (navigation and Atari, paper section 4).
+    """`make(name)` on random CNN features of the standardised image (navigation and Atari, paper section 4):
+    `obs_mean` per pixel and the scalar `obs_std` of `normalize.observation_mean_std`, the CNN initialised as the
+    reference's (`nets.random_feature_encoder`).
 
-    ICM trains its copy of the CNN; the others keep it fixed. `k` goes to the ensemble rewards only.
+    ICM trains its copy of the CNN by its inverse loss; the others keep it fixed. `k` goes to the ensemble
+    rewards only.
     """
     encoder = random_feature_encoder(obs_shape, feat_dim, torch.as_tensor(obs_mean), obs_std)
     if name in ENSEMBLE_REWARDS:

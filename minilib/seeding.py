@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 DEVICES = ("auto", "cpu", "cuda")
+SEED_BOUND = 2**31  # environment seeds below this: ALE takes a signed 32-bit seed
 
 
 def seed_everything(seed: int) -> np.random.Generator:
@@ -18,6 +19,20 @@ def seed_everything(seed: int) -> np.random.Generator:
     np.random.seed(int(seed) % 2**32)
     torch.manual_seed(int(seed))
     return np.random.default_rng(int(seed))
+
+
+def derived_seeds(seed: int, n: int, *stream: int | str) -> list[int]:
+    """`n` environment seeds for one stream of a run (e.g. `"training"`, or `"tables", 3` on the third resume),
+    hashed from (seed, *stream) by NumPy's SeedSequence.
+
+    Consecutive seeds s, ..., s + n - 1 (what a vector env does with `reset(seed=s)`) would let runs with seeds
+    0 and 1 share n - 1 of their environments' streams; hashed ones share none, across runs or streams.
+    """
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    words = [int.from_bytes(part.encode(), "little") if isinstance(part, str) else int(part) for part in stream]
+    state = np.random.SeedSequence([int(seed), *words]).generate_state(n, dtype=np.uint64)
+    return [int(s % SEED_BOUND) for s in state]
 
 
 def device(name: str = "auto") -> torch.device:

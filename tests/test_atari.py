@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from minilib.envs.atari import EPISODE_CAP, STICKY_PROBABILITY, AtariVector, make_atari
-from minilib.nets import DQN_2013_CONV, REFERENCE_CONV, ConvTrunk
+from minilib.nets import DQN_2013_CONV, REFERENCE_CONV, ConvTrunk, random_feature_encoder
 
 
 def test_observations_are_four_stacked_84x84_grey_frames():
@@ -97,6 +97,23 @@ def test_the_feature_cnn_matches_the_reference_layer_by_layer():
     assert trunk(torch.zeros(2, 4, 84, 84)).shape == (2, 512)
     assert all(isinstance(m, torch.nn.LeakyReLU) and m.negative_slope == 0.2
                for m in trunk.convs if isinstance(m, torch.nn.LeakyReLU))
+
+
+def test_the_random_feature_cnn_is_initialised_as_the_references_tf1_layers():
+    torch.manual_seed(0)
+    encoder = random_feature_encoder((4, 84, 84), 512, torch.full((4, 84, 84), 50.0), 5.0)
+    convs = [m for m in encoder.modules() if isinstance(m, torch.nn.Conv2d)]
+    for conv in convs:  # Glorot-uniform: U(-b, b), b = sqrt(6 / (fan_in + fan_out)), variance b^2 / 3
+        fan_in, fan_out = conv.in_channels * conv.kernel_size[0] ** 2, conv.out_channels * conv.kernel_size[0] ** 2
+        bound = (6 / (fan_in + fan_out)) ** 0.5
+        assert conv.weight.abs().max() <= bound and conv.weight.var().item() == pytest.approx(bound**2 / 3, rel=0.05)
+    linear = encoder[1].linear  # normc(1.0): every output unit's weights a unit vector
+    torch.testing.assert_close(linear.weight.norm(dim=1), torch.ones(512))
+    assert all(torch.count_nonzero(layer.bias) == 0 for layer in [*convs, linear])
+    assert not any(p.requires_grad for p in encoder.parameters())
+    # with zero biases the features of the mean observation are 0 (up to rounding): no constant part dwarfs what tells inputs apart
+    assert encoder(torch.full((1, 4, 84, 84), 50.0)).abs().max() < 1e-6
+    assert encoder(torch.randint(0, 256, (2, 4, 84, 84), dtype=torch.uint8)).abs().mean() > 0.1
 
 
 def test_the_cli_runs_an_atari_agent_on_intrinsic_reward_alone(tmp_path):

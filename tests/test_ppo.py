@@ -142,13 +142,46 @@ def test_a_nan_in_training_stops_the_run_and_names_the_quantity_and_update():
         trainer.run_update()
 
 
-def test_a_nan_value_head_names_the_value():
-    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2)
+@pytest.mark.parametrize("head, name", [("value_ext", "extrinsic value"), ("value_int", "intrinsic value")])
+def test_a_nan_value_head_names_the_value(head, name):
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2, ext_coef=1.0)
     trainer = ppo.PPOTrainer(_cartpole(2), config)
     with torch.no_grad():
-        trainer.agent.value_ext.bias.fill_(float("nan"))
-    with pytest.raises(FloatingPointError, match="PPO update 1: the extrinsic value holds NaN"):
+        getattr(trainer.agent, head).bias.fill_(float("nan"))
+    with pytest.raises(FloatingPointError, match=f"PPO update 1: the {name} holds NaN"):
         trainer.run_update()
+
+
+class ScoreChanged(gym.Wrapper):
+    """The same game with another score: the reward times -3, plus noise of its own (the dynamics untouched)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.noise = np.random.default_rng(0)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, -3.0 * reward + float(self.noise.normal()), terminated, truncated, info
+
+
+def _agent_after_one_update(ext_coef, change_score):
+    make = (lambda: ScoreChanged(gym.make("CartPole-v1"))) if change_score else partial(gym.make, "CartPole-v1")
+    config = ppo.PPOConfig.for_budget("quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4, ext_coef=ext_coef, seed=3)
+    trainer = ppo.PPOTrainer(ppo.make_vector_env(make, 4), config, _disagreement_builder)
+    trainer.run_update()
+    return trainer.agent
+
+
+@pytest.mark.parametrize("ext_coef", [0.0, 0.5])
+def test_with_intrinsic_reward_alone_the_score_reaches_no_parameter_of_the_agent(ext_coef):
+    # the same seed, the same dynamics, two different scores: with ext_coef 0 every parameter ends equal, as if
+    # the agent had never been shown a score; with ext_coef > 0 the score counts, through V_ext and the advantage
+    agents = [_agent_after_one_update(ext_coef, change_score) for change_score in (False, True)]
+    same = [torch.equal(a, b) for a, b in zip(*(agent.state_dict().values() for agent in agents))]
+    if ext_coef == 0:
+        assert agents[0].value_ext is None and all(same)
+    else:
+        assert agents[0].value_ext is not None and not all(same)
 
 
 def test_the_trainer_demands_same_step_autoreset_and_matching_env_count():
@@ -160,20 +193,44 @@ def test_the_trainer_demands_same_step_autoreset_and_matching_env_count():
         ppo.PPOTrainer(_cartpole(3), config)
 
 
+def _differentiable_trainer(coef):
+    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4, differentiable_coef=coef)
+    return ppo.PPOTrainer(_cartpole(4), config, _disagreement_builder)
+
+
+def _minibatch_losses(trainer, size=64):
+    # the losses of one minibatch of a fresh rollout, as run_update computes them
+    buf = trainer.collect()
+    raw_int, feats = trainer.intrinsic_rewards(buf)
+    B = trainer.config.batch_size
+    flat = {k: buf[k].reshape(B, *buf[k].shape[2:]) for k in ("obs", "next_obs", "action", "logp")}
+    targets = {"advantage": np.random.default_rng(0).normal(size=B).astype(np.float32), "return_int": np.zeros(B, np.float32)}
+    return trainer.losses(flat, targets, np.arange(size), feats)
+
+
 def test_the_differentiable_disagreement_term_sends_a_gradient_to_the_policy_and_none_to_the_ensemble():
-    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4, differentiable_coef=1.0)
-    build = lambda m, s: rewards.make("disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
-    trainer = ppo.PPOTrainer(_cartpole(4), config, build)
+    trainer = _differentiable_trainer(1.0)
     row = trainer.run_update()
     assert row["differentiable_disagreement"] > 0
-    buf = trainer.collect()
-    _, feats = trainer.intrinsic_rewards(buf)
-    obs = torch.as_tensor(buf["obs"].reshape(-1, 4)[:32])
+    losses = _minibatch_losses(trainer)
     trainer.agent.zero_grad()
     trainer.reward.ensemble.zero_grad(set_to_none=True)
-    trainer._differentiable_disagreement(trainer.agent(obs)[0], feats, np.arange(32)).backward()
+    losses["differentiable_term"].backward()
     assert trainer.agent.logits.weight.grad.abs().max() > 0
     assert all(p.grad is None for p in trainer.reward.ensemble.parameters())
+
+
+@pytest.mark.parametrize("coef", [1.0, 0.1])
+def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient_says(coef):
+    # the raw disagreement's gradient is orders of magnitude below the surrogate's; at coefficient 1 the term's
+    # gradient norm on the agent's parameters is of the order of the surrogate's, at 0.1 ten times less
+    trainer = _differentiable_trainer(coef)
+    row = trainer.run_update()
+    losses = _minibatch_losses(trainer)
+    raw = trainer.gradient_ratio(losses["differentiable_disagreement"], losses["policy_loss"])
+    weighted = trainer.gradient_ratio(coef * losses["differentiable_term"], losses["policy_loss"])
+    assert raw < 0.1 and 0.2 * coef < weighted < 5 * coef, (raw, weighted)
+    assert 0.2 * coef < row["differentiable_grad_ratio"] < 5 * coef  # logged in every row
 
 
 def test_the_differentiable_term_refuses_a_reward_that_needs_the_next_state():

@@ -169,3 +169,25 @@ def test_rewards_built_on_the_next_state_depend_on_it(name):
 def test_rewards_of_the_next_state_refuse_to_score_without_it(name):
     with pytest.raises(ValueError, match="needs next_obs"):
         _make(name).reward(torch.randn(3, 4), torch.zeros(3, dtype=torch.long))
+
+
+def test_icm_built_as_the_experiments_build_it_learns_its_cnn_from_the_inverse_loss_alone():
+    # make_on_random_features hands every reward a CNN built frozen (nets.random_feature_encoder); ICM must train it
+    torch.manual_seed(0)
+    obs = torch.randint(0, 256, (64, 1, 16, 32), dtype=torch.uint8)
+    act = torch.randint(5, (64,))
+    next_obs = torch.roll(obs, shifts=1, dims=-1)
+    built = {name: rewards.make_on_random_features(name, (1, 16, 32), 5, np.full((1, 16, 32), 128.0), 60.0, feat_dim=16,
+                                                   hidden=16, n_blocks=1, lr=1e-3) for name in ("icm", "prediction_error")}
+    before = {name: [p.clone() for p in model.encoder.parameters()] for name, model in built.items()}
+    for model in built.values():
+        for _ in range(3):
+            model.update(obs, act, next_obs)
+    changed = {name: any(not torch.equal(a, b) for a, b in zip(before[name], model.encoder.parameters())) for name, model in built.items()}
+    assert changed == {"icm": True, "prediction_error": False}
+    icm = built["icm"]
+    losses = icm.losses(obs, act, next_obs)
+    from_forward = torch.autograd.grad(losses["forward_loss"], list(icm.encoder.parameters()), allow_unused=True)
+    from_inverse = torch.autograd.grad(losses["inverse_loss"], list(icm.encoder.parameters()), allow_unused=True)
+    assert all(g is None for g in from_forward)  # the forward model sees detached features
+    assert all(g is not None for g in from_inverse) and any(g.abs().max() > 0 for g in from_inverse)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ale_py
 import gymnasium as gym
+import numpy as np
 from ale_py.vector_env import AtariVectorEnv
 from gymnasium.wrappers import AtariPreprocessing, FrameStackObservation, TimeLimit
 
@@ -67,6 +68,11 @@ class AtariVector(AtariVectorEnv):
                          reward_clipping=False, episodic_life=False, frameskip=FRAME_SKIP, maxpool=True, grayscale=True,
                          img_height=SCREEN_SIZE, img_width=SCREEN_SIZE, stack_num=FRAME_STACK,
                          max_num_frames_per_episode=episode_cap * FRAME_SKIP, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+
+    def reset(self, *, seed: int | list[int] | np.ndarray | None = None, options: dict | None = None):
+        """As ale-py's, also taking one seed per env as a list (`seeding.derived_seeds`); an int seeds the
+        emulators with seed, seed + 1, ... as ale-py does."""
+        return super().reset(seed=np.asarray(seed, dtype=np.int64) if isinstance(seed, list) else seed, options=options)
 
     def __reduce__(self):
         return AtariVector, self.settings

@@ -1,6 +1,7 @@
 """PPO on Atari driven by intrinsic reward alone (paper sections 5.1 and 5.2 C).
 
-The game's score is never shown to the agent (ext_coef 0): it is logged only, to measure exploration.
+The game's score is never shown to the agent (ext_coef 0, so the agent has no extrinsic value head either):
+it is logged only, to measure exploration.
 Every reward works on fixed random features of the reference CNN at every budget; the forward models are
 the reference's residual nets at the paper budget and narrower below it, and below the paper budget the
 policy's CNN is Mnih et al. 2013's smaller one (a third of the reference's multiply-adds: PPO's update over
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import partial
+
 import numpy as np
 
 from minilib import budget, ppo, rewards
@@ -18,6 +20,7 @@ from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id, make_atari
 from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import PPORun
 from minilib.nets import DQN_2013_CONV
+from minilib.seeding import derived_seeds
 
 
 @dataclass
@@ -85,7 +88,8 @@ class AtariRun(PPORun):
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self.trainer.obs, _ = self.trainer.envs.reset(seed=self.config.seed + self.trainer.updates_done)
+        self.trainer.obs, _ = self.trainer.envs.reset(seed=derived_seeds(self.config.seed, self.trainer.config.n_envs, "resume",
+                                                                         self.trainer.updates_done))
         self.trainer.running_return[:] = 0.0
 
     def metrics(self) -> dict:
@@ -96,7 +100,7 @@ def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, s
     """The score of one whole episode of a uniformly random policy in each of `n_episodes` envs: the floor
     that an exploring agent should rise above (one episode each, so that short ones are not overcounted)."""
     envs = AtariVector(game, n_episodes, sticky)
-    envs.reset(seed=seed)
+    envs.reset(seed=derived_seeds(seed, n_episodes, "random_agent"))
     rng = np.random.default_rng(seed)
     running, scores = np.zeros(n_episodes), np.full(n_episodes, np.nan)
     while np.isnan(scores).any():

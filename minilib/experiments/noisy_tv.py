@@ -19,6 +19,7 @@ from minilib import budget, ppo, rewards
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
 from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import PPORun
+from minilib.normalize import observation_mean_std
 from minilib.seeding import seed_everything
 
 
@@ -178,8 +179,8 @@ def random_agent_probe(config: NoisyTVConfig, n_updates: int = 150, batch_size: 
             obs = maze.reset()[0] if terminated or truncated else next_obs
         return tuple(np.stack(part) for part in zip(*batch))
 
-    warmup = stream(2048)[0].astype(np.float32)
-    module = reward_builder(config, maze.observation_space.shape, maze.action_space.n)(warmup.mean(axis=0), float(warmup.std()))
+    obs_mean, obs_std = observation_mean_std(stream(2048)[0])
+    module = reward_builder(config, maze.observation_space.shape, maze.action_space.n)(obs_mean, obs_std)
     probes = probe_transitions(config.tv, n_channels=config.n_channels)
     seen, ratios = [], []
     for update in range(1, n_updates + 1):

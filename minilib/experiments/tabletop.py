@@ -24,7 +24,7 @@ from minilib.ensemble import ForwardEnsemble
 from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import ResumableRun
 from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
-from minilib.seeding import seed_everything
+from minilib.seeding import derived_seeds, seed_everything
 
 TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
 METHODS = ("differentiable", "differentiable_straight_through", "reinforce_curiosity", "reinforce_disagreement", "random")
@@ -153,7 +153,8 @@ class TabletopRun(ResumableRun):
 
     def _set_tables(self) -> None:
         self.tables = make_tables(self.config)
-        self.obs, _ = self.tables.reset(seed=self.config.seed + len(self.rows))
+        # a new stream of table layouts on every (re)start: from the run's seed and the rows made before it
+        self.obs, _ = self.tables.reset(seed=derived_seeds(self.config.seed, self.config.n_envs, "tables", len(self.rows)))
 
     def __getstate__(self) -> dict:
         return {name: value for name, value in self.__dict__.items() if name not in ("tables", "obs")}
@@ -203,24 +204,28 @@ class TabletopRun(ResumableRun):
                 "reached_evaluate_after": self.kept_at is not None}
 
 
-def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3, steps: int = 80, reset_every: int = 10,
-             seed: int = 1000) -> float:
+def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3, steps: int = 80, reset_every: int = 10) -> float:
     """The held-out test of section 5.3: the share of `steps` actions of the run's kept policy (sampled, no
     learning; the last policy if none was kept) that touch one of `n_objects` objects of `object_set`, the
-    table reset every `reset_every`. Random actions for the random method."""
+    table reset every `reset_every`. Random actions for the random method.
+
+    The tables and the action draws come from the run's seed: every method of one seed meets the same
+    tables, and each seed other ones."""
     config = run.config
     env = gym.make(TABLES[config.table], **config.env_kwargs(n_objects=n_objects, object_set=object_set, max_steps=reset_every))
     policy = run.kept_policy or getattr(run.explorer, "policy", None)
-    generator, rng = torch.Generator().manual_seed(seed), np.random.default_rng(seed)
+    episodes = steps // reset_every
+    *table_seeds, action_seed = derived_seeds(config.seed, episodes + 1, "held_out")
+    generator, rng = torch.Generator().manual_seed(action_seed), np.random.default_rng(action_seed)
     touched = 0
-    for episode in range(steps // reset_every):
-        obs, _ = env.reset(seed=seed + episode)
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=table_seeds[episode])
         for _ in range(reset_every):
             action = differentiable.sample_actions(policy, obs[None], generator)[0] if policy is not None else rng.integers(env.action_space.n)
             obs, _, _, _, info = env.step(int(action))
             touched += info["interaction"]
     env.close()
-    return touched / (steps // reset_every * reset_every)
+    return touched / (episodes * reset_every)
 
 
 def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8) -> dict[tuple[str, str, int, int], tuple[list[dict], dict]]:
