@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark atari-results enduro-results tabletop-results clean
+.PHONY: setup run test unit notebooks lab benchmark noisy-tv-results atari-results enduro-results tabletop-results clean
 
 setup: $(STAMP)
 
@@ -37,6 +37,14 @@ lab: $(STAMP)
 
 benchmark: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PYTHON) "$$b" || exit 1; done
+
+# The noisy-TV runs that notebook 02 loads: the five rewards, with and without the TV, seeds 0-4, at the course
+# budget (65,536 steps, about a minute each on one thread), two at a time.
+REWARDS_ALL = disagreement prediction_error icm pred_error_variance dropout_disagreement
+NOISY_TV_RUNS = $(foreach reward,$(REWARDS_ALL),$(foreach tv,--tv --no-tv,$(foreach seed,0 1 2 3 4,$(reward),$(tv),$(seed))))
+noisy-tv-results: $(STAMP)
+	@printf '%s\n' $(NOISY_TV_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
+		'$(PYTHON) -m minilib --budget course noisy_tv --reward $$0 $$1 --seed $$2 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2"'
 
 # The Atari runs that notebook 03 loads: 1M frames each at the course sizes, two at a time on one thread each
 # (about 16 minutes a pair on 2 cores). Run again to resume; FRAMES=4000000 extends every run.
