@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark noisy-tv-results atari-results enduro-results tabletop-results clean
+.PHONY: setup run test unit notebooks lab benchmark noisy-tv-results atari-results enduro-results tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -64,17 +64,22 @@ enduro-results: $(STAMP)
 	@printf '%s\n' 0 1 | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
 		'$(PYTHON) -m minilib --budget course atari --game Enduro --reward disagreement --sticky --seed 0 --differentiable-coef $$0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done Enduro differentiable-coef $$0"'
 
-# The tabletop runs that notebook 04 loads, 2,000 samples each at the course sizes (32 px, R 8), three seeds
-# each: the 3D table's three methods (about 7 minutes a differentiable run on one thread); on the 2D table
-# the two other estimators, and REINFORCE curiosity reusing each round's samples for 4 and 16 policy steps
-# beside the three methods with their own steps (4 for the differentiable policy, 1 for REINFORCE).
-TABLETOP_RUNS = $(foreach seed,0 1 2,3d,differentiable,$(seed),4 3d,reinforce_curiosity,$(seed),1 3d,random,$(seed),1 \
-	2d,differentiable_straight_through,$(seed),4 2d,reinforce_disagreement,$(seed),1 \
-	2d,reinforce_curiosity,$(seed),4 2d,reinforce_curiosity,$(seed),16) \
-	$(foreach seed,0 1 2,2d,differentiable,$(seed),4 2d,reinforce_curiosity,$(seed),1 2d,random,$(seed),1)
+# The tabletop runs that notebook 04 loads, at the course sizes (32 px, R 8). First the tuning: on seeds 0-2 of
+# the 2D table, every learning method at 1, 4 and 16 policy steps a round, 1,000 samples each (the longest first,
+# so that the two processes finish together); each method's best, by its mean interaction rate, is
+# tabletop.POLICY_STEPS. Then the results: both tables, every method at its tuned steps, the fresh seeds 3-7.
+LEARNING_METHODS = differentiable differentiable_exact reinforce_disagreement reinforce_curiosity
+TABLETOP_TUNING = $(foreach steps,16 4 1,$(foreach method,$(LEARNING_METHODS),$(foreach seed,0 1 2,$(method),$(seed),$(steps)))) \
+	$(foreach seed,0 1 2,random,$(seed),1)
+tabletop-tuning: $(STAMP)
+	@printf '%s\n' $(TABLETOP_TUNING) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
+		'$(PYTHON) -m minilib --budget course tabletop --table 2d --method $$0 --seed $$1 --policy-steps $$2 --samples 1000 > /dev/null 2>&1 && echo "done 2d $$0 seed $$1, $$2 policy steps"'
+
+TABLETOP_SAMPLES ?= 1000
+TABLETOP_RESULTS = $(foreach table,3d 2d,$(foreach method,$(LEARNING_METHODS) random,$(foreach seed,3 4 5 6 7,$(table),$(method),$(seed))))
 tabletop-results: $(STAMP)
-	@printf '%s\n' $(TABLETOP_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 --policy-steps $$3 --samples 2000 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2, $$3 policy steps"'
+	@printf '%s\n' $(TABLETOP_RESULTS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
+		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 --samples $(TABLETOP_SAMPLES) > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2"'
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -75,8 +75,8 @@ def tabletop(args: argparse.Namespace) -> ResultsFile:
     config = _valid(TabletopConfig.for_budget, args.budget, table=args.table, method=args.method, seed=args.seed, **overrides)
     sized = TabletopConfig.for_budget(args.budget)
     resized = f"-{config.size}px-r{config.rotations}" if (config.size, config.rotations) != (sized.size, sized.rotations) else ""
-    stepped = f"-{config.policy_steps}steps" if config.policy_steps != POLICY_STEPS[config.method] else ""
-    return run_resumable("tabletop", f"{config.table}-{config.method}{resized}{stepped}-seed{config.seed}", config, TabletopRun, args)
+    run_name = f"{config.table}-{config.method}{resized}-{config.policy_steps}steps-seed{config.seed}"
+    return run_resumable("tabletop", run_name, config, TabletopRun, args)
 
 
 def _valid(make_config, *args, **kwargs):
@@ -119,7 +119,8 @@ def parser() -> argparse.ArgumentParser:
     table.add_argument("--size", type=int, default=None, help="pixels a side of the image and the action grid (default: the budget's)")
     table.add_argument("--rotations", type=int, default=None, help="orientations of each primitive (default: the budget's)")
     table.add_argument("--policy-steps", type=int, default=None,
-                       help="the policy's steps after each round of samples (default: the method's, 4 differentiable, 1 REINFORCE)")
+                       help="the policy's steps after each round of samples (default: the method's tuned ones, "
+                            + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random") + ")")
     table.set_defaults(run=tabletop)
     return top
 

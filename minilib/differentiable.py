@@ -157,17 +157,23 @@ class RandomExplorer(Explorer):
         return self.rng.integers(self.n_actions, size=len(obs))
 
 
+def normalised_entropy(logits: torch.Tensor) -> torch.Tensor:
+    """The policy's entropy in units of its maximum, log A, averaged over states: 1 for uniform actions."""
+    return -(F.softmax(logits, -1) * F.log_softmax(logits, -1)).sum(-1).mean() / np.log(logits.shape[-1])
+
+
 class ModelExplorer(Explorer):
     """The parts shared by the learning explorers: a policy, forward models f(x, a) of what an action does
-    (`outcome(x, x')`, e.g. `image_change`), a replay buffer and the models' step."""
+    (`outcome(x, x')`, e.g. `image_change`), a replay buffer, the models' step, and the policy's step with
+    the entropy bonus that every method gets alike."""
 
     def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, outcome: Callable[[np.ndarray, np.ndarray], torch.Tensor],
                  lr_policy: float, lr_model: float, batch_size: int = 32, model_steps: int = 1, policy_steps: int = 1,
-                 capacity: int = 100_000, seed: int = 0):
+                 entropy_coef: float = 0.0, capacity: int = 100_000, seed: int = 0):
         if model_steps < 1 or policy_steps < 1:
             raise ValueError(f"model_steps and policy_steps must be at least 1, got {model_steps} and {policy_steps}")
         self.policy, self.models, self.outcome = policy, models, outcome
-        self.model_steps, self.policy_steps = model_steps, policy_steps
+        self.model_steps, self.policy_steps, self.entropy_coef = model_steps, policy_steps, entropy_coef
         self.policy_optimiser = torch.optim.Adam(policy.parameters(), lr=lr_policy)
         self.model_optimiser = torch.optim.Adam(models.parameters(), lr=lr_model)
         self.buffer = ReplayBuffer(policy.obs_shape, capacity)
@@ -193,22 +199,28 @@ class ModelExplorer(Explorer):
             _step(self.model_optimiser, loss, "forward-model loss")
         return loss.item()
 
+    def policy_update(self, loss: torch.Tensor, logits: torch.Tensor, name: str) -> None:
+        """One Adam step of the policy on `loss` minus the entropy bonus (in units of its maximum), which keeps
+        a policy from settling on one action before the models know it."""
+        _step(self.policy_optimiser, loss - self.entropy_coef * normalised_entropy(logits), name)
+
 
 class DifferentiableDisagreement(ModelExplorer):
     """Paper eq. 2: the policy ascends the ensemble's disagreement on its own actions, the ensemble frozen.
 
-    The members score every action in one pass (`ActionMapForwardNet`). With `policy_samples=None` the
-    objective is `expected_disagreement` over every action; with an integer S it is the paper's
-    straight-through estimate from S sampled actions per state (`straight_through_disagreement`). The
+    The members score every action in one pass (`ActionMapForwardNet`). With an integer `policy_samples` S
+    the objective is the paper's straight-through estimate from S sampled actions per state
+    (`straight_through_disagreement`); with None it is `expected_disagreement` over every action, exact, which
+    the paper does not use (it needs the disagreement of every action, which the action-map models give). The
     policy takes `policy_steps` steps after each model step: they ask the frozen models about states
     already seen, so they need no new sample.
     """
 
-    def __init__(self, *args, policy_batch: int = 8, policy_samples: int | None = None, entropy_coef: float = 0.0, **kwargs):
+    def __init__(self, *args, policy_batch: int = 8, policy_samples: int | None = None, **kwargs):
         super().__init__(*args, **kwargs)
         if policy_samples is not None and policy_samples < 1:
             raise ValueError(f"policy_samples must be None (the exact expectation) or at least 1, got {policy_samples}")
-        self.policy_batch, self.policy_samples, self.entropy_coef = policy_batch, policy_samples, entropy_coef
+        self.policy_batch, self.policy_samples = policy_batch, policy_samples
 
     def objective(self, obs: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
         """The mean disagreement of the policy's actions on these states, differentiable in the logits."""
@@ -223,11 +235,10 @@ class DifferentiableDisagreement(ModelExplorer):
         obs = self.scaled(self.buffer.obs[self.buffer.sample(self.policy_batch, self.rng)])
         logits = self.policy(obs)
         objective = self.objective(obs, logits)
-        # ascend log(mean disagreement): eq. 2's direction, free of the disagreement's scale, which falls by
-        # orders of magnitude as the models learn and would otherwise sink below Adam's epsilon; the entropy
-        # (in units of its maximum) keeps the policy from settling on one action before the models know it
-        entropy = -(F.softmax(logits, -1) * F.log_softmax(logits, -1)).sum(-1).mean() / np.log(logits.shape[-1])
-        _step(self.policy_optimiser, -torch.log(objective + 1e-12) - self.entropy_coef * entropy, "disagreement of the policy's actions")
+        # ascend log(mean disagreement), not eq. 2's disagreement itself: the same direction, free of the
+        # disagreement's scale, which falls by orders of magnitude as the models learn and would otherwise sink
+        # below Adam's epsilon
+        self.policy_update(-torch.log(objective + 1e-12), logits, "disagreement of the policy's actions")
         return objective.item()
 
     def learn(self, obs, actions, next_obs) -> dict[str, float]:
@@ -244,8 +255,9 @@ class Reinforce(ModelExplorer):
 
     The policy's loss is -(r - mean) / std * log pi(a | x) over the latest transitions, with the running
     mean and std of r as the baseline; r is computed before the models learn from those transitions.
-    REINFORCE's gradient is an expectation under the policy that drew the samples, so it takes one step
-    on them; `policy_steps` > 1 reuses them for more, which that gradient does not license (an ablation).
+    REINFORCE's gradient is an expectation under the policy that drew the samples: `policy_steps` > 1 reuses
+    them after the policy has moved, which the gradient does not license but which may still pay (the
+    tabletop experiment tunes the number of steps for every method alike).
     """
 
     REWARDS = ("prediction_error", "disagreement")
@@ -272,8 +284,9 @@ class Reinforce(ModelExplorer):
         self.reward_stats.update(reward.numpy())
         advantage = (reward - float(self.reward_stats.mean)) / (float(np.sqrt(self.reward_stats.var)) + 1e-8)
         for _ in range(self.policy_steps):
-            log_prob = F.log_softmax(self.policy(self.scaled(obs)), dim=-1).gather(-1, torch.as_tensor(actions)[:, None]).squeeze(-1)
-            _step(self.policy_optimiser, -(advantage * log_prob).mean(), "REINFORCE loss")
+            logits = self.policy(self.scaled(obs))
+            log_prob = F.log_softmax(logits, dim=-1).gather(-1, torch.as_tensor(actions)[:, None]).squeeze(-1)
+            self.policy_update(-(advantage * log_prob).mean(), logits, "REINFORCE loss")
         self.buffer.add(obs, actions, next_obs)
         return {"model_loss": self.model_step(), "intrinsic_reward": reward.mean().item()}
 

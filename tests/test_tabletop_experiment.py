@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 import torch
 
+from minilib import differentiable
 from minilib.__main__ import main
 from minilib.experiments import tabletop
 
 
 def test_bad_tabletop_configs_name_the_valid_choices():
-    with pytest.raises(ValueError, match="choose one of differentiable, differentiable_straight_through, reinforce_curiosity"):
+    with pytest.raises(ValueError, match="choose one of differentiable, differentiable_exact, reinforce_curiosity"):
         tabletop.TabletopConfig.for_budget("quick", method="dqn")
     with pytest.raises(ValueError, match="choose one of 2d, 3d"):
         tabletop.TabletopConfig.for_budget("quick", table="4d")
@@ -19,17 +20,30 @@ def test_bad_tabletop_configs_name_the_valid_choices():
         tabletop.TabletopConfig.for_budget("quick", policy_steps=0)
 
 
-def test_the_differentiable_policy_steps_several_times_a_round_and_reinforce_once_unless_told():
-    steps_taken = {}
-    for method, policy_steps in (("differentiable", None), ("reinforce_curiosity", None), ("reinforce_curiosity", 3)):
+def test_every_method_takes_its_tuned_policy_steps_a_round_unless_told():
+    steps_taken, expected = {}, {}
+    for method, policy_steps in (("differentiable", None), ("reinforce_curiosity", None), ("reinforce_curiosity", 3), ("differentiable_exact", 1)):
         run = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", method=method, policy_steps=policy_steps, samples=40, log_every=40))
         run.train(progress=False)
         first_weight = next(run.explorer.policy.parameters())
         steps_taken[method, policy_steps] = int(run.explorer.policy_optimiser.state[first_weight]["step"])
-    rounds = 40 // run.config.n_envs
-    assert steps_taken == {("differentiable", None): tabletop.POLICY_STEPS["differentiable"] * rounds,
-                           ("reinforce_curiosity", None): rounds, ("reinforce_curiosity", 3): 3 * rounds}
-    assert tabletop.POLICY_STEPS["differentiable"] > 1 and tabletop.POLICY_STEPS["reinforce_curiosity"] == 1
+        expected[method, policy_steps] = (policy_steps or tabletop.POLICY_STEPS[method]) * 40 // run.config.n_envs
+    assert steps_taken == expected
+    assert set(tabletop.POLICY_STEPS) == set(tabletop.METHODS) and all(
+        tabletop.POLICY_STEPS[m] in tabletop.POLICY_STEPS_GRID for m in tabletop.METHODS if m != "random")
+
+
+def test_every_learning_method_gets_the_same_entropy_bonus_and_the_bonus_spreads_a_policy():
+    config = tabletop.TabletopConfig.for_budget("quick", entropy_coef=0.3)
+    explorers = {m: tabletop.make_explorer(config, (4, 32, 32), 2 * 4 * 32 * 32) for m in tabletop.METHODS if m != "random"}
+    assert {m: e.entropy_coef for m, e in explorers.items()} == dict.fromkeys(explorers, 0.3)
+    explorer = explorers["reinforce_curiosity"]
+    obs = explorer.scaled(np.random.default_rng(0).integers(0, 256, (4, 4, 32, 32), dtype=np.uint8))
+    entropy = lambda: differentiable.normalised_entropy(explorer.policy(obs)).item()
+    before = entropy()
+    for _ in range(5):  # no reward at all: only the bonus moves the policy, towards uniform actions
+        explorer.policy_update(torch.zeros(()), explorer.policy(obs), "bonus alone")
+    assert entropy() > before
 
 
 @pytest.mark.parametrize("method", tabletop.METHODS)
@@ -64,7 +78,7 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
     main([*dirs, *run, "--samples", "80"])
     results = main([*dirs, *run, "--samples", "160"])  # loads the checkpoint of the first and extends it
     rows = results.rows()
-    assert results.csv.name == "2d-reinforce_curiosity-seed0.csv"
+    assert results.csv.name == f"2d-reinforce_curiosity-{tabletop.POLICY_STEPS['reinforce_curiosity']}steps-seed0.csv"
     assert [int(r["samples"]) for r in rows] == [40, 80, 120, 160]
     assert [int(r["interactions"]) for r in rows] == sorted(int(r["interactions"]) for r in rows)
     manifest = json.loads(results.manifest.read_text())
@@ -73,11 +87,13 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
     with pytest.raises(SystemExit):
         main([*dirs, "tabletop", "--table", "4d", "--method", "random"])
     assert "invalid choice: '4d' (choose from '2d', '3d')" in capsys.readouterr().err
-    reused = main([*dirs, *run, "--samples", "40", "--policy-steps", "4"])  # not the method's own steps: a run of its own
-    assert reused.csv.name == "2d-reinforce_curiosity-4steps-seed0.csv" and len(reused.rows()) == 1
+    tuned = tabletop.POLICY_STEPS["reinforce_curiosity"]
+    other = next(n for n in tabletop.POLICY_STEPS_GRID if n != tuned)
+    reused = main([*dirs, *run, "--samples", "40", "--policy-steps", str(other)])  # other steps: a run of its own
+    assert reused.csv.name == f"2d-reinforce_curiosity-{other}steps-seed0.csv" and len(reused.rows()) == 1
     loaded = tabletop.load_cli_results(tmp_path / "r", size=32, rotations=4)  # the quick budget's sizes
-    assert sorted(loaded) == [("2d", "reinforce_curiosity", 1, 0), ("2d", "reinforce_curiosity", 4, 0)]
-    assert len(loaded["2d", "reinforce_curiosity", 1, 0][0]) == 4 and tabletop.load_cli_results(tmp_path / "r") == {}
+    assert sorted(loaded) == sorted([("2d", "reinforce_curiosity", tuned, 0), ("2d", "reinforce_curiosity", other, 0)])
+    assert len(loaded["2d", "reinforce_curiosity", tuned, 0][0]) == 4 and tabletop.load_cli_results(tmp_path / "r") == {}
     with pytest.raises(SystemExit, match="policy_steps and model_steps must be at least 1, got 0"):
         main([*dirs, *run, "--policy-steps", "0"])
 
@@ -85,7 +101,21 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
 def test_samples_to_reach_finds_the_first_row_at_the_rate():
     rows = [{"samples": 100, "interaction_rate": 0.1}, {"samples": 200, "interaction_rate": 0.4}, {"samples": 300, "interaction_rate": 0.3}]
     assert tabletop.samples_to_reach(rows, 0.3) == 200.0
-    assert np.isnan(tabletop.samples_to_reach(rows, 0.5))
+    assert tabletop.samples_to_reach(rows, 0.5) == np.inf  # never: infinitely late
+
+
+def _rows(rates, block=40):
+    return [{"samples": block * (i + 1), "interaction_rate": r, "interactions": round(block * sum(rates[:i + 1]))} for i, r in enumerate(rates)]
+
+
+def test_the_tuned_steps_are_those_of_the_highest_mean_rate_so_a_collapse_after_a_fast_start_loses():
+    fast_then_collapsed, steady, slow = _rows([0.9, 0.0, 0.0, 0.0]), _rows([0.3, 0.6, 0.6, 0.6]), _rows([0.0, 0.1, 0.2, 0.3])
+    assert tabletop.mean_interaction_rate(steady) == pytest.approx(0.525)
+    curves = {1: slow, 4: steady, 16: fast_then_collapsed}
+    runs = {("2d", m, steps, seed): (rows, {}) for m in tabletop.METHODS[:-1] for steps, rows in curves.items() for seed in (0, 1, 2)}
+    assert tabletop.best_policy_steps(runs) == dict.fromkeys(tabletop.METHODS[:-1], 4)
+    del runs["2d", "differentiable", 4, 2]  # a method without a full sweep is not tuned
+    assert "differentiable" not in tabletop.best_policy_steps(runs)
 
 
 def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_disagree():

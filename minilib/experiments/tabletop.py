@@ -5,6 +5,12 @@ Every method sees the RGB-D image and picks one of 2 x R x H x W actions (push o
 pixel) with the same rotated fully convolutional policy; the learning ones predict what each action does
 to the image (`differentiable.image_change`) with forward models that score every action in one pass.
 The metric is the paper's: the share of actions that touch an object, which no method is rewarded for.
+
+The methods: `differentiable`, the paper's eq. 2 with straight-through actions; `differentiable_exact`, the
+same objective in exact expectation over every action (this project's addition: the models score every
+action, so the expectation needs no sampling); REINFORCE on curiosity (the paper's baseline) or on
+disagreement; random actions. Every method gets the same models, model steps, learning rates and entropy
+bonus; the policy's steps a round were tuned for each alike (`POLICY_STEPS`).
 """
 
 from __future__ import annotations
@@ -27,12 +33,14 @@ from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import derived_seeds, seed_everything
 
 TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
-METHODS = ("differentiable", "differentiable_straight_through", "reinforce_curiosity", "reinforce_disagreement", "random")
-# The policy's steps after each round of samples: the disagreement's gradient needs no new sample, so the
-# differentiable policy takes several, on states from the replay buffer; REINFORCE's gradient is for the
-# policy that drew the samples, so it takes one (more reuse the samples of an older policy: an ablation)
-POLICY_STEPS = {"differentiable": 4, "differentiable_straight_through": 4, "reinforce_curiosity": 1, "reinforce_disagreement": 1,
-                "random": 1}
+METHODS = ("differentiable", "differentiable_exact", "reinforce_curiosity", "reinforce_disagreement", "random")  # random last
+TUNING_SEEDS = (0, 1, 2)  # the seeds settings are chosen on
+REPORTED_SEEDS = (3, 4, 5, 6, 7)  # the fresh seeds every reported number comes from
+POLICY_STEPS_GRID = (1, 4, 16)  # the policy's steps a round that each method was tuned over
+# Each method's policy steps a round: the best of POLICY_STEPS_GRID on the tuning seeds of the 2D table, by the
+# mean interaction rate over 1,000 samples (`make tabletop-tuning`). The differentiable policy's gradient
+# needs no new sample; REINFORCE's steps after the first reuse the round's samples.
+POLICY_STEPS = {"differentiable": 4, "differentiable_exact": 4, "reinforce_curiosity": 4, "reinforce_disagreement": 4, "random": 1}
 
 
 @dataclass
@@ -52,14 +60,14 @@ class TabletopConfig:
     k: int = 5  # ensemble members (disagreement)
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
-    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for differentiable and REINFORCE curiosity (2D table, 3 seeds, 1 step a round each)
+    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for the exact expectation and REINFORCE curiosity (2D table, tuning seeds, 1 step a round)
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     model_steps: int = 4  # the models' minibatch steps after each round of n_envs samples, for every method
     policy_steps: int | None = None  # the policy's steps after each round; None: the method's own (`POLICY_STEPS`)
     policy_batch: int = 8  # states of the differentiable policy's steps, drawn from the replay buffer
-    policy_samples: int = 16  # straight-through samples per state of "differentiable_straight_through"
-    entropy_coef: float = 0.1  # weight of the differentiable policy's entropy (in units of its maximum)
+    policy_samples: int = 16  # straight-through samples per state of "differentiable" (eq. 2's estimate, averaged)
+    entropy_coef: float = 0.1  # weight of every learning policy's entropy bonus (in units of its maximum)
     log_every: int = 100  # samples per logged row
     evaluate_after: int = 700  # samples after which the policy is kept for the held-out test (the paper's 700)
 
@@ -105,11 +113,12 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
         models = ForwardEnsemble(config.k, outcome_dim, n_actions, member=member)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
     common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size, model_steps=config.model_steps,
-                  policy_steps=config.policy_steps, capacity=max(config.samples, config.batch_size), seed=config.seed)
+                  policy_steps=config.policy_steps, entropy_coef=config.entropy_coef, capacity=max(config.samples, config.batch_size),
+                  seed=config.seed)
     if config.method.startswith("differentiable"):
-        samples = config.policy_samples if config.method == "differentiable_straight_through" else None
+        samples = None if config.method == "differentiable_exact" else config.policy_samples
         return differentiable.DifferentiableDisagreement(policy, models, differentiable.image_change, policy_batch=config.policy_batch,
-                                                         policy_samples=samples, entropy_coef=config.entropy_coef, **common)
+                                                         policy_samples=samples, **common)
     reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
     return differentiable.Reinforce(policy, models, differentiable.image_change, reward=reward, **common)
 
@@ -240,8 +249,29 @@ def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8) -> di
 
 
 def samples_to_reach(rows: list[dict], rate: float) -> float:
-    """The number of samples after which a run's logged interaction rate first reaches `rate` (NaN if never)."""
+    """The number of samples after which a run's logged interaction rate first reaches `rate` (inf if never)."""
     for row in rows:
-        if row["interaction_rate"] >= rate:
+        if float(row["interaction_rate"]) >= rate:
             return float(row["samples"])
-    return float("nan")
+    return float("inf")
+
+
+def mean_interaction_rate(rows: list[dict]) -> float:
+    """The share of all a run's actions that touched an object: how fast it came to touch, and whether it kept on."""
+    return float(rows[-1]["interactions"]) / float(rows[-1]["samples"])
+
+
+def best_policy_steps(runs: dict[tuple[str, str, int, int], tuple[list[dict], dict]], table: str = "2d",
+                      seeds: tuple[int, ...] = TUNING_SEEDS) -> dict[str, int]:
+    """Each learning method's policy steps a round, of POLICY_STEPS_GRID, with the highest mean interaction rate
+    over `seeds` on `table` (ties to the fewer steps), from `load_cli_results`; how POLICY_STEPS was chosen."""
+    best = {}
+    for method in METHODS[:-1]:  # all but random
+        scores = {}
+        for steps in POLICY_STEPS_GRID:
+            found = [runs[table, method, steps, seed][0] for seed in seeds if (table, method, steps, seed) in runs]
+            if len(found) == len(seeds):
+                scores[steps] = np.mean([mean_interaction_rate(rows) for rows in found])
+        if len(scores) == len(POLICY_STEPS_GRID):
+            best[method] = max(scores, key=lambda steps: (scores[steps], -steps))
+    return best
