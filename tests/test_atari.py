@@ -176,13 +176,14 @@ def test_the_threaded_vector_env_caps_episodes_resets_in_the_same_step_and_pickl
     assert loaded.settings == ("Pong", 2, True, 50) and loaded.reset(seed=1)[0].shape == (2, 4, 84, 84)
 
 
-def test_bad_cli_arguments_name_the_valid_choices(tmp_path):
+def test_bad_cli_arguments_name_the_valid_choices(tmp_path, capsys):
     from minilib.__main__ import main
 
-    with pytest.raises(SystemExit, match="unknown Atari game 'Breakfast'"):
-        main(["--budget", "quick", "atari", "--game", "Breakfast", "--reward", "icm"])
-    with pytest.raises(SystemExit, match="less than one rollout"):
-        main(["--budget", "quick", "noisy_tv", "--reward", "icm", "--steps", "100"])
+    for argv, message in ((["atari", "--game", "Breakfast", "--reward", "icm"], "unknown Atari game 'Breakfast'"),
+                          (["noisy_tv", "--reward", "icm", "--steps", "100"], "less than one rollout")):
+        with pytest.raises(SystemExit) as stop:
+            main(["--budget", "quick", "--results-dir", str(tmp_path), *argv])
+        assert stop.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_running_a_finished_run_again_changes_nothing(tmp_path):
@@ -203,9 +204,9 @@ def test_cli_results_are_told_apart_by_game_and_by_the_differentiable_term(tmp_p
     dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
     for extra in ([], ["--differentiable-coef", "1"]):
         main([*dirs, "atari", "--game", "Pong", "--reward", "disagreement", "--frames", "2048", *extra])
-    plain = load_cli_results(tmp_path / "r")
-    differentiable = load_cli_results(tmp_path / "r", differentiable_coef=1.0)
+    plain = load_cli_results(tmp_path / "r", budget="quick")
+    differentiable = load_cli_results(tmp_path / "r", differentiable_coef=1.0, budget="quick")
     assert list(plain) == list(differentiable) == [("Pong", "disagreement", True, 0)]
     assert "differentiable_disagreement" in differentiable["Pong", "disagreement", True, 0][0][0]
     assert "differentiable_disagreement" not in plain["Pong", "disagreement", True, 0][0][0]
-    assert load_cli_results(tmp_path / "r", games=("Breakout",)) == {}
+    assert load_cli_results(tmp_path / "r", games=("Breakout",), budget="quick") == {}

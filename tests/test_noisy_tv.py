@@ -109,10 +109,10 @@ def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp
 
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     subprocess.run(command(tmp_path / "whole"), check=True, cwd=ROOT, env=env, capture_output=True)
-    whole = _rows(tmp_path / "whole" / "results" / "noisy_tv" / "prediction_error-tv-seed0.csv")
+    whole = _rows(tmp_path / "whole" / "results" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv")
 
     interrupted = subprocess.Popen(command(tmp_path / "cut"), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    partial_csv = tmp_path / "cut" / "results" / "noisy_tv" / "prediction_error-tv-seed0.csv"
+    partial_csv = tmp_path / "cut" / "results" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
     deadline = time.time() + 120
     while time.time() < deadline and (not partial_csv.exists() or len(_rows(partial_csv)) < 4):
         time.sleep(0.05)
@@ -143,13 +143,14 @@ def test_final_averages_the_last_updates_and_skips_nan():
 
 
 def test_load_cli_results_reads_complete_runs_only(tmp_path):
-    folder = tmp_path / "noisy_tv"
-    folder.mkdir()
+    folder = tmp_path / "noisy_tv" / "quick"
+    folder.mkdir(parents=True)
     for name, status in (("icm-tv-seed1", "complete"), ("icm-notv-seed0", "running")):
         (folder / f"{name}.csv").write_text("update,success_rate\n1,0.5\n")
         (folder / f"{name}.json").write_text(f'{{"status": "{status}"}}')
-    runs = noisy_tv.load_cli_results(tmp_path)
+    runs = noisy_tv.load_cli_results(tmp_path, budget="quick")
     assert list(runs) == [("icm", True, 1)] and runs["icm", True, 1][0]["success_rate"] == "0.5"
+    assert noisy_tv.load_cli_results(tmp_path) == {}  # the course budget's folder: none
 
 
 def test_policy_frames_follow_the_trained_policy():
@@ -167,5 +168,4 @@ def test_a_larger_steps_extends_a_finished_run_and_other_changes_are_refused(tmp
     assert [r["update"] for r in first.rows()] == ["1", "2"]
     longer = main(base + ["--steps", "2048"])
     assert [r["update"] for r in longer.rows()] == ["1", "2", "3", "4"]
-    with pytest.raises(SystemExit, match="delete it to start afresh"):  # the same run name at another budget
-        main(["--budget", "course"] + base[2:] + ["--steps", "4096"])
+    assert longer.csv.parent.name == "quick"  # the budget is part of where a run lives: another budget, another run

@@ -91,11 +91,12 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
     other = next(n for n in tabletop.POLICY_STEPS_GRID if n != tuned)
     reused = main([*dirs, *run, "--samples", "40", "--policy-steps", str(other)])  # other steps: a run of its own
     assert reused.csv.name == f"2d-reinforce_curiosity-{other}steps-seed0.csv" and len(reused.rows()) == 1
-    loaded = tabletop.load_cli_results(tmp_path / "r", size=32, rotations=4)  # the quick budget's sizes
+    loaded = tabletop.load_cli_results(tmp_path / "r", size=32, rotations=4, budget="quick")  # the quick budget's sizes
     assert sorted(loaded) == sorted([("2d", "reinforce_curiosity", tuned, 0), ("2d", "reinforce_curiosity", other, 0)])
-    assert len(loaded["2d", "reinforce_curiosity", tuned, 0][0]) == 4 and tabletop.load_cli_results(tmp_path / "r") == {}
-    with pytest.raises(SystemExit, match="policy_steps and model_steps must be at least 1, got 0"):
+    assert len(loaded["2d", "reinforce_curiosity", tuned, 0][0]) == 4 and tabletop.load_cli_results(tmp_path / "r", budget="quick") == {}
+    with pytest.raises(SystemExit):
         main([*dirs, *run, "--policy-steps", "0"])
+    assert "--policy-steps: must be a whole number of at least 1, got '0'" in capsys.readouterr().err
 
 
 def test_samples_to_reach_finds_the_first_row_at_the_rate():

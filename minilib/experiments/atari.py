@@ -77,6 +77,8 @@ class AtariRun(PPORun):
     episode; the score of the episodes under way at the checkpoint is not logged.
     """
 
+    RESUMED = "new emulators, reset from the run's seed and its update count: the rows from here differ from an unbroken run's"
+
     def __init__(self, config: AtariConfig):
         ppo_config = config.ppo_config()
         envs = AtariVector(config.game, ppo_config.n_envs, config.sticky)
@@ -123,12 +125,12 @@ def replay_difference(game: str, sticky: bool, n_steps: int = 200, seeds: tuple[
     return np.abs(plays[0] - plays[1]).mean(axis=(1, 2))
 
 
-def load_cli_results(results_dir=None, games: tuple[str, ...] | None = None,
-                     differentiable_coef: float = 0.0) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib atari` (of `games`, all by default) made with this weight of the
-    differentiable term (0: PPO alone): (game, reward, sticky, seed) -> (CSV rows, manifest)."""
+def load_cli_results(results_dir=None, games: tuple[str, ...] | None = None, differentiable_coef: float = 0.0,
+                     budget: str = "course") -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib --budget <budget> atari` (of `games`, all by default) made with this
+    weight of the differentiable term (0: PPO alone): (game, reward, sticky, seed) -> (CSV rows, manifest)."""
     runs = {}
-    for name, (rows, manifest) in complete_runs("atari", results_dir).items():
+    for name, (rows, manifest) in complete_runs("atari", results_dir, budget).items():
         config = manifest["config"]
         if config.get("differentiable_coef", 0.0) != differentiable_coef or (games and config["game"] not in games):
             continue

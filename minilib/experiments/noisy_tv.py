@@ -235,10 +235,10 @@ def final(rows: list[dict], metric: str) -> float:
     return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
 
 
-def load_cli_results(results_dir=None) -> dict[tuple[str, bool, int], list[dict]]:
-    """Every complete run that `python -m minilib noisy_tv` has written: (reward, tv, seed) -> its CSV rows."""
+def load_cli_results(results_dir=None, budget: str = "course") -> dict[tuple[str, bool, int], list[dict]]:
+    """Every complete run that `python -m minilib --budget <budget> noisy_tv` has written: (reward, tv, seed) -> its CSV rows."""
     runs = {}
-    for name, (rows, _) in complete_runs("noisy_tv", results_dir).items():
+    for name, (rows, _) in complete_runs("noisy_tv", results_dir, budget).items():
         reward, tv, seed = name.rsplit("-", 2)
         runs[(reward, tv == "tv", int(seed.removeprefix("seed")))] = rows
     return runs

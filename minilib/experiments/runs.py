@@ -15,9 +15,11 @@ from minilib.ppo import PPOTrainer
 
 class ResumableRun:
     """What `python -m minilib` needs of a run: `config` (a dataclass whose `LENGTH` field is the run's
-    length), `rows`, `rows_total`, `next_row()`, `wall_seconds`, `summary()` and `length()`."""
+    length), `rows`, `rows_total`, `next_row()`, `wall_seconds`, `summary()` and `length()`; `RESUMED` says
+    how a run loaded from its checkpoint goes on other than an unbroken run would (None: it goes on alike)."""
 
     LENGTH: str
+    RESUMED: str | None = None  # how a resumed run differs from an unbroken one, if it does (for the manifest)
 
     @property
     def rows_done(self) -> int:

@@ -153,6 +153,7 @@ class TabletopRun(ResumableRun):
     """
 
     LENGTH = "samples"
+    RESUMED = "new tables, set from the run's seed and its row count: the rows from here differ from an unbroken run's"
 
     def __init__(self, config: TabletopConfig):
         seed_everything(config.seed)
@@ -239,11 +240,12 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     return touched / (episodes * reset_every)
 
 
-def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8) -> dict[tuple[str, str, int, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib tabletop` on tables of this size and number of orientations (by
-    default the course budget's): (table, method, policy steps, seed) -> (CSV rows, manifest)."""
+def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8,
+                     budget: str = "course") -> dict[tuple[str, str, int, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib --budget <budget> tabletop` on tables of this size and number of
+    orientations (by default the course budget's): (table, method, policy steps, seed) -> (CSV rows, manifest)."""
     runs = {}
-    for rows, manifest in complete_runs("tabletop", results_dir).values():
+    for rows, manifest in complete_runs("tabletop", results_dir, budget).values():
         config = manifest["config"]
         if (config["size"], config["rotations"]) == (size, rotations):
             runs[config["table"], config["method"], config["policy_steps"], config["seed"]] = (rows, manifest)

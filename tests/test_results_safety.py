@@ -1,0 +1,165 @@
+"""The command line as a hostile user meets it: reruns without checkpoints, cut and garbled files, two
+processes on one run, shorter lengths, bad arguments, Ctrl-C. No result is lost, mixed or overwritten."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from minilib.__main__ import main
+from minilib.experiments.results import ResultsFile
+
+ROOT = Path(__file__).resolve().parents[1]
+RANDOM_RUN = ["tabletop", "--table", "2d", "--method", "random"]
+
+
+@pytest.fixture
+def cli(tmp_path, capsys):
+    """main() at the quick budget in tmp_path: returns (exit status or None, the files, stderr)."""
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+
+    def run(*argv):
+        status = None
+        try:
+            main([*dirs, *argv])
+        except SystemExit as stop:
+            status = stop.code
+        results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+        return status, results, capsys.readouterr().err
+    return run
+
+
+def snapshot(results):
+    return results.csv.read_text(), results.manifest.read_text()
+
+
+def test_a_complete_run_without_its_checkpoint_is_complete_and_not_run_again(cli):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()  # a fresh clone: checkpoints are not committed
+    before = snapshot(results)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status is None and "is complete (5 rows); nothing to do" in err and snapshot(results) == before
+    status, _, err = cli(*RANDOM_RUN, "--samples", "400")  # longer: it cannot go on without its checkpoint
+    assert status == 2 and "no checkpoint" in err and "--restart" in err and snapshot(results) == before
+    assert results.csv.parent.name == "quick"  # the budget is part of where the run lives
+
+
+def test_an_unfinished_run_without_its_checkpoint_is_refused_until_restart(cli):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()
+    manifest = json.loads(results.manifest.read_text())
+    results.manifest.write_text(json.dumps({**manifest, "status": "running"}))
+    before = snapshot(results)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status == 2 and "rows of a run unfinished" in err and snapshot(results) == before
+    status, _, _ = cli("--restart", *RANDOM_RUN)
+    assert status is None and results.status() == "complete" and len(results.rows()) == 5
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda text: "\n".join(text.splitlines()[:2]) + "\n", "the CSV was cut short"),
+    (lambda text: text.replace("interaction_rate", "rate", 1), "is not this run's"),
+    (lambda text: text.replace("\n80,", "\n81,", 1), "row 2 differs from the checkpoint's in samples"),
+    (lambda text: text + "1,2\n", "does not fit the header"),
+])
+def test_a_cut_or_garbled_csv_is_refused_on_resume_naming_the_file(cli, damage, message):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "160")
+    results.csv.write_text(damage(results.csv.read_text()))
+    before = snapshot(results)
+    status, _, err = cli(*RANDOM_RUN, "--samples", "240")
+    assert status == 2 and message in err and str(results.csv) in err and snapshot(results) == before
+
+
+def test_a_row_written_just_before_a_stop_is_cut_and_made_again(cli):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    saved = torch.load(results.checkpoint, weights_only=False)
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "120")
+    torch.save(saved, results.checkpoint)  # the checkpoint as it was before the last row: a stop between the two writes
+    manifest = json.loads(results.manifest.read_text())
+    results.manifest.write_text(json.dumps({**manifest, "status": "running"}))
+    status, results, _ = cli(*RANDOM_RUN, "--samples", "120")
+    assert status is None and [int(r["samples"]) for r in results.rows()] == [40, 80, 120]
+
+
+def test_a_shorter_length_than_the_rows_made_is_refused(cli):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "160")
+    before = snapshot(results)
+    status, _, err = cli(*RANDOM_RUN, "--samples", "80")
+    assert status == 2 and "holds 4 rows already" in err and snapshot(results) == before
+    assert json.loads(results.manifest.read_text())["samples"] == 160
+
+
+@pytest.mark.parametrize("part", ["checkpoint", "manifest"])
+def test_a_damaged_checkpoint_or_manifest_is_refused_naming_the_file(cli, part):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    getattr(results, part).write_bytes(b"\x80\x04garbage")
+    status, _, err = cli(*RANDOM_RUN, "--samples", "160")
+    assert status == 2 and str(getattr(results, part)) in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_second_process_on_the_same_run_is_refused(cli, tmp_path):
+    holder = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+    with holder.lock():
+        status, results, err = cli(*RANDOM_RUN)
+    assert status == 2 and "is being run by another process" in err and not results.csv.exists()
+    status, results, _ = cli(*RANDOM_RUN)  # the lock released: it runs
+    assert status is None and len(results.rows()) == 5
+    assert not list(results.csv.parent.glob("*.tmp")) and not list(results.checkpoint.parent.glob("*.tmp"))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["tabletop", "--table", "2d", "--method", "random", "--samples", "-40"], "--samples: must be a whole number of at least 1"),
+    (["tabletop", "--table", "2d", "--method", "random", "--size", "0"], "--size: must be a whole number of at least 1"),
+    (["tabletop", "--table", "2d", "--method", "random", "--rotations", "0"], "--rotations: must be a whole number of at least 1"),
+    (["tabletop", "--table", "2d", "--method", "random", "--seed", "-1"], "--seed: must be a whole number of at least 0"),
+    (["noisy_tv", "--reward", "icm", "--steps", "0"], "--steps: must be a whole number of at least 1"),
+    (["atari", "--game", "Pong", "--reward", "icm", "--frames", "0"], "--frames: must be a whole number of at least 1"),
+    (["atari", "--game", "Pong", "--reward", "disagreement", "--differentiable-coef", "nan"], "must be a finite number of at least 0"),
+    (["tabletop", "--table", "2d", "--method", "random", "--samples", "50"], "must be a multiple of log_every"),
+])
+def test_every_bad_argument_ends_with_one_line_naming_the_valid_range(cli, argv, message):
+    status, results, err = cli(*argv)
+    assert status == 2 and message in err and len(err.strip().splitlines()) == 1 and not results.csv.exists()
+
+
+def test_an_unknown_budget_in_the_environment_is_one_line(cli, monkeypatch):
+    monkeypatch.setenv("MINILIB_BUDGET", "bogus")
+    with pytest.raises(SystemExit) as stop:
+        main(RANDOM_RUN)
+    assert stop.value.code == 2
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the warning is for machines without a GPU")
+def test_the_paper_budget_on_a_cpu_says_so(capsys, tmp_path):
+    with pytest.raises(SystemExit):
+        main(["--budget", "paper", "--results-dir", str(tmp_path), "noisy_tv", "--reward", "icm", "--steps", "100"])
+    assert "the paper budget on a machine without a GPU" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
+    command = [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(tmp_path / "r"),
+               "--checkpoints-dir", str(tmp_path / "c"), "tabletop", "--table", "2d", "--method", "reinforce_curiosity",
+               "--samples", "400"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    results = ResultsFile("tabletop", "2d-reinforce_curiosity-4steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+    running = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(results.rows()) < 2:
+        time.sleep(0.05)
+    running.send_signal(signal.SIGINT)
+    _, err = running.communicate(timeout=120)
+    stopped_at = len(results.rows())
+    assert running.returncode == 130 and "resume with the same command" in err.strip().splitlines()[-1]
+    assert 2 <= stopped_at < 10 and "Traceback" not in err
+    checkpoint = results.load_checkpoint()
+    assert checkpoint.rows_done == stopped_at and results.status() == "running"
+    subprocess.run(command, cwd=ROOT, env=env, check=True, capture_output=True)
+    manifest = json.loads(results.manifest.read_text())
+    assert [int(r["samples"]) for r in results.rows()] == list(range(40, 401, 40)) and manifest["status"] == "complete"
+    assert [s["from_row"] for s in manifest["sessions"]] == [0, stopped_at] and "new tables" in manifest["sessions"][1]["resumed"]
