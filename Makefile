@@ -38,48 +38,32 @@ lab: $(STAMP)
 benchmark: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PYTHON) "$$b" || exit 1; done
 
-# The noisy-TV runs that notebook 02 loads: the five rewards, with and without the TV, seeds 0-4, at the course
-# budget (65,536 steps, about a minute each on one thread), two at a time.
-REWARDS_ALL = disagreement prediction_error icm pred_error_variance dropout_disagreement
-NOISY_TV_RUNS = $(foreach reward,$(REWARDS_ALL),$(foreach tv,--tv --no-tv,$(foreach seed,0 1 2 3 4,$(reward),$(tv),$(seed))))
+# The long runs that the notebooks load, each grid a sweep (python -m minilib sweep, minilib/experiments/sweep.py):
+# Ray tasks of one torch thread each, as many at once as this machine has cores (ADDRESS=auto, or <head>:6379,
+# runs them on a Ray cluster). A rerun skips complete runs and resumes the rest from their checkpoints.
+SWEEP = $(PYTHON) -m minilib --budget course sweep
+SWEEP_WHERE = $(if $(ADDRESS),--address $(ADDRESS))
+
+# notebook 02: the five rewards, with and without the TV, seeds 0-4, 65,536 steps each
 noisy-tv-results: $(STAMP)
-	@printf '%s\n' $(NOISY_TV_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course noisy_tv --reward $$0 $$1 --seed $$2 > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2"'
+	$(SWEEP) noisy-tv $(SWEEP_WHERE)
 
-# The Atari runs that notebook 03 loads: 1M frames each at the course sizes, two at a time on one thread each
-# (about 16 minutes a pair on 2 cores). Run again to resume; FRAMES=4000000 extends every run.
+# notebook 03: the Atari runs, 1M frames each at the course sizes; FRAMES=4000000 extends every run
 FRAMES ?= 1000000
-ATARI_RUNS = Breakout,disagreement,--sticky,0 Breakout,prediction_error,--sticky,0 \
-	Breakout,disagreement,--no-sticky,0 Breakout,prediction_error,--no-sticky,0 \
-	Pong,disagreement,--sticky,0 Pong,prediction_error,--sticky,0 Pong,disagreement,--no-sticky,0 \
-	Pong,prediction_error,--no-sticky,0 Breakout,icm,--sticky,0 Breakout,dropout_disagreement,--sticky,0 \
-	Breakout,disagreement,--sticky,1 Breakout,prediction_error,--sticky,1
 atari-results: $(STAMP)
-	@printf '%s\n' $(ATARI_RUNS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course atari --game $$0 --reward $$1 $$2 --seed $$3 --frames $(FRAMES) > /dev/null 2>&1 && echo "done $$0 $$1 $$2 seed $$3"'
+	$(SWEEP) atari $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# The paper's Enduro experiment (section 5.3 A, for notebook 04): PPO on disagreement, alone and with the
-# differentiable disagreement term, sticky actions, the same sizes and length as atari-results.
+# notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
 enduro-results: $(STAMP)
-	@printf '%s\n' 0 1 | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course atari --game Enduro --reward disagreement --sticky --seed 0 --differentiable-coef $$0 --frames $(FRAMES) > /dev/null 2>&1 && echo "done Enduro differentiable-coef $$0"'
+	$(SWEEP) enduro $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# The tabletop runs that notebook 04 loads, at the course sizes (32 px, R 8). First the tuning: on seeds 0-2 of
-# the 2D table, every learning method at 1, 4 and 16 policy steps a round, 1,000 samples each (the longest first,
-# so that the two processes finish together); each method's best, by its mean interaction rate, is
-# tabletop.POLICY_STEPS. Then the results: both tables, every method at its tuned steps, the fresh seeds 3-7.
-LEARNING_METHODS = differentiable differentiable_exact reinforce_disagreement reinforce_curiosity
-TABLETOP_TUNING = $(foreach steps,16 4 1,$(foreach method,$(LEARNING_METHODS),$(foreach seed,0 1 2,$(method),$(seed),$(steps)))) \
-	$(foreach seed,0 1 2,random,$(seed),1)
+# notebook 04: the tuning of each tabletop method's policy steps a round (seeds 0-2 of the 2D table, 1/4/16 steps,
+# 1,000 samples each), then every method at its tuned steps (tabletop.POLICY_STEPS) on the fresh seeds 3-7 of both tables
 tabletop-tuning: $(STAMP)
-	@printf '%s\n' $(TABLETOP_TUNING) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course tabletop --table 2d --method $$0 --seed $$1 --policy-steps $$2 --samples 1000 > /dev/null 2>&1 && echo "done 2d $$0 seed $$1, $$2 policy steps"'
+	$(SWEEP) tabletop-tuning $(SWEEP_WHERE)
 
-TABLETOP_SAMPLES ?= 1000
-TABLETOP_RESULTS = $(foreach table,3d 2d,$(foreach method,$(LEARNING_METHODS) random,$(foreach seed,3 4 5 6 7,$(table),$(method),$(seed))))
 tabletop-results: $(STAMP)
-	@printf '%s\n' $(TABLETOP_RESULTS) | tr ',' ' ' | OMP_NUM_THREADS=1 xargs -P 2 -L 1 sh -c \
-		'$(PYTHON) -m minilib --budget course tabletop --table $$0 --method $$1 --seed $$2 --samples $(TABLETOP_SAMPLES) > /dev/null 2>&1 && echo "done $$0 $$1 seed $$2"'
+	$(SWEEP) tabletop-results $(SWEEP_WHERE)
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -26,6 +26,7 @@ from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
 from minilib.experiments.results import ResultsFile, RunRefused, plain
 from minilib.experiments.runs import ResumableRun
+from minilib.experiments.sweep import GRIDS, run_sweep
 from minilib.experiments.tabletop import METHODS, POLICY_STEPS, TABLES, TabletopConfig, TabletopRun
 
 
@@ -43,8 +44,9 @@ def run_resumable(experiment: str, run_name: str, config, build: Callable[[objec
             results.restart()
         run = results.load_checkpoint()
         if run is None:
-            if results.csv.exists() or results.manifest.exists():
+            if results.rows():
                 return _finished_without_checkpoint(results, config)
+            results.restart()  # at most a manifest, of a run stopped before its first row: nothing to lose
             run = build(config)
         else:
             _go_on_as_asked(results, run, config)
@@ -144,6 +146,21 @@ def tabletop(args: argparse.Namespace) -> ResultsFile:
     return run_resumable("tabletop", run_name, config, TabletopRun, args)
 
 
+def sweep(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
+    """A named grid of runs as Ray tasks, here or on a cluster; a rerun skips complete runs and resumes the rest."""
+    extra = args.extra[1:] if args.extra[:1] == ["--"] else args.extra
+    options = ["--budget", args.budget] + [f"--{name.replace('_', '-')}={getattr(args, name)}"
+                                           for name in ("results_dir", "checkpoints_dir") if getattr(args, name)]
+    runs = [[*argv, *extra] for argv in GRIDS[args.grid]]
+    outcomes = run_sweep(runs, options + (["--restart"] if args.restart else []), args.address, args.gpus_per_run)
+    failed = [command for command, (status, _) in outcomes.items() if status != 0]
+    print(f"python -m minilib sweep {args.grid}: {len(runs) - len(failed)} of {len(runs)} runs complete"
+          + (f"; failed: {'; '.join(failed)}" if failed else ""), file=sys.stderr)
+    if failed:
+        raise RunRefused(f"{len(failed)} of {len(runs)} runs of the sweep failed (each named above); run the sweep again to resume them")
+    return outcomes
+
+
 def _valid(make_config, *args, **kwargs):
     """The config, or a one-line refusal naming the valid choices (an unknown game, a run shorter than a rollout)."""
     try:
@@ -220,6 +237,13 @@ def parser() -> argparse.ArgumentParser:
                        help="the policy's steps after each round of samples (default: the method's tuned ones, "
                             + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random") + ")")
     table.set_defaults(run=tabletop)
+
+    grid = experiments.add_parser("sweep", help=sweep.__doc__)
+    grid.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (see minilib/experiments/sweep.py)")
+    grid.add_argument("--address", default=None, help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores")
+    grid.add_argument("--gpus-per-run", type=_coefficient, default=0, help="GPUs each run asks of the cluster (default 0)")
+    grid.add_argument("extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000")
+    grid.set_defaults(run=sweep)
     return top
 
 

@@ -30,8 +30,8 @@ def disagreement(preds: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"preds must have shape [K, B, D] (members, batch, features), got {tuple(preds.shape)}")
     if preds.shape[0] < 2:
         raise ValueError(f"disagreement needs at least 2 members, got K={preds.shape[0]}")
-    # written out, as deviations from the first member (exactly 0 when all agree): torch.var over the members'
-    # dim is about 20x slower on a CPU (207 against 10 ms at [5, 2048, 512])
+    # written out, as deviations from the first member: exactly 0 when all agree, and faster on a CPU than
+    # torch.var over the members' dim (README, Speed)
     deviations = preds - preds[0]
     return ((deviations - deviations.mean(dim=0)) ** 2).mean(dim=0).mean(dim=-1)
 

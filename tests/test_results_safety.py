@@ -62,6 +62,16 @@ def test_an_unfinished_run_without_its_checkpoint_is_refused_until_restart(cli):
     assert status is None and results.status() == "complete" and len(results.rows()) == 5
 
 
+def test_a_run_stopped_before_its_first_row_starts_afresh(cli):
+    _, results, _ = cli(*RANDOM_RUN)
+    manifest = json.loads(results.manifest.read_text())
+    results.restart()
+    results.manifest.write_text(json.dumps({**manifest, "status": "running"}))  # no rows, no checkpoint: nothing to lose
+    status, results, _ = cli(*RANDOM_RUN)
+    assert status is None and results.status() == "complete" and len(results.rows()) == 5
+    assert len(json.loads(results.manifest.read_text())["sessions"]) == 1
+
+
 @pytest.mark.parametrize("damage, message", [
     (lambda text: "\n".join(text.splitlines()[:2]) + "\n", "the CSV was cut short"),
     (lambda text: text.replace("interaction_rate", "rate", 1), "is not this run's"),

@@ -11,14 +11,13 @@ the policy is the largest cost of a CPU run).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
 
-from minilib import budget, ppo, rewards
+from minilib import budget, ppo
 from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id, make_atari
 from minilib.experiments.results import complete_runs
-from minilib.experiments.runs import PPORun
+from minilib.experiments.runs import PPORun, check_ppo_experiment, reward_builder
 from minilib.nets import DQN_2013_CONV
 from minilib.seeding import derived_seeds
 
@@ -42,13 +41,10 @@ class AtariConfig:
     budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
     def __post_init__(self):
-        if self.reward not in rewards.REWARDS:
-            raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+        check_ppo_experiment(self)
         if self.differentiable_coef and self.reward != "disagreement":
             raise ValueError(f"differentiable_coef needs reward 'disagreement' (it does not depend on the next state), got {self.reward!r}")
         atari_id(self.game)
-        budget.validate(self.budget)
-        self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
 
     @property
     def frames(self) -> int:
@@ -83,10 +79,7 @@ class AtariRun(PPORun):
         ppo_config = config.ppo_config()
         envs = AtariVector(config.game, ppo_config.n_envs, config.sticky)
         obs_shape, n_actions = envs.single_observation_space.shape, envs.single_action_space.n
-
-        build = partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
-                        k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
-        super().__init__(config, ppo.PPOTrainer(envs, ppo_config, build))
+        super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, obs_shape, n_actions)))
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)

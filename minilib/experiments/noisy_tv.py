@@ -18,7 +18,7 @@ from tqdm.auto import tqdm
 from minilib import budget, ppo, rewards
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
 from minilib.experiments.results import complete_runs
-from minilib.experiments.runs import PPORun
+from minilib.experiments.runs import PPORun, check_ppo_experiment, reward_builder
 from minilib.normalize import observation_mean_std
 from minilib.seeding import seed_everything
 
@@ -73,10 +73,7 @@ class NoisyTVConfig:
     budget: str = "course"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
     def __post_init__(self):
-        if self.reward not in rewards.REWARDS:
-            raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
-        budget.validate(self.budget)
-        self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
+        check_ppo_experiment(self)
 
     @classmethod
     def for_budget(cls, name: str | None = None, **overrides) -> "NoisyTVConfig":
@@ -87,13 +84,6 @@ class NoisyTVConfig:
     def ppo_config(self) -> ppo.PPOConfig:
         return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed, ext_coef=self.ext_coef,
                                         int_coef=self.int_coef, **self.ppo)
-
-
-def reward_builder(config: NoisyTVConfig, obs_shape: tuple[int, int, int], n_actions: int):
-    """The intrinsic reward of `config`, on fixed random features of the standardised observation:
-    a function of the observation statistics, which PPOTrainer measures first."""
-    return partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
-                   k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
 
 
 def probe_transitions(tv: bool = True, n: int = 256, seed: int = 1234, n_channels: int | None = None) -> dict[str, tuple]:

@@ -9,8 +9,27 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from functools import partial
 
+from tqdm.auto import tqdm
+
+from minilib import budget, rewards
 from minilib.ppo import PPOTrainer
+
+
+def check_ppo_experiment(config) -> None:
+    """What every PPO experiment's config must hold: a known reward and budget, and at least one rollout."""
+    if config.reward not in rewards.REWARDS:
+        raise ValueError(f"unknown reward {config.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+    budget.validate(config.budget)
+    config.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
+
+
+def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):
+    """The intrinsic reward of a PPO experiment's `config`, on fixed random features of the standardised
+    observation: a function of the observation statistics, which PPOTrainer measures first."""
+    return partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
+                   k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
 
 
 class ResumableRun:
@@ -36,6 +55,18 @@ class ResumableRun:
     def summary(self) -> dict:
         """What the manifest records at the end of the run, beyond its length and time."""
         return {}
+
+    def postfix(self, row: dict) -> dict:
+        """What the progress bar shows of the row just made."""
+        return {}
+
+    def train(self, progress: bool = True, desc: str = "run") -> list[dict]:
+        """Make the rest of the rows, in the notebook: the rows the command line writes, under a progress bar."""
+        with tqdm(total=self.rows_total, initial=self.rows_done, desc=desc, unit="row", disable=not progress) as bar:
+            while not self.done:
+                bar.set_postfix(self.postfix(self.next_row()))
+                bar.update(1)
+        return self.rows
 
 
 class PPORun(ResumableRun):
@@ -71,6 +102,9 @@ class PPORun(ResumableRun):
     def metrics(self) -> dict:
         """The experiment's own numbers for the update just made."""
         return {}
+
+    def postfix(self, row: dict) -> dict:
+        return {"steps": row["steps"], "sps": int(row["steps_per_second"])}
 
     def next_row(self) -> dict:
         """One PPO update, logged with the experiment's metrics."""

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
 from minilib import budget, differentiable
@@ -62,7 +61,7 @@ class TabletopConfig:
     k: int = 5  # ensemble members (disagreement)
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
-    lr_policy: float = 3e-3  # of {1e-3, 3e-3}, the better for the exact expectation and REINFORCE curiosity (2D table, tuning seeds, 1 step a round)
+    lr_policy: float = 3e-3  # every policy's Adam learning rate, chosen on the tuning seeds (README, Sweeps)
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     model_steps: int = 4  # the models' minibatch steps after each round of n_envs samples, for every method
@@ -199,13 +198,8 @@ class TabletopRun(ResumableRun):
         self.rows.append(row)
         return row
 
-    def train(self, progress: bool = True, desc: str | None = None) -> list[dict]:
-        with tqdm(total=self.rows_total, initial=self.rows_done, desc=desc or self.config.method, unit="block", disable=not progress) as bar:
-            while not self.done:
-                row = self.next_row()
-                bar.update(1)
-                bar.set_postfix(rate=f"{row['interaction_rate']:.2f}")
-        return self.rows
+    def postfix(self, row: dict) -> dict:
+        return {"rate": f"{row['interaction_rate']:.2f}"}
 
     def length(self) -> dict:
         return {"samples": self.samples_done, "interactions": self.interactions}

@@ -1,0 +1,98 @@
+"""Sweeps: a named grid of command-line runs, run as Ray tasks, on this machine or on a Ray cluster.
+
+Every task is one `python -m minilib <experiment> ...` process with one torch thread, so a task is a
+resumable run like any other: it writes into the same `data/results/<experiment>/<budget>/` layout, holds
+its run's lock, and a rerun of the sweep finds complete runs complete (and skips them) and resumes the rest
+from their checkpoints. A run that fails is reported, with its last line, and the others go on.
+
+On a cluster (`ray start --head` on one node, `ray start --address=<head>:6379` on the others, then
+`--address auto` or `<head>:6379` here), every node needs this checkout at the same path and the same
+`data/` (a shared filesystem, or point --results-dir and --checkpoints-dir at one); `--gpus-per-run 1` puts
+each run on a node with a free GPU (what the `paper` budget's runs want).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+from minilib import rewards
+from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SEEDS, TUNING_SEEDS
+
+ROOT = Path(__file__).resolve().parents[2]
+LEARNING_METHODS = [m for m in METHODS if m != "random"]
+ATARI_RUNS = [("Breakout", "disagreement", "--sticky", 0), ("Breakout", "prediction_error", "--sticky", 0),
+              ("Breakout", "disagreement", "--no-sticky", 0), ("Breakout", "prediction_error", "--no-sticky", 0),
+              ("Pong", "disagreement", "--sticky", 0), ("Pong", "prediction_error", "--sticky", 0),
+              ("Pong", "disagreement", "--no-sticky", 0), ("Pong", "prediction_error", "--no-sticky", 0),
+              ("Breakout", "icm", "--sticky", 0), ("Breakout", "dropout_disagreement", "--sticky", 0),
+              ("Breakout", "disagreement", "--sticky", 1), ("Breakout", "prediction_error", "--sticky", 1)]
+
+GRIDS: dict[str, list[list[str]]] = {
+    # notebook 02: the five rewards, with and without the TV, seeds 0-4
+    "noisy-tv": [["noisy_tv", "--reward", r, tv, "--seed", str(s)] for r in rewards.REWARDS for tv in ("--tv", "--no-tv") for s in range(5)],
+    # notebook 03: the Atari runs (the Makefile adds --frames)
+    "atari": [["atari", "--game", g, "--reward", r, sticky, "--seed", str(s)] for g, r, sticky, s in ATARI_RUNS],
+    # notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
+    "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", "0", "--differentiable-coef", c] for c in ("0", "1")],
+    # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
+    "tabletop-tuning": [["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
+                        for n in sorted(POLICY_STEPS_GRID, reverse=True) for m in LEARNING_METHODS for s in TUNING_SEEDS]
+                       + [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s), "--policy-steps", "1", "--samples", "1000"]
+                          for s in TUNING_SEEDS],
+    # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
+    "tabletop-results": [["tabletop", "--table", t, "--method", m, "--seed", str(s), "--samples", "1000"]
+                         for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
+    # a few short runs, to try a machine or a cluster before a long sweep
+    "smoke": [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)]
+             + [["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]],
+}
+
+
+def _die_with_the_task() -> None:
+    """In the run's process, before it starts: be killed when the Ray worker that started it dies (Linux), so
+    that a killed sweep leaves no run going on alone (a killed run loses no row: see results.py)."""
+    if sys.platform == "linux":
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _run(argv: list[str]) -> tuple[int, str]:
+    """One run as its own process with one torch thread: (its exit status, its last line of its own)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-m", "minilib", *argv], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, preexec_fn=_die_with_the_task)
+    said = [line for line in done.stderr.splitlines() if line.startswith("python -m minilib") or "Error" in line]
+    return done.returncode, said[-1] if said else ""
+
+
+def run_sweep(runs: list[list[str]], options: list[str], address: str | None = None, gpus_per_run: float = 0,
+              progress: bool = True) -> dict[str, tuple[int, str]]:
+    """Run every argv of `runs` (after the shared `options`: budget and folders) as a Ray task of one CPU (and
+    `gpus_per_run` GPUs), as many at once as the cluster allows; -> each run's command: (exit status, last line)."""
+    import ray  # only the sweep needs it
+
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+    task = ray.remote(num_cpus=1, num_gpus=gpus_per_run, max_retries=0)(_run)
+    outcomes = {}
+    try:
+        pending = {task.remote([*options, *argv]): " ".join(argv) for argv in runs}
+        with tqdm(total=len(runs), desc="sweep", unit="run", disable=not progress) as bar:
+            while pending:
+                (ready,), _ = ray.wait(list(pending), num_returns=1)
+                command = pending.pop(ready)
+                outcomes[command] = ray.get(ready)
+                if outcomes[command][0] != 0:
+                    tqdm.write(f"failed (exit status {outcomes[command][0]}): {command}: {outcomes[command][1]}")
+                bar.update(1)
+    finally:
+        ray.shutdown()
+    return outcomes

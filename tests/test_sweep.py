@@ -1,0 +1,70 @@
+"""Sweeps on a local Ray: every run of a grid made, failures reported without stopping the others, a rerun
+that skips complete runs and resumes the rest, and a sweep killed mid-run that the next one completes."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from minilib.__main__ import parser
+from minilib.experiments.sweep import GRIDS, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rows(path):
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("atari", 12), ("enduro", 2), ("tabletop-tuning", 39),
+                                        ("tabletop-results", 50), ("smoke", 3)])
+def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, size):
+    runs = GRIDS[grid]
+    assert len(runs) == size and len({tuple(argv) for argv in runs}) == size
+    for argv in runs:
+        parser().parse_args(["--budget", "quick", *argv])  # exits on a bad argument
+
+
+def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_complete_runs(tmp_path):
+    options = ["--budget", "quick", f"--results-dir={tmp_path / 'r'}", f"--checkpoints-dir={tmp_path / 'c'}"]
+    good = [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)]
+    bad = ["tabletop", "--table", "2d", "--method", "random", "--seed", "2", "--samples", "50"]
+    outcomes = run_sweep([*good, bad], options, progress=False)
+    assert [outcomes[" ".join(argv)][0] for argv in good] == [0, 0]
+    status, said = outcomes[" ".join(bad)]
+    assert status == 2 and "must be a multiple of log_every" in said
+    made = sorted((tmp_path / "r" / "tabletop" / "quick").glob("*.csv"))
+    assert [p.name for p in made] == ["2d-random-1steps-seed0.csv", "2d-random-1steps-seed1.csv"]
+    before = [p.read_text() for p in made] + [p.with_suffix(".json").read_text() for p in made]
+    for checkpoint in (tmp_path / "c").rglob("*.pt"):
+        checkpoint.unlink()  # as on a fresh clone: the rerun must find the runs complete, not make them again
+    again = run_sweep(good, options, progress=False)
+    assert all(status == 0 and "is complete" in said for status, said in again.values())
+    assert [p.read_text() for p in made] + [p.with_suffix(".json").read_text() for p in made] == before
+
+
+def test_a_sweep_killed_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
+    command = [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(tmp_path / "r"),
+               "--checkpoints-dir", str(tmp_path / "c"), "sweep", "smoke"]
+    maze_csv = tmp_path / "r" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
+    sweep = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 180
+    while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < 2):
+        time.sleep(0.05)
+    os.killpg(sweep.pid, signal.SIGKILL)
+    sweep.wait()
+    time.sleep(1)  # the run's process dies with its Ray worker
+    killed_at = len(rows(maze_csv))
+    assert 2 <= killed_at < 16, "the sweep was not killed mid-run"
+    subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    manifest = json.loads(maze_csv.with_suffix(".json").read_text())
+    assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)] and manifest["status"] == "complete"
+    assert len(manifest["sessions"]) == 2 and manifest["sessions"][1]["from_row"] >= killed_at - 1
+    assert all(json.loads(p.read_text())["status"] == "complete" for p in (tmp_path / "r").rglob("*.json"))
