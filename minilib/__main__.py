@@ -90,6 +90,9 @@ def _go_on_as_asked(results: ResultsFile, run: ResumableRun, config) -> None:
 def _interrupts_deferred():
     """Hold Ctrl-C back while a row and its checkpoint are written, then stop."""
     received = []
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started with Ctrl-C ignored (in the background): keep it so
+        yield
+        return
     try:
         previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
     except ValueError:  # not the main thread: no signals to hold back

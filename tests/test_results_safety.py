@@ -158,7 +158,8 @@ def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
                "--samples", "400"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     results = ResultsFile("tabletop", "2d-reinforce_curiosity-4steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
-    running = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    running = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as from a terminal, even under a background job
     deadline = time.time() + 120
     while time.time() < deadline and len(results.rows()) < 2:
         time.sleep(0.05)
