@@ -14,6 +14,7 @@ import dataclasses
 import math
 import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Callable
 
@@ -68,7 +69,7 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     if manifest.get("status") == "complete" and manifest.get("config") == plain(config):
         print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
         return results
-    state = "complete with other arguments" if manifest.get("status") == "complete" else "unfinished"
+    state = "complete with other settings" if manifest.get("status") == "complete" else "unfinished"
     raise RunRefused(f"{results.csv} holds {len(results.rows())} rows of a run {state}, and there is no checkpoint "
                      f"{results.checkpoint} to go on from; pass --restart to delete them and run it again from its start")
 
@@ -89,15 +90,12 @@ def _go_on_as_asked(results: ResultsFile, run: ResumableRun, config) -> None:
 @contextlib.contextmanager
 def _interrupts_deferred():
     """Hold Ctrl-C back while a row and its checkpoint are written, then stop."""
+    # nothing to hold back where Ctrl-C is ignored (a background job) or cannot be caught (not the main thread)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN or threading.current_thread() is not threading.main_thread():
+        yield
+        return
     received = []
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started with Ctrl-C ignored (in the background): keep it so
-        yield
-        return
-    try:
-        previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
-    except ValueError:  # not the main thread: no signals to hold back
-        yield
-        return
+    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
     try:
         yield
     finally:
@@ -250,7 +248,8 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
-def main(argv: list[str] | None = None) -> ResultsFile:
+def main(argv: list[str] | None = None) -> ResultsFile | dict[str, tuple[int, str]]:
+    """Run one experiment (its ResultsFile) or a sweep (each run's exit status and last line)."""
     top = parser()
     args = top.parse_args(argv)
     try:

@@ -4,7 +4,7 @@ Layout: data/results/<experiment>/<budget>/<run>.csv and <run>.json; data/checkp
 <run>.pt, and <run>.lock while a process runs it. After every row the checkpoint is replaced atomically (a
 temporary file per process, then a rename). On resume the CSV's rows must be those the checkpoint holds
 (one more is cut: a row written just before a stop), or the run is refused, naming the file and the
-mismatch; nothing is deleted or overwritten except by an explicit `restart()`.
+mismatch; no row is deleted or overwritten except by an explicit `restart()`.
 
 Checkpoints pickle whole runs (trainer, reward module, envs), so they are loaded with
 `torch.load(weights_only=False)`, which can run code: load only checkpoints you made.
@@ -167,7 +167,8 @@ class ResultsFile:
         temporary.replace(self.csv)
 
     def restart(self) -> None:
-        """Delete the run's CSV, manifest and checkpoint: only ever on an explicit --restart."""
+        """Delete the run's CSV, manifest and checkpoint: on an explicit --restart, or where no row would be lost
+        (a manifest left by a run stopped before its first row)."""
         for path in (self.csv, self.manifest, self.checkpoint):
             path.unlink(missing_ok=True)
 
