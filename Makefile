@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark noisy-tv-results atari-results enduro-results tabletop-tuning tabletop-results clean
+.PHONY: setup run test unit notebooks lab benchmark noisy-tv-results minatar-results atari-results enduro-results tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -47,6 +47,12 @@ SWEEP_WHERE = $(if $(ADDRESS),--address $(ADDRESS))
 # notebook 02: the five rewards, with and without the TV, seeds 0-4, 65,536 steps each
 noisy-tv-results: $(STAMP)
 	$(SWEEP) noisy-tv $(SWEEP_WHERE)
+
+# notebook 03: MinAtar's grid (three games x sticky on/off x disagreement/prediction error x seeds 1-5, and ICM and
+# dropout disagreement on sticky Breakout), 300,000 agent steps each; STEPS extends every run
+STEPS ?= 300000
+minatar-results: $(STAMP)
+	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
 
 # notebook 03: the Atari runs, 1M frames each at the course sizes; FRAMES=4000000 extends every run
 FRAMES ?= 1000000

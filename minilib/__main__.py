@@ -23,7 +23,9 @@ from tqdm.auto import tqdm
 
 from minilib import budget, rewards
 from minilib.envs.atari import FRAME_SKIP
+from minilib.envs.minatar import GAMES as MINATAR_GAMES
 from minilib.experiments.atari import AtariConfig, AtariRun
+from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
 from minilib.experiments.results import ResultsFile, RunRefused, plain
 from minilib.experiments.runs import ResumableRun
@@ -136,6 +138,15 @@ def atari(args: argparse.Namespace) -> ResultsFile:
     return run_resumable("atari", run_name, config, AtariRun, args)
 
 
+def minatar(args: argparse.Namespace) -> ResultsFile:
+    """PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded."""
+    overrides = {"total_steps": args.steps} if args.steps is not None else {}
+    config = _valid(MinAtarConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed,
+                    **overrides)
+    run_name = f"{config.game}-{config.reward}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
+    return run_resumable("minatar", run_name, config, MinAtarRun, args)
+
+
 def tabletop(args: argparse.Namespace) -> ResultsFile:
     """One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end."""
     overrides = {name: getattr(args, name) for name in ("samples", "size", "rotations", "policy_steps")
@@ -150,6 +161,8 @@ def tabletop(args: argparse.Namespace) -> ResultsFile:
 def sweep(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
     """A named grid of runs as Ray tasks, here or on a cluster; a rerun skips complete runs and resumes the rest."""
     extra = args.extra[1:] if args.extra[:1] == ["--"] else args.extra
+    if {"-h", "--help"} & set(extra):
+        raise RunRefused(f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help")
     options = ["--budget", args.budget] + [f"--{name.replace('_', '-')}={getattr(args, name)}"
                                            for name in ("results_dir", "checkpoints_dir") if getattr(args, name)]
     runs = [[*argv, *extra] for argv in GRIDS[args.grid]]
@@ -226,6 +239,14 @@ def parser() -> argparse.ArgumentParser:
     game.add_argument("--differentiable-coef", type=_coefficient, default=0.0,
                       help="weight of the differentiable disagreement term added to PPO's loss (default 0: PPO alone)")
     game.set_defaults(run=atari)
+
+    mini = experiments.add_parser("minatar", help=minatar.__doc__)
+    mini.add_argument("--game", required=True, help=f"a MinAtar game: {', '.join(MINATAR_GAMES.values())}")
+    mini.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
+    mini.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions, 0.25 a step (--no-sticky: off)")
+    mini.add_argument("--seed", type=SEED, default=0)
+    mini.add_argument("--steps", type=LENGTH, default=None, help="agent steps in all (default: the budget's)")
+    mini.set_defaults(run=minatar)
 
     table = experiments.add_parser("tabletop", help=tabletop.__doc__)
     table.add_argument("--table", choices=sorted(TABLES), required=True, help="2d (pymunk) or 3d (MuJoCo)")

@@ -10,35 +10,25 @@ the policy is the largest cost of a CPU run).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from minilib import budget, ppo
 from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id, make_atari
 from minilib.experiments.results import complete_runs
-from minilib.experiments.runs import PPORun, check_ppo_experiment, reward_builder
+from minilib.experiments.runs import GameExplorationConfig, PPORun, check_ppo_experiment, random_agent_scores, reward_builder
 from minilib.nets import DQN_2013_CONV
 from minilib.seeding import derived_seeds
 
 
 @dataclass
-class AtariConfig:
-    """One exploring agent on one game; `for_budget` gives the quick, course and paper sizes."""
+class AtariConfig(GameExplorationConfig):
+    """One exploring agent on one game (sticky: 0.25 per raw frame; an agent step is 4 frames);
+    `for_budget` gives the quick, course and paper sizes."""
 
     game: str = "Breakout"  # any game that ships with ale-py
-    reward: str = "disagreement"  # one of rewards.REWARDS
-    sticky: bool = True  # sticky actions (0.25 per raw frame); False: the nearly deterministic game
-    seed: int = 0
-    total_steps: int = 100_000_000  # agent steps summed over the envs (4 frames each); the reference's 1e8
-    feat_dim: int = 512  # width of the fixed random features phi (the reference's 512)
-    k: int = 5  # ensemble members
-    forward_hidden: int = 512  # width of each residual forward model (the reference's 512)
-    forward_blocks: int = 4  # residual blocks of each forward model (the reference's 4)
-    reward_lr: float = 1e-4  # Adam learning rate of the reward module (the reference's, shared with PPO)
     differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (Enduro, paper section 5.3 A)
-    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
-    budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
     def __post_init__(self):
         check_ppo_experiment(self)
@@ -92,18 +82,8 @@ class AtariRun(PPORun):
 
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, seed: int = 0) -> np.ndarray:
-    """The score of one whole episode of a uniformly random policy in each of `n_episodes` envs: the floor
-    that an exploring agent should rise above (one episode each, so that short ones are not overcounted)."""
-    envs = AtariVector(game, n_episodes, sticky)
-    envs.reset(seed=derived_seeds(seed, n_episodes, "random_agent"))
-    rng = np.random.default_rng(seed)
-    running, scores = np.zeros(n_episodes), np.full(n_episodes, np.nan)
-    while np.isnan(scores).any():
-        _, reward, terminated, truncated, _ = envs.step(rng.integers(envs.single_action_space.n, size=n_episodes))
-        running += reward
-        first_end = (terminated | truncated) & np.isnan(scores)
-        scores[first_end] = running[first_end]
-    return scores
+    """A uniformly random policy's score in `n_episodes` whole episodes (`runs.random_agent_scores`)."""
+    return random_agent_scores(AtariVector(game, n_episodes, sticky), seed)
 
 
 def replay_difference(game: str, sticky: bool, n_steps: int = 200, seeds: tuple[int, int] = (0, 1)) -> np.ndarray:

@@ -9,12 +9,34 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass, field
 from functools import partial
 
+import gymnasium as gym
+import numpy as np
 from tqdm.auto import tqdm
 
 from minilib import budget, rewards
 from minilib.ppo import PPOTrainer
+from minilib.seeding import derived_seeds
+
+
+@dataclass
+class GameExplorationConfig:
+    """What every "explore a game on intrinsic reward alone" experiment (ALE Atari, MinAtar) is set by; the
+    game's score is never shown to the agent (ext_coef 0: no extrinsic value head), only logged."""
+
+    reward: str = "disagreement"  # one of rewards.REWARDS
+    sticky: bool = True  # sticky actions (probability 0.25); False: the nearly deterministic game
+    seed: int = 0
+    total_steps: int = 100_000_000  # agent steps summed over the envs; the reference's 1e8
+    feat_dim: int = 512  # width of the fixed random features phi (the reference's 512)
+    k: int = 5  # ensemble members
+    forward_hidden: int = 512  # width of each residual forward model (the reference's 512)
+    forward_blocks: int = 4  # residual blocks of each forward model (the reference's 4)
+    reward_lr: float = 1e-4  # Adam learning rate of the reward module (the reference's, shared with PPO)
+    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
+    budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
 
 def check_ppo_experiment(config) -> None:
@@ -30,6 +52,21 @@ def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):
     observation: a function of the observation statistics, which PPOTrainer measures first."""
     return partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
                    k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
+
+
+def random_agent_scores(envs: gym.vector.VectorEnv, seed: int) -> np.ndarray:
+    """The score of the first whole episode of a uniformly random policy in each env of `envs`: the floor that an
+    exploring agent should rise above (one episode each, so that short ones are not overcounted)."""
+    n = envs.num_envs
+    envs.reset(seed=derived_seeds(seed, n, "random_agent"))
+    rng = np.random.default_rng(seed)
+    running, scores = np.zeros(n), np.full(n, np.nan)
+    while np.isnan(scores).any():
+        _, reward, terminated, truncated, _ = envs.step(rng.integers(envs.single_action_space.n, size=n))
+        running += reward
+        first_end = (terminated | truncated) & np.isnan(scores)
+        scores[first_end] = running[first_end]
+    return scores
 
 
 class ResumableRun:

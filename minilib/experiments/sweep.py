@@ -23,6 +23,7 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from minilib import rewards
+from minilib.experiments import minatar
 from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SEEDS, TUNING_SEEDS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,6 +40,13 @@ GRIDS: dict[str, list[list[str]]] = {
     "noisy-tv": [["noisy_tv", "--reward", r, tv, "--seed", str(s)] for r in rewards.REWARDS for tv in ("--tv", "--no-tv") for s in range(5)],
     # notebook 03: the Atari runs (the Makefile adds --frames)
     "atari": [["atari", "--game", g, "--reward", r, sticky, "--seed", str(s)] for g, r, sticky, s in ATARI_RUNS],
+    # notebook 03: MinAtar, the sanity check and the sticky test on three games (seeds 1-5), then ICM and dropout
+    # disagreement on sticky Breakout; the longest (Freeway's) first
+    "minatar": [["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
+                for g in reversed(minatar.CLAIM_GAMES) for sticky in ("--sticky", "--no-sticky")
+                for r in ("disagreement", "prediction_error") for s in minatar.REPORTED_SEEDS]
+               + [["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
+                  for r in ("icm", "dropout_disagreement") for s in minatar.REPORTED_SEEDS],
     # notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", "0", "--differentiable-coef", c] for c in ("0", "1")],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
