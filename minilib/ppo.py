@@ -14,8 +14,10 @@ action (paper section 5.3 A, Enduro): the gradient through the ensemble that PPO
 
 from __future__ import annotations
 
+import contextlib
 import time
-from dataclasses import dataclass, replace
+from collections import defaultdict
+from dataclasses import dataclass, fields, replace
 from typing import Callable
 
 import gymnasium as gym
@@ -58,6 +60,8 @@ class PPOConfig:
     obs_norm_steps: int = 10_000  # random-agent steps that fix the observation mean and std
     seed: int = 0  # seeds torch, numpy and the environments
     device: str = "auto"  # where the networks run: auto, cpu or cuda
+    channels_last: bool = True  # the policy CNN's tensors in NHWC layout (faster convolutions on the CPU; same numbers)
+    bf16: bool = False  # the policy's passes under bfloat16 autocast (fast on CPUs with AMX, and on GPUs; off: fp32)
 
     def __post_init__(self):
         if self.batch_size % self.n_minibatches:
@@ -142,6 +146,55 @@ def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: 
 RewardBuilder = Callable[[np.ndarray, float], IntrinsicReward]
 
 
+@dataclass
+class Rollout:
+    """What the agent saw and did in one rollout: arrays [T, N, ...] (time first), or [T * N, ...] once
+    `flattened()`. `next_obs` is the real s' of every transition (the final observation where an episode
+    ended); `value_ext` is None without a V_ext head."""
+
+    obs: np.ndarray
+    next_obs: np.ndarray
+    action: np.ndarray
+    logp: np.ndarray
+    value_int: np.ndarray
+    value_ext: np.ndarray | None
+    reward_ext: np.ndarray
+    done: np.ndarray
+    episode_returns: np.ndarray  # the scores of the episodes that ended in the rollout
+
+    def flattened(self) -> "Rollout":
+        """The same transitions with time and env merged, [T * N, ...], for minibatches."""
+        def flat(a):
+            return None if a is None else a.reshape(-1, *a.shape[2:])
+        return Rollout(*(flat(getattr(self, f.name)) for f in fields(self) if f.name != "episode_returns"), self.episode_returns)
+
+
+@dataclass
+class Targets:
+    """What PPO's loss asks of a rollout, flat [T * N]: the normalised advantage and the value heads' returns."""
+
+    advantage: np.ndarray
+    return_int: np.ndarray
+    return_ext: np.ndarray | None
+
+
+class Stopwatch:
+    """Seconds since it started, and seconds spent inside `with stopwatch.part():` blocks."""
+
+    def __init__(self):
+        self.started, self.inside = time.perf_counter(), 0.0
+
+    @contextlib.contextmanager
+    def part(self):
+        start = time.perf_counter()
+        yield
+        self.inside += time.perf_counter() - start
+
+    @property
+    def total(self) -> float:
+        return time.perf_counter() - self.started
+
+
 class PPOTrainer:
     """PPO over a vector env (autoreset in the same step); `run_update()` collects one rollout and learns from it.
 
@@ -163,6 +216,8 @@ class PPOTrainer:
         self.obs, _ = envs.reset(seed=derived_seeds(config.seed, envs.num_envs, "training"))
         self.agent = ActorCritic(self.obs_shape, envs.single_action_space.n, config.hidden, torch.as_tensor(self.obs_mean),
                                  self.obs_std, config.conv, extrinsic_value=config.ext_coef != 0).to(self.device)
+        if config.channels_last and len(self.obs_shape) == 3:
+            self.agent.to(memory_format=torch.channels_last)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr)
         self.reward = reward_builder(self.obs_mean, self.obs_std) if reward_builder is not None else None
         if config.differentiable_coef and (self.reward is None or not hasattr(self.reward, "differentiable_reward") or self.reward.uses_next_state):
@@ -172,147 +227,162 @@ class PPOTrainer:
         self.running_return = np.zeros(config.n_envs)
         self.history: list[dict] = []
 
+    def run_update(self) -> dict[str, float]:
+        """One PPO update, in CleanRL's order; returns the logged row."""
+        cfg, clock = self.config, Stopwatch()
+        rollout = self.collect()  # 1. n_steps in every env
+        with clock.part():
+            r_int, features = self.intrinsic_rewards(rollout)  # 2. the reward module scores every transition
+        r_int_scaled = self.scaler(r_int).astype(np.float32)  # divided by the running std of its forward-filtered return
+        targets = self.advantages_and_returns(rollout, r_int_scaled)  # 3. the two GAEs, combined and normalised
+        flat, logged = rollout.flattened(), defaultdict(list)
+        for epoch in range(cfg.epochs):
+            for i, index in enumerate(np.array_split(np.random.permutation(cfg.batch_size), cfg.n_minibatches)):
+                losses = self.policy_step(flat, targets, index, features, measure=epoch == i == 0)  # 4. clipped loss, Adam
+                if self.reward is not None:
+                    with clock.part():
+                        losses.update(self.reward_step(flat, features, index))  # 5. the reward module learns too
+                for name, value in losses.items():
+                    logged[name].append(value)
+        self.updates_done += 1
+        self.steps_done += cfg.batch_size
+        return self._log(rollout, r_int, r_int_scaled, logged, clock)
+
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(array, device=self.device)
 
-    def collect(self) -> dict[str, np.ndarray]:
-        """One rollout of n_steps in every env: observations, actions, log-probs, values, rewards, ends."""
+    def _check_finite(self, what: str, value: np.ndarray | torch.Tensor) -> None:
+        """Stop with the update and the quantity that went NaN or inf."""
+        finite = torch.isfinite(value).all() if isinstance(value, torch.Tensor) else np.isfinite(value).all()
+        if not finite:
+            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {what} holds NaN or inf")
+
+    def _precision(self):
+        """bf16 autocast of the agent's passes where config.bf16 asks for it; fp32 otherwise."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+
+    @torch.inference_mode()
+    def evaluate(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """The agent's logits, V_ext (None without the head) and V_int on a batch of observations, in fp32."""
+        with self._precision():
+            logits, value_ext, value_int = self.agent(self._tensor(obs))
+        return logits.float(), None if value_ext is None else value_ext.float(), value_int.float()
+
+    @torch.inference_mode()
+    def act(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """The sampled action, its log-probability and the values, for a batch of observations."""
+        logits, value_ext, value_int = self.evaluate(obs)
+        dist = Categorical(logits=logits)
+        action = dist.sample()
+        return action, dist.log_prob(action), value_ext, value_int
+
+    def collect(self) -> Rollout:
+        """One rollout of n_steps in every env."""
         T, N = self.config.n_steps, self.config.n_envs
-        buf = {
-            "obs": np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype),
-            "next_obs": np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype),
-            **{k: np.empty((T, N), dtype=np.float32) for k in ("logp", "value_int", "reward_ext")},
-            "action": np.empty((T, N), dtype=np.int64), "done": np.empty((T, N), dtype=bool),
-        }
+        arrays = {name: np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype) for name in ("obs", "next_obs")}
+        arrays |= {name: np.empty((T, N), dtype=np.float32) for name in ("logp", "value_int", "reward_ext")}
+        arrays |= {"action": np.empty((T, N), dtype=np.int64), "done": np.empty((T, N), dtype=bool),
+                   "value_ext": np.empty((T, N), dtype=np.float32) if self.agent.value_ext is not None else None}
         finished = []
         for t in range(T):
-            with torch.no_grad():
-                logits, value_ext, value_int = self.agent(self._tensor(self.obs))
-                dist = Categorical(logits=logits)
-                action = dist.sample()
-            next_obs, reward, terminated, truncated, info = self.envs.step(action.cpu().numpy())
+            action, logp, value_ext, value_int = self.act(self.obs)
+            action = action.cpu().numpy()
+            next_obs, reward, terminated, truncated, info = self.envs.step(action)
             done = terminated | truncated
-            real_next = next_obs.copy()
+            arrays["obs"][t], arrays["next_obs"][t], arrays["action"][t], arrays["done"][t] = self.obs, next_obs, action, done
             if done.any():
-                real_next[done] = np.stack(info["final_obs"][done])
-            buf["obs"][t], buf["next_obs"][t], buf["action"][t], buf["done"][t] = self.obs, real_next, action.cpu().numpy(), done
-            buf["logp"][t] = dist.log_prob(action).cpu().numpy()
-            buf["value_int"][t] = value_int.cpu().numpy()
+                arrays["next_obs"][t][done] = np.stack(info["final_obs"][done])
+            arrays["logp"][t], arrays["value_int"][t], arrays["reward_ext"][t] = logp.cpu().numpy(), value_int.cpu().numpy(), reward
             if value_ext is not None:
-                buf.setdefault("value_ext", np.empty((T, N), dtype=np.float32))[t] = value_ext.cpu().numpy()
-            buf["reward_ext"][t] = reward
+                arrays["value_ext"][t] = value_ext.cpu().numpy()
             self.running_return += reward
             finished.extend(self.running_return[done].tolist())
             self.running_return[done] = 0.0
             self.obs = next_obs
-        buf["episode_returns"] = np.array(finished)
-        return buf
+        self._check_finite("extrinsic reward from the environment", arrays["reward_ext"])
+        self._check_finite("intrinsic value", arrays["value_int"])
+        if arrays["value_ext"] is not None:
+            self._check_finite("extrinsic value", arrays["value_ext"])
+        return Rollout(**arrays, episode_returns=np.array(finished))
 
-    def rollout_features(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> dict[str, torch.Tensor]:
+    def rollout_features(self, rollout: Rollout, chunk: int = 4096) -> dict[str, torch.Tensor]:
         """phi(s) and phi(s') of every transition of the rollout, [T * N, D], each observation encoded once:
         s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of ended episodes are new."""
-        T, N = buf["action"].shape
-        obs = buf["obs"].reshape(T * N, *self.obs_shape)
+        T, N = rollout.action.shape
+        obs = rollout.obs.reshape(T * N, *self.obs_shape)
         feat = torch.cat([self.reward.features(obs[i:i + chunk]) for i in range(0, T * N, chunk)]).reshape(T, N, -1)
         next_feat = torch.cat([feat[1:], feat[-1:]])
-        fresh = buf["done"].copy()
+        fresh = rollout.done.copy()
         fresh[-1] = True
         rows = np.nonzero(fresh)
-        next_feat[rows] = torch.cat([self.reward.features(buf["next_obs"][rows][i:i + chunk]) for i in range(0, len(rows[0]), chunk)])
+        next_feat[rows] = torch.cat([self.reward.features(rollout.next_obs[rows][i:i + chunk]) for i in range(0, len(rows[0]), chunk)])
         return {"obs": feat.reshape(T * N, -1), "next_obs": next_feat.reshape(T * N, -1)}
 
-    def intrinsic_rewards(self, buf: dict[str, np.ndarray], chunk: int = 4096) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
+    def intrinsic_rewards(self, rollout: Rollout, chunk: int = 4096) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
         """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
         and the rollout's features phi(s), phi(s') [T * N, D], to reuse in every minibatch."""
-        T, N = buf["action"].shape
+        T, N = rollout.action.shape
         if self.reward is None:
             return np.zeros((T, N), dtype=np.float32), {}
-        feats = self.rollout_features(buf, chunk)
-        actions = buf["action"].reshape(T * N)
+        feats = self.rollout_features(rollout, chunk)
+        actions = rollout.action.reshape(T * N)
         values = torch.cat([self.reward.reward_from_features(feats["obs"][i:i + chunk], actions[i:i + chunk], feats["next_obs"][i:i + chunk])
                             for i in range(0, T * N, chunk)]).cpu().numpy().reshape(T, N)
-        if not np.all(np.isfinite(values)):
-            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the intrinsic reward holds NaN or inf")
+        self._check_finite("intrinsic reward", values)
         return values, feats
 
-    def _update_reward(self, flat: dict[str, np.ndarray], feats: dict[str, torch.Tensor], index: np.ndarray) -> dict[str, float]:
+    def advantages_and_returns(self, rollout: Rollout, r_int_scaled: np.ndarray) -> Targets:
+        """GAE of the non-episodic intrinsic return (no episode end cuts it) and, with a V_ext head, of the
+        episodic extrinsic return; the advantage int_coef * A_int + ext_coef * A_ext, normalised."""
+        cfg = self.config
+        _, last_ext, last_int = self.evaluate(self.obs)
+        no_ends = np.zeros_like(rollout.done)
+        adv_int, ret_int = gae(r_int_scaled, rollout.value_int, last_int.cpu().numpy(), no_ends, cfg.gamma_int, cfg.gae_lambda)
+        advantage, ret_ext = cfg.int_coef * adv_int, None
+        if rollout.value_ext is not None:
+            reward_ext = np.clip(rollout.reward_ext, -1, 1) if cfg.clip_ext_reward else rollout.reward_ext
+            adv_ext, ret_ext = gae(reward_ext, rollout.value_ext, last_ext.cpu().numpy(), rollout.done, cfg.gamma, cfg.gae_lambda)
+            advantage = advantage + cfg.ext_coef * adv_ext
+            ret_ext = ret_ext.reshape(-1)
+        self._check_finite("advantage", advantage)
+        return Targets((advantage.reshape(-1) - advantage.mean()) / (advantage.std() + 1e-8), ret_int.reshape(-1), ret_ext)
+
+    def reward_step(self, flat: Rollout, feats: dict[str, torch.Tensor], index: np.ndarray) -> dict[str, float]:
         """One step of the reward module on a minibatch: on the rollout's features, or on the observations
         when the module learns its own features (ICM)."""
         if self.reward.learns_features:
-            return self.reward.update(flat["obs"][index], flat["action"][index], flat["next_obs"][index])
+            return self.reward.update(flat.obs[index], flat.action[index], flat.next_obs[index])
         rows = torch.as_tensor(index, device=feats["obs"].device)
-        return self.reward.update_from_features(feats["obs"][rows], flat["action"][index], feats["next_obs"][rows])
+        return self.reward.update_from_features(feats["obs"][rows], flat.action[index], feats["next_obs"][rows])
 
-    def run_update(self) -> dict[str, float]:
-        """Collect a rollout, score it, train the policy and the reward module on it; return the logged row."""
-        cfg, start = self.config, time.perf_counter()
-        buf = self.collect()
-        if not np.all(np.isfinite(buf["reward_ext"])):
-            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the extrinsic reward from the environment holds NaN or inf")
-        reward_seconds = time.perf_counter()
-        raw_int, feats = self.intrinsic_rewards(buf)
-        reward_seconds = time.perf_counter() - reward_seconds
-        scaled_int = self.scaler(raw_int).astype(np.float32)
-        with torch.no_grad():
-            _, last_ext, last_int = self.agent(self._tensor(self.obs))
-        adv_int, ret_int = gae(scaled_int, buf["value_int"], last_int.cpu().numpy(), np.zeros_like(buf["done"]), cfg.gamma_int, cfg.gae_lambda)
-        advantages, checked = cfg.int_coef * adv_int, [("intrinsic value", buf["value_int"])]
-        B = cfg.batch_size
-        targets = {"return_int": ret_int.reshape(B)}
-        if self.agent.value_ext is not None:  # ext_coef > 0: the episodic extrinsic return has its own head
-            reward_ext = np.clip(buf["reward_ext"], -1, 1) if cfg.clip_ext_reward else buf["reward_ext"]
-            adv_ext, ret_ext = gae(reward_ext, buf["value_ext"], last_ext.cpu().numpy(), buf["done"], cfg.gamma, cfg.gae_lambda)
-            advantages = advantages + cfg.ext_coef * adv_ext
-            checked.append(("extrinsic value", buf["value_ext"]))
-            targets["return_ext"] = ret_ext.reshape(B)
-        for name, value in checked + [("advantage", advantages)]:
-            if not np.all(np.isfinite(value)):
-                raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} holds NaN or inf")
-        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        targets["advantage"] = advantages.reshape(B)
-
-        flat = {k: buf[k].reshape(B, *buf[k].shape[2:]) for k in ("obs", "next_obs", "action", "logp")}
-        sums: dict[str, float] = {}
-        counts: dict[str, int] = {}
-        for epoch in range(cfg.epochs):
-            for minibatch, index in enumerate(np.array_split(np.random.permutation(B), cfg.n_minibatches)):
-                # the differentiable term's gradient norm against the surrogate's is measured on the first minibatch
-                losses = self._learn(flat, targets, index, feats, measure=epoch == minibatch == 0)
-                if self.reward is not None:
-                    t0 = time.perf_counter()
-                    losses.update(self._update_reward(flat, feats, index))
-                    reward_seconds += time.perf_counter() - t0
-                for k, v in losses.items():
-                    sums[k], counts[k] = sums.get(k, 0.0) + v, counts.get(k, 0) + 1
-
-        self.updates_done += 1
-        self.steps_done += B
-        seconds = time.perf_counter() - start
-        returns = buf["episode_returns"]
+    def _log(self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, logged: dict[str, list[float]],
+             clock: Stopwatch) -> dict[str, float]:
+        returns = rollout.episode_returns
         row = {
             "update": self.updates_done, "steps": self.steps_done,
             "episodes": len(returns), "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
-            "intrinsic_reward": float(raw_int.mean()), "intrinsic_reward_scaled": float(scaled_int.mean()),
-            **{k: v / counts[k] for k, v in sums.items()}, "steps_per_second": B / seconds,
-            "reward_module_share": reward_seconds / seconds,
+            "intrinsic_reward": float(r_int.mean()), "intrinsic_reward_scaled": float(r_int_scaled.mean()),
+            **{name: float(np.mean(values)) for name, values in logged.items()},
+            "steps_per_second": self.config.batch_size / clock.total, "reward_module_share": clock.inside / clock.total,
         }
         self.history.append(row)
         return row
 
-    def losses(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray,
-               feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def losses(self, flat: Rollout, targets: Targets, index: np.ndarray, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """PPO's losses on one minibatch: the clipped surrogate, the value losses (V_int's, and V_ext's where it
         exists), the entropy; with differentiable_coef, the differentiable term and its disagreement."""
         cfg = self.config
-        logits, value_ext, value_int = self.agent(self._tensor(flat["obs"][index]))
+        with self._precision():
+            logits, value_ext, value_int = self.agent(self._tensor(flat.obs[index]))
+        logits, value_int = logits.float(), value_int.float()
         dist = Categorical(logits=logits)
-        log_ratio = dist.log_prob(self._tensor(flat["action"][index])) - self._tensor(flat["logp"][index])
+        log_ratio = dist.log_prob(self._tensor(flat.action[index])) - self._tensor(flat.logp[index])
         ratio = log_ratio.exp()
-        advantage = self._tensor(targets["advantage"][index])
+        advantage = self._tensor(targets.advantage[index])
         policy_loss = -torch.min(ratio * advantage, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * advantage).mean()
-        value_loss = ((value_int - self._tensor(targets["return_int"][index])) ** 2).mean()
+        value_loss = ((value_int - self._tensor(targets.return_int[index])) ** 2).mean()
         if value_ext is not None:
-            value_loss = value_loss + ((value_ext - self._tensor(targets["return_ext"][index])) ** 2).mean()
+            value_loss = value_loss + ((value_ext.float() - self._tensor(targets.return_ext[index])) ** 2).mean()
         losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": dist.entropy().mean()}
         if cfg.differentiable_coef:
             losses.update(self._differentiable_term(logits, policy_loss, feats, index))
@@ -320,15 +390,14 @@ class PPOTrainer:
             losses["approx_kl"] = ((ratio - 1) - log_ratio).mean()
         return losses
 
-    def _learn(self, flat: dict[str, np.ndarray], targets: dict[str, np.ndarray], index: np.ndarray,
-               feats: dict[str, torch.Tensor], measure: bool = False) -> dict[str, float]:
+    def policy_step(self, flat: Rollout, targets: Targets, index: np.ndarray, feats: dict[str, torch.Tensor],
+                    measure: bool = False) -> dict[str, float]:
         """One Adam step of the agent on a minibatch; with `measure`, also the differentiable term's gradient
         norm on the agent's parameters over the surrogate's (two more backward passes)."""
         cfg = self.config
         losses = self.losses(flat, targets, index, feats)
         for name, value in losses.items():
-            if not torch.isfinite(value):
-                raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {name} is {value.item()}")
+            self._check_finite(name.replace("_", " "), value)
         logged = {k: v.item() for k, v in losses.items()}
         if cfg.differentiable_coef and measure:
             logged["differentiable_grad_ratio"] = self.gradient_ratio(cfg.differentiable_coef * losses["differentiable_term"], losses["policy_loss"])

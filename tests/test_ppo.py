@@ -113,13 +113,13 @@ def test_rollout_features_encode_each_observation_once_and_equal_encoding_every_
     encoder = CountingIdentity()
     build = lambda m, s: rewards.make("disagreement", encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
     trainer = ppo.PPOTrainer(_cartpole(4), config, build)
-    buf = trainer.collect()
-    assert buf["done"].any(), "the rollout must hold episode ends for the test to mean anything"
-    feats = trainer.rollout_features(buf)
-    T, N = buf["action"].shape
-    assert encoder.rows == T * N + N + buf["done"][:-1].sum()
-    torch.testing.assert_close(feats["next_obs"], torch.as_tensor(buf["next_obs"].reshape(T * N, -1)))
-    torch.testing.assert_close(feats["obs"], torch.as_tensor(buf["obs"].reshape(T * N, -1)))
+    rollout = trainer.collect()
+    assert rollout.done.any(), "the rollout must hold episode ends for the test to mean anything"
+    feats = trainer.rollout_features(rollout)
+    T, N = rollout.action.shape
+    assert encoder.rows == T * N + N + rollout.done[:-1].sum()
+    torch.testing.assert_close(feats["next_obs"], torch.as_tensor(rollout.next_obs.reshape(T * N, -1)))
+    torch.testing.assert_close(feats["obs"], torch.as_tensor(rollout.obs.reshape(T * N, -1)))
 
 
 class NaNRewardEnv(gym.Env):
@@ -200,12 +200,11 @@ def _differentiable_trainer(coef):
 
 def _minibatch_losses(trainer, size=64):
     # the losses of one minibatch of a fresh rollout, as run_update computes them
-    buf = trainer.collect()
-    raw_int, feats = trainer.intrinsic_rewards(buf)
+    rollout = trainer.collect()
+    raw_int, feats = trainer.intrinsic_rewards(rollout)
     B = trainer.config.batch_size
-    flat = {k: buf[k].reshape(B, *buf[k].shape[2:]) for k in ("obs", "next_obs", "action", "logp")}
-    targets = {"advantage": np.random.default_rng(0).normal(size=B).astype(np.float32), "return_int": np.zeros(B, np.float32)}
-    return trainer.losses(flat, targets, np.arange(size), feats)
+    targets = ppo.Targets(np.random.default_rng(0).normal(size=B).astype(np.float32), np.zeros(B, np.float32), None)
+    return trainer.losses(rollout.flattened(), targets, np.arange(size), feats)
 
 
 def test_the_differentiable_disagreement_term_sends_a_gradient_to_the_policy_and_none_to_the_ensemble():

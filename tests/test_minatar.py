@@ -1,0 +1,98 @@
+"""MinAtar: the env (registered, deterministic without sticky actions, sticky at the asked rate), the agent
+that learns on it from intrinsic reward alone, and the claims computed from its runs."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import minilib.envs
+from minilib import statistics
+from minilib.envs.minatar import make_minatar
+from minilib.experiments import minatar
+from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
+
+
+@pytest.mark.parametrize("env_id", sorted(minilib.envs.MINATAR_IDS))
+def test_every_minatar_game_is_registered_and_passes_gymnasiums_checks(env_id):
+    env = gym.make(env_id).unwrapped
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.uint8 and obs.shape == env.observation_space.shape and obs.shape[1:] == (10, 10)
+    assert set(np.unique(obs)) <= {0, 1} and obs.any()
+    assert env.render().shape == (10, 10, 3)
+
+
+def _play(game, sticky, seed, actions):
+    env = make_minatar(game, sticky=sticky)
+    frames = [env.reset(seed=seed)[0]]
+    executed = []
+    for action in actions:
+        frames.append(env.step(action)[0])
+        executed.append(env.actions.index(env.game.last_action))
+    return np.stack(frames), np.array(executed)
+
+
+@pytest.mark.parametrize("game", minatar.CLAIM_GAMES)
+def test_without_sticky_actions_the_claim_games_are_decided_by_their_start_and_the_actions(game):
+    actions = np.random.default_rng(0).integers(make_minatar(game).action_space.n, size=300)
+    first, executed = _play(game, 0.0, 7, actions)
+    again, _ = _play(game, 0.0, 7, actions)
+    assert (first == again).all() and (executed == actions).all()
+
+
+def test_sticky_actions_repeat_the_previous_action_at_the_asked_rate():
+    actions = np.random.default_rng(1).integers(3, size=6000)
+    for sticky in (0.0, 0.25, 0.5):
+        _, executed = _play("breakout", sticky, 0, actions)
+        previous, asked, done = executed[:-1], actions[1:], executed[1:]
+        other = asked != previous  # the steps that ask for another action than the one last executed
+        assert abs((done[other] == previous[other]).mean() - sticky) < 0.03
+
+
+def test_bad_games_and_probabilities_are_refused_with_the_choices():
+    with pytest.raises(ValueError, match="unknown MinAtar game 'pong': choose one of Breakout, Asterix"):
+        make_minatar("pong")
+    with pytest.raises(ValueError, match="between 0 and 1"):
+        make_minatar("breakout", sticky=1.5)
+    assert MinAtarConfig.for_budget("quick", game="SpaceInvaders").game == "space_invaders"
+
+
+def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
+    # 24 PPO updates of the course sizes (49,152 agent steps): the score never reaches the agent, yet staying
+    # alive and breaking bricks is what keeps its forward models surprised
+    config = MinAtarConfig.for_budget("course", game="breakout", reward="disagreement", sticky=True, total_steps=49_152, seed=0)
+    run = MinAtarRun(config)
+    while not run.done:
+        run.next_row()
+    random_score = minatar.random_agent_returns("breakout", sticky=True).mean()
+    assert minatar.final_score(run.rows) > 2 * random_score
+
+
+def _rows(scores_per_update, episodes=4):
+    return [{"steps": str(1000 * (i + 1)), "episodes": str(episodes if np.isfinite(s) else 0), "extrinsic_return": str(s)}
+            for i, s in enumerate(scores_per_update)]
+
+
+def test_the_final_score_is_the_episode_weighted_mean_of_the_last_fifth_and_ignores_updates_without_an_end():
+    rows = _rows([100.0] * 8 + [float("nan"), 3.0])
+    rows[-1]["episodes"] = "2"
+    assert minatar.final_score(rows) == 3.0
+    rows[-2] = {"steps": "9000", "episodes": "6", "extrinsic_return": "1.0"}
+    assert minatar.final_score(rows) == pytest.approx((6 * 1.0 + 2 * 3.0) / 8)
+    with pytest.raises(ValueError, match="no episode ended"):
+        minatar.final_score(_rows([1.0] * 8 + [float("nan")] * 2))
+
+
+def test_the_claims_are_differences_of_final_scores_whose_intervals_give_the_verdict():
+    # disagreement keeps its score with sticky actions (4, 5, 6); prediction error loses it (from 5, 6, 7 to 1, 2, 3)
+    final = {("disagreement", True): [4, 5, 6], ("prediction_error", True): [1, 2, 3],
+             ("disagreement", False): [4, 5, 6], ("prediction_error", False): [5, 6, 7]}
+    runs = {("breakout", reward, sticky, seed): (_rows([score] * 5), {})
+            for (reward, sticky), scores in final.items() for seed, score in enumerate(scores)}
+    found = minatar.claims(runs, games=("breakout",))
+    assert found["breakout sticky: D - PE, sticky on"].estimate == pytest.approx(3.0)
+    assert found["breakout sticky: D - PE, sticky on"].above() == "supported"
+    assert found["breakout sanity: D - PE, sticky off"].estimate == pytest.approx(-1.0)
+    assert found["breakout sticky hurts PE more"].estimate == pytest.approx(4.0)
+    assert isinstance(found["breakout sticky hurts PE more"], statistics.Interval)
