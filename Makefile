@@ -54,12 +54,12 @@ STEPS ?= 300000
 minatar-results: $(STAMP)
 	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
 
-# notebook 03: the Atari runs, 1M frames each at the course sizes; FRAMES=4000000 extends every run
+# notebook 03: the ALE runs (30), 1M frames each at the course sizes; FRAMES=4000000 extends every run
 FRAMES ?= 1000000
 atari-results: $(STAMP)
 	$(SWEEP) atari $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
+# notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term, seeds 1-2
 enduro-results: $(STAMP)
 	$(SWEEP) enduro $(SWEEP_WHERE) -- --frames $(FRAMES)
 

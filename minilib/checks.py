@@ -137,6 +137,44 @@ def check_sticky_frames(candidate: Callable[[float, int], float]) -> CheckResult
                                      "skip 4: a small, random delay that makes every step's outcome uncertain."))
 
 
+STICKY_ERROR_MISTAKES: dict[str, tuple[Callable[[float], float], str]] = {
+    "one coordinate": (lambda p: p * (1 - p),
+                       "that is the error on one of the two cells; the one-hot outcome errs on both, the cell it left "
+                       "and the cell it went to: sum over the cells of p_i (1 - p_i)."),
+    "the probability": (lambda p: p, "the chance of a repeat is not the error: the best prediction is the mean "
+                                     "(1 - p) * new + p * old, and both outcomes are some distance from it."),
+    "a perfect model errs not": (lambda p: 0.0, "a model can learn the mean outcome but not which outcome the coin gives: "
+                                                "the squared error of the mean is the outcome's variance, and it stays."),
+}
+
+
+def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> CheckResult:
+    """Check a learner's `candidate(p) -> (prediction error, disagreement)`: the two rewards of a transition whose
+    next state is one of two one-hot cells ("the new action ran", chance 1 - p; "the old one repeated", chance p),
+    once every forward model has converged to the squared-error optimum."""
+    for p in (0.25, 0.1, 0.5):
+        try:
+            prediction_error, disagreement_value = map(float, candidate(p))
+        except NotImplementedError:
+            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your two formulas."))
+        except Exception as error:  # a learner's code may fail in any way; say how
+            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        if abs(disagreement_value) > 1e-9:
+            return _report(CheckResult(False, f"Not yet (disagreement {disagreement_value:.4g} at p = {p}): every member, trained "
+                                              "with squared error on the same kind of outcomes, converges to the same mean "
+                                              "prediction; what is left between members is their spread, and it goes to 0."))
+        if abs(prediction_error - 2 * p * (1 - p)) < 1e-9:
+            continue
+        for name, (mistake, hint) in STICKY_ERROR_MISTAKES.items():
+            if abs(prediction_error - mistake(p)) < 1e-9:
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, f"Not yet: at p = {p} the prediction error is not {prediction_error:.4f}. Hint: the best "
+                                          "prediction is the mean outcome; its error is the expected squared distance to it."))
+    return _report(CheckResult(True, "Correct: prediction error 2p(1 - p) (0.375 at p = 0.25), for ever, wherever a new action "
+                                     "is taken; disagreement 0 once the members have seen enough. Sticky actions pay the "
+                                     "prediction-error agent for changing its mind, and the disagreement agent nothing."))
+
+
 EXPECTED_DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
     "logits as weights": (lambda d, logits: (logits * d).sum(-1),
                           "the weights must be the policy's probabilities, softmax(logits), which are positive and sum to 1."),

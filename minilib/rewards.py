@@ -65,7 +65,7 @@ class IntrinsicReward(nn.Module):
 
     def _build_optimiser(self, *models: nn.Module) -> None:
         self.to(self.device)
-        self.optimiser = torch.optim.Adam([p for m in models for p in m.parameters()], lr=self.lr)
+        self.optimiser = torch.optim.Adam([p for m in models for p in m.parameters()], lr=self.lr, fused=True)  # one kernel for all tensors
 
     def _encode(self, obs) -> torch.Tensor:
         feat = self.encoder(torch.as_tensor(obs if torch.is_tensor(obs) else np.asarray(obs), device=self.device))

@@ -57,6 +57,17 @@ def test_the_sticky_frames_check_passes_the_right_formula_and_names_each_mistake
     assert not check_sticky_frames(lambda p, skip: 0.3)
 
 
+def test_the_sticky_rewards_check_passes_the_right_formulas_and_names_each_mistake():
+    from minilib.checks import STICKY_ERROR_MISTAKES, check_sticky_rewards
+
+    assert check_sticky_rewards(lambda p: (2 * p * (1 - p), 0.0))
+    for name, (mistake, _) in STICKY_ERROR_MISTAKES.items():
+        result = check_sticky_rewards(lambda p, mistake=mistake: (mistake(p), 0.0))
+        assert not result and name in result.message
+    assert "converges to the same mean" in check_sticky_rewards(lambda p: (2 * p * (1 - p), 2 * p * (1 - p))).message
+    assert "Not attempted" in check_sticky_rewards(lambda p: (_ for _ in ()).throw(NotImplementedError)).message
+
+
 def test_a_rolling_mean_averages_the_window_before_each_point_and_skips_nans():
     from minilib.plotting import rolling_mean
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from minilib.__main__ import parser
+from minilib.__main__ import main, parser
 from minilib.experiments.sweep import GRIDS, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,13 +23,29 @@ def rows(path):
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("atari", 12), ("enduro", 2), ("tabletop-tuning", 39),
+@pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("minatar", 70), ("atari", 30), ("enduro", 4), ("tabletop-tuning", 39),
                                         ("tabletop-results", 50), ("smoke", 3)])
 def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, size):
     runs = GRIDS[grid]
     assert len(runs) == size and len({tuple(argv) for argv in runs}) == size
     for argv in runs:
         parser().parse_args(["--budget", "quick", *argv])  # exits on a bad argument
+
+
+def test_the_ale_grids_take_other_seeds_than_the_runs_made_before_the_fidelity_fixes():
+    # a rerun of a grid skips a complete run of the same name and settings: a pre-fix run must not pass for a new one
+    from minilib.experiments.atari import load_cli_results
+
+    before = {(game, seed) for (game, _, _, seed) in {**load_cli_results(), **load_cli_results(differentiable_coef=1.0)}}
+    assert before, "the pre-fix ALE runs are committed in data/results/atari/course/"
+    for argv in GRIDS["atari"] + GRIDS["enduro"]:
+        assert (argv[argv.index("--game") + 1], int(argv[argv.index("--seed") + 1])) not in before
+
+
+def test_a_sweep_refuses_help_meant_for_its_runs(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "smoke", "--", "--help"])
+    assert stop.value.code == 2 and "python -m minilib tabletop --help" in capsys.readouterr().err
 
 
 def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_complete_runs(tmp_path):

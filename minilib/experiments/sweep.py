@@ -28,17 +28,17 @@ from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SE
 
 ROOT = Path(__file__).resolve().parents[2]
 LEARNING_METHODS = [m for m in METHODS if m != "random"]
-ATARI_RUNS = [("Breakout", "disagreement", "--sticky", 0), ("Breakout", "prediction_error", "--sticky", 0),
-              ("Breakout", "disagreement", "--no-sticky", 0), ("Breakout", "prediction_error", "--no-sticky", 0),
-              ("Pong", "disagreement", "--sticky", 0), ("Pong", "prediction_error", "--sticky", 0),
-              ("Pong", "disagreement", "--no-sticky", 0), ("Pong", "prediction_error", "--no-sticky", 0),
-              ("Breakout", "icm", "--sticky", 0), ("Breakout", "dropout_disagreement", "--sticky", 0),
-              ("Breakout", "disagreement", "--sticky", 1), ("Breakout", "prediction_error", "--sticky", 1)]
+# seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept
+ATARI_SEEDS, ENDURO_SEEDS = (2, 3, 4), (1, 2)
+ATARI_RUNS = ([(g, r, sticky, s) for g in ("Breakout", "Pong") for sticky in ("--sticky", "--no-sticky")
+               for r in ("disagreement", "prediction_error") for s in ATARI_SEEDS]
+              + [("Breakout", r, "--sticky", s) for r in ("icm", "dropout_disagreement") for s in ATARI_SEEDS])
 
 GRIDS: dict[str, list[list[str]]] = {
     # notebook 02: the five rewards, with and without the TV, seeds 0-4
     "noisy-tv": [["noisy_tv", "--reward", r, tv, "--seed", str(s)] for r in rewards.REWARDS for tv in ("--tv", "--no-tv") for s in range(5)],
-    # notebook 03: the Atari runs (the Makefile adds --frames)
+    # notebook 03: the ALE runs, Breakout and Pong x sticky on/off x both rewards, and ICM and dropout disagreement on
+    # sticky Breakout, seeds 2-4 (the Makefile adds --frames)
     "atari": [["atari", "--game", g, "--reward", r, sticky, "--seed", str(s)] for g, r, sticky, s in ATARI_RUNS],
     # notebook 03: MinAtar, the sanity check and the sticky test on three games (seeds 1-5), then ICM and dropout
     # disagreement on sticky Breakout; the longest (Freeway's) first
@@ -48,7 +48,8 @@ GRIDS: dict[str, list[list[str]]] = {
                + [["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
                   for r in ("icm", "dropout_disagreement") for s in minatar.REPORTED_SEEDS],
     # notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
-    "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", "0", "--differentiable-coef", c] for c in ("0", "1")],
+    "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
+               for c in ("0", "1") for s in ENDURO_SEEDS],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
     "tabletop-tuning": [["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
                         for n in sorted(POLICY_STEPS_GRID, reverse=True) for m in LEARNING_METHODS for s in TUNING_SEEDS]

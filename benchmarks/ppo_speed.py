@@ -1,0 +1,110 @@
+"""Speed of intrinsic-reward PPO at the course sizes, on ALE Atari, the noisy-TV maze and MinAtar, side by side.
+
+For each experiment it measures, in one run: the env ceiling (random actions in the vector env PPO steps),
+the compute-only limit (the same PPO update with disagreement, its env replaced by one that replays recorded
+observations at no cost: what the networks and the Python around them allow), and PPO + disagreement on the
+real env in each precision setting: fp32 in NCHW layout (the layout before channels_last), fp32
+channels_last, and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as agent steps per second
+and as shares of the ceiling and of the limit. Run: .venv/bin/python benchmarks/ppo_speed.py [updates]
+"""
+
+import sys
+import time
+from dataclasses import replace
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from minilib import ppo
+from minilib.envs.atari import AtariVector
+from minilib.envs.minatar import make_minatar
+from minilib.experiments import noisy_tv
+from minilib.experiments.atari import AtariConfig
+from minilib.experiments.minatar import MinAtarConfig
+from minilib.experiments.runs import reward_builder
+
+
+class ReplayedObservations(gym.vector.VectorEnv):
+    """A vector env that costs nothing to step: it replays observations recorded from a real one, no episode ends."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, envs: gym.vector.VectorEnv, n_recorded: int = 32):
+        self.num_envs = envs.num_envs
+        self.single_observation_space, self.single_action_space = envs.single_observation_space, envs.single_action_space
+        self.observation_space, self.action_space = envs.observation_space, envs.action_space
+        rng = np.random.default_rng(0)
+        self.recorded = [envs.reset(seed=0)[0]] + [envs.step(rng.integers(self.single_action_space.n, size=self.num_envs))[0]
+                                                   for _ in range(n_recorded - 1)]
+        self.t = 0
+        self.nothing = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        return self.recorded[0], {}
+
+    def step(self, actions):
+        self.t += 1
+        return self.recorded[self.t % len(self.recorded)], np.zeros(self.num_envs), self.nothing, self.nothing, {}
+
+
+def env_ceiling(envs: gym.vector.VectorEnv, n_steps: int = 200) -> float:
+    envs.reset(seed=0)
+    actions = np.random.default_rng(0).integers(envs.single_action_space.n, size=(n_steps, envs.num_envs))
+    start = time.perf_counter()
+    for batch in actions:
+        envs.step(batch)
+    return n_steps * envs.num_envs / (time.perf_counter() - start)
+
+
+def ppo_steps_per_second(config, envs, n_updates: int, **ppo_settings) -> float:
+    """PPO + disagreement's agent steps per second over `n_updates` updates after one warm-up update."""
+    ppo_config = replace(config.ppo_config(), **ppo_settings)
+    trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n))
+    trainer.run_update()
+    start = time.perf_counter()
+    for _ in range(n_updates):
+        trainer.run_update()
+    return n_updates * ppo_config.batch_size / (time.perf_counter() - start)
+
+
+def has_bf16() -> bool:
+    try:
+        return torch.backends.cpu.get_cpu_capability() in ("AVX512", "AMX") and "bf16" in open("/proc/cpuinfo").read()
+    except OSError:
+        return False
+
+
+EXPERIMENTS = {
+    "ALE Breakout": (lambda: AtariConfig.for_budget("course", game="Breakout"),
+                     lambda n: AtariVector("Breakout", n, sticky=True)),
+    "noisy-TV maze": (lambda: noisy_tv.NoisyTVConfig.for_budget("course"),
+                      lambda n: ppo.make_vector_env(partial(noisy_tv.make_maze, True, 200, None), n)),
+    "MinAtar Breakout": (lambda: MinAtarConfig.for_budget("course", game="breakout"),
+                         lambda n: ppo.make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
+}
+
+
+def main(n_updates: int = 3) -> None:
+    settings = {"fp32 NCHW": dict(channels_last=False), "fp32 channels_last": dict(channels_last=True)}
+    if has_bf16():
+        settings["bf16 autocast"] = dict(channels_last=True, bf16=True)
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}; "
+          f"PPO + disagreement at the course sizes, {n_updates} updates after a warm-up")
+    for name, (make_config, make_envs) in EXPERIMENTS.items():
+        config = make_config()
+        n_envs = config.ppo_config().n_envs
+        ceiling = env_ceiling(make_envs(n_envs))
+        limit = ppo_steps_per_second(config, ReplayedObservations(make_envs(n_envs)), n_updates)
+        print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; compute-only limit (fp32 channels_last) {limit:,.0f}")
+        before = None
+        for label, extra in settings.items():
+            speed = ppo_steps_per_second(config, make_envs(n_envs), n_updates, **extra)
+            before = before or speed
+            print(f"  {label:20s} {speed:7,.0f} agent steps/s = {speed / ceiling:.3f} of the ceiling, {speed / limit:.2f} of the limit, "
+                  f"{speed / before:.2f}x fp32 NCHW")
+
+
+if __name__ == "__main__":
+    main(*map(int, sys.argv[1:2]))
