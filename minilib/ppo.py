@@ -143,7 +143,7 @@ def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: 
     return advantages, advantages + values
 
 
-RewardBuilder = Callable[[np.ndarray, float], IntrinsicReward]
+RewardBuilder = Callable[..., IntrinsicReward]  # (obs_mean, obs_std, device=...) -> the reward module, on that device
 
 
 @dataclass
@@ -198,8 +198,8 @@ class Stopwatch:
 class PPOTrainer:
     """PPO over a vector env (autoreset in the same step); `run_update()` collects one rollout and learns from it.
 
-    `reward_builder(obs_mean, obs_std)` builds the intrinsic reward once the observation statistics are
-    known; None trains on the extrinsic reward alone. The trainer pickles whole (torch.save), envs included,
+    `reward_builder(obs_mean, obs_std, device=...)` builds the intrinsic reward on the trainer's device once the
+    observation statistics are known; None trains on the extrinsic reward alone. The trainer pickles whole (torch.save), envs included,
     which is how the command line checkpoints and resumes.
     """
 
@@ -219,7 +219,7 @@ class PPOTrainer:
         if config.channels_last and len(self.obs_shape) == 3:
             self.agent.to(memory_format=torch.channels_last)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr, fused=True)  # one kernel for all tensors: 4.5x faster on the CPU
-        self.reward = reward_builder(self.obs_mean, self.obs_std) if reward_builder is not None else None
+        self.reward = reward_builder(self.obs_mean, self.obs_std, device=self.device) if reward_builder is not None else None
         if config.differentiable_coef and (self.reward is None or not hasattr(self.reward, "differentiable_reward") or self.reward.uses_next_state):
             raise ValueError("differentiable_coef needs the disagreement reward, the one that does not depend on the next state")
         self.scaler = IntrinsicRewardScaler(config.gamma_int)

@@ -73,8 +73,8 @@ def test_it_learns_ppo_beats_a_random_policy_on_cartpole():
     assert {"steps", "extrinsic_return", "intrinsic_reward", "policy_loss", "value_loss", "entropy", "steps_per_second"} <= history[-1].keys()
 
 
-def _disagreement_builder(obs_mean, obs_std):
-    return rewards.make("disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+def _disagreement_builder(obs_mean, obs_std, device):
+    return rewards.make("disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3, device=device)
 
 
 def test_the_reward_module_is_trained_on_every_rollout_and_scores_it():
@@ -101,7 +101,7 @@ class CountingIdentity(nn.Module):
 def test_fixed_features_are_encoded_once_per_rollout_not_once_per_minibatch(name, encodes_once):
     config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4)
     encoder = CountingIdentity()
-    build = lambda m, s: rewards.make(name, encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    build = lambda m, s, device: rewards.make(name, encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
     trainer = ppo.PPOTrainer(_cartpole(4), config, build)
     trainer.run_update()
     minibatch_steps = config.epochs * config.n_minibatches
@@ -111,7 +111,7 @@ def test_fixed_features_are_encoded_once_per_rollout_not_once_per_minibatch(name
 def test_rollout_features_encode_each_observation_once_and_equal_encoding_every_next_observation():
     config = ppo.PPOConfig.for_budget("quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4)
     encoder = CountingIdentity()
-    build = lambda m, s: rewards.make("disagreement", encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    build = lambda m, s, device: rewards.make("disagreement", encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
     trainer = ppo.PPOTrainer(_cartpole(4), config, build)
     rollout = trainer.collect()
     assert rollout.done.any(), "the rollout must hold episode ends for the test to mean anything"
@@ -243,3 +243,18 @@ def test_a_run_is_rounded_up_to_whole_rollouts_never_shorter_than_asked():
     config = ppo.PPOConfig.for_budget("quick", n_envs=4, n_steps=64)
     assert dataclasses.replace(config, total_steps=256).n_updates == 1
     assert dataclasses.replace(config, total_steps=257).n_updates == 2
+
+
+@pytest.mark.parametrize("experiment", ["atari", "minatar", "noisy_tv"])
+def test_every_network_of_an_experiments_trainer_lives_on_the_trainers_device(monkeypatch, experiment):
+    # no GPU here: the "meta" device stands in for one, so a module left on the CPU (the reward module was, once) shows
+    from minilib.experiments import atari, minatar, noisy_tv
+
+    monkeypatch.setattr(ppo, "pick_device", lambda name: torch.device("meta"))
+    make = {"atari": lambda: atari.AtariRun(atari.AtariConfig.for_budget("quick", reward="disagreement")),
+            "minatar": lambda: minatar.MinAtarRun(minatar.MinAtarConfig.for_budget("quick", reward="icm")),
+            "noisy_tv": lambda: noisy_tv.NoisyTVRun(noisy_tv.NoisyTVConfig.for_budget("quick", reward="dropout_disagreement"))}
+    trainer = make[experiment]().trainer
+    modules = (trainer.agent, trainer.reward)
+    assert {t.device.type for m in modules for t in (*m.parameters(), *m.buffers())} == {"meta"}
+    assert trainer.reward.device == trainer.device
