@@ -5,8 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
 import torch
 
+from minilib.ppo import gae
 from minilib.rewards import disagreement
 
 
@@ -104,6 +106,88 @@ def check_tv_noise_answer(answer: str | None, pulls: dict[str, float]) -> CheckR
     if answer != grows_most:
         return _report(CheckResult(False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"))
     return _report(CheckResult(True, f"Correct ({measured}): {TV_NOISE_HINTS.get(answer, '')}"))
+
+
+IRREDUCIBLE_MISTAKES: dict[str, tuple[Callable[[int, int], float], str]] = {
+    "summed over dims": (lambda n, d: 1 - 1 / n, "that is the variance summed over the dims; minilib (and the authors' code) "
+                                                 "average the squared error over the D dims: divide by D."),
+    "one dim's variance": (lambda n, d: (1 / n) * (1 - 1 / n), "that is the variance of one of the n dims that can light up; "
+                                                               "there are n of them, each with the same variance."),
+    "a standard deviation": (lambda n, d: float((n * (1 / n) * (1 - 1 / n)) ** 0.5 / d),
+                             "squared error is a variance, not a standard deviation: no square root."),
+    "zero": (lambda n, d: 0.0, "the best model predicts the mean next feature, (1/n, ..., 1/n) on the n outcomes' dims, "
+                               "and every actual outcome is a one-hot vector some distance from it."),
+}
+
+
+def check_irreducible_error(candidate: Callable[[int, int], float]) -> CheckResult:
+    """Check a learner's `candidate(n, d)`: the least mean squared error (averaged over the d dims) of any
+    prediction of a one-hot d-dim feature that is uniform over n of its dims."""
+    for n, d in ((8, 10), (2, 2), (5, 7)):
+        expected = (1 - 1 / n) / d
+        try:
+            answer = float(candidate(n, d))
+        except NotImplementedError:
+            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your formula."))
+        except Exception as error:  # a learner's code may fail in any way; say how
+            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        if abs(answer - expected) < 1e-9:
+            continue
+        for name, (mistake, hint) in IRREDUCIBLE_MISTAKES.items():
+            if abs(answer - mistake(n, d)) < 1e-9:
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims "
+                                          "is 1 with chance 1/n; add up their variances and average over all d dims."))
+    return _report(CheckResult(True, "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, "
+                                     "one outcome, it is 0. No amount of training takes a forward model below it."))
+
+
+def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float, episodic: bool) -> np.ndarray:
+    """The discounted return of every step of one env's rollout (nothing after its end): GAE with lambda 1 and V = 0."""
+    rewards = np.asarray(rewards, dtype=np.float32)[:, None]
+    cut = np.asarray(dones, dtype=bool)[:, None] if episodic else np.zeros_like(rewards, dtype=bool)
+    return gae(rewards, np.zeros_like(rewards), np.zeros(1, np.float32), cut, gamma, 1.0)[1][:, 0]
+
+
+RETURN_MISTAKES: dict[str, tuple[Callable[..., np.ndarray], str]] = {
+    "the same for both": (lambda r, d, g, episodic: _returns(r, d, g, True),
+                          "the intrinsic return is non-episodic: an episode's end does not end what the agent has yet to "
+                          "learn, so the return runs on into the next episode (no cut at dones)."),
+    "never cut": (lambda r, d, g, episodic: _returns(r, d, g, False),
+                  "the game's (extrinsic) return is episodic: after the step where an episode ends, nothing of the next "
+                  "episode is owed to it (cut at dones)."),
+    "cut one step early": (lambda r, d, g, episodic: _returns(r, np.roll(d, -1) if episodic else d, g, episodic),
+                           "dones[t] says the episode ended *after* step t: step t keeps its own reward, only what comes "
+                           "after it is cut."),
+    "undiscounted": (lambda r, d, g, episodic: _returns(r, d, 1.0, episodic), "each step further away counts gamma times less."),
+}
+
+
+def check_returns(candidate: Callable[[np.ndarray, np.ndarray, float, bool], np.ndarray]) -> CheckResult:
+    """Check a learner's `candidate(rewards [T], dones [T], gamma, episodic) -> returns [T]`: the discounted sum
+    of the rewards from each step to the rollout's end, cut after each done where `episodic`."""
+    cases = [(np.array([0, 0, 1, 0, 0, 5], np.float32), np.array([0, 0, 1, 0, 0, 0], bool), 0.9),
+             (np.array([1, 2, 3, 4], np.float32), np.array([0, 1, 0, 1], bool), 0.5)]
+    for rewards, dones, gamma in cases:
+        for episodic in (True, False):
+            expected = _returns(rewards, dones, gamma, episodic)
+            try:
+                answer = np.asarray(candidate(rewards.copy(), dones.copy(), gamma, episodic), dtype=float)
+            except NotImplementedError:
+                return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your loop."))
+            except Exception as error:  # a learner's code may fail in any way; say how
+                return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+            if answer.shape == expected.shape and np.allclose(answer, expected, atol=1e-5):
+                continue
+            for name, (mistake, hint) in RETURN_MISTAKES.items():
+                wrong = mistake(rewards, dones, gamma, episodic)
+                if answer.shape == wrong.shape and np.allclose(answer, wrong, atol=1e-5) and not np.allclose(wrong, expected):
+                    return _report(CheckResult(False, f"Not yet ({name}, episodic={episodic}): {hint}"))
+            return _report(CheckResult(False, f"Not yet: for rewards {rewards.tolist()}, dones {dones.astype(int).tolist()}, "
+                                              f"gamma {gamma}, episodic={episodic} the returns are {np.round(expected, 4).tolist()}, "
+                                              f"not {np.round(answer, 4).tolist()}. Hint: run backwards, G = r + gamma * G."))
+    return _report(CheckResult(True, "Correct: the episodic return forgets the next episode's rewards, the non-episodic one "
+                                     "does not; PPO (notebook 03) computes both with GAE, V_ext on the first, V_int on the second."))
 
 
 STICKY_FRAME_MISTAKES: dict[str, tuple[Callable[[float, int], float], str]] = {

@@ -57,6 +57,35 @@ def test_the_sticky_frames_check_passes_the_right_formula_and_names_each_mistake
     assert not check_sticky_frames(lambda p, skip: 0.3)
 
 
+def test_the_irreducible_error_check_passes_the_right_formula_and_names_each_mistake():
+    from minilib.checks import IRREDUCIBLE_MISTAKES, check_irreducible_error
+
+    assert check_irreducible_error(lambda n, d: (1 - 1 / n) / d)
+    for name, (mistake, _) in IRREDUCIBLE_MISTAKES.items():
+        result = check_irreducible_error(mistake)
+        assert not result and name in result.message
+    assert not check_irreducible_error(lambda n, d: 0.5)
+
+
+def test_the_returns_check_passes_a_right_loop_and_names_each_mistake():
+    import numpy as np
+
+    from minilib.checks import RETURN_MISTAKES, check_returns
+
+    def right(rewards, dones, gamma, episodic):
+        returns, running = np.zeros(len(rewards)), 0.0
+        for t in reversed(range(len(rewards))):
+            running = rewards[t] + gamma * running * (0.0 if episodic and dones[t] else 1.0)
+            returns[t] = running
+        return returns
+
+    assert check_returns(right)
+    for name, (mistake, _) in RETURN_MISTAKES.items():
+        result = check_returns(mistake)
+        assert not result and name in result.message
+    assert not check_returns(lambda r, d, g, e: np.zeros(len(r)))
+
+
 def test_the_sticky_rewards_check_passes_the_right_formulas_and_names_each_mistake():
     from minilib.checks import STICKY_ERROR_MISTAKES, check_sticky_rewards
 
