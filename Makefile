@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks lab benchmark noisy-tv-results minatar-results atari-results enduro-results tabletop-tuning tabletop-results clean
+.PHONY: setup run test unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -23,14 +23,20 @@ run: $(STAMP)
 	    --ExecutePreprocessor.timeout=-1 "$$nb" || exit 1; \
 	done
 
-# Unit, property and "it learns" tests, then every notebook under nbval at the quick budget.
-test: unit notebooks
+# Unit, property and "it learns" tests, then every notebook under nbval at the quick budget, then the course site.
+test: unit notebooks site
 
 unit: $(STAMP)
 	MINILIB_BUDGET=quick $(PYTHON) -m pytest -n 2 tests
 
 notebooks: $(STAMP)
 	MINILIB_BUDGET=quick $(PYTHON) -m pytest --nbval-lax --nbval-current-env $(NOTEBOOKS)
+
+# The course as a static HTML site in build/site/ (open build/site/index.html): the committed, executed notebooks
+# (nothing re-executed), the README as the front page, a page of the results; any Sphinx warning is an error.
+site: $(STAMP)
+	rm -rf build/site
+	$(PYTHON) -m sphinx -W --keep-going -q -b html -c docs . build/site
 
 lab: $(STAMP)
 	$(PYTHON) -m jupyter lab notebooks/

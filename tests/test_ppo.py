@@ -234,7 +234,7 @@ def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient
 
 def test_the_differentiable_term_refuses_a_reward_that_needs_the_next_state():
     config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, differentiable_coef=1.0)
-    build = lambda m, s: rewards.make("prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    build = lambda m, s, device: rewards.make("prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
     with pytest.raises(ValueError, match="differentiable_coef needs the disagreement reward"):
         ppo.PPOTrainer(_cartpole(4), config, build)
 

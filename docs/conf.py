@@ -1,0 +1,17 @@
+"""Sphinx configuration of the course site (`make site`): the committed, executed notebooks as pages, with
+the README as the front page. Nothing is executed at build time."""
+
+project = "Exploration by disagreement: a course"
+author = "the disagreement-exploration developers"
+extensions = ["myst_nb"]
+root_doc = "docs/index"
+exclude_patterns = [".venv", "build", "data", "tests", "minilib", "benchmarks", ".ci", "**/.ipynb_checkpoints", ".pytest_cache",
+                    "*.egg-info", "MUJOCO_LOG.TXT"]
+include_patterns = ["docs/*.md", "notebooks/*.ipynb"]
+nb_execution_mode = "off"  # the notebooks are committed executed at the course budget
+myst_enable_extensions = ["dollarmath", "amsmath", "html_image"]
+myst_heading_anchors = 3
+html_theme = "sphinx_book_theme"
+html_title = "Exploration by disagreement"
+html_theme_options = {"show_toc_level": 2}
+html_extra_path = ["root"]  # build/site/index.html: a pointer to the front page, docs/index.html
