@@ -303,3 +303,42 @@ def check_expected_disagreement(candidate: Callable[[torch.Tensor, torch.Tensor]
         return _report(CheckResult(False, "The values are right but the gradient is not: keep the whole computation in torch."))
     return _report(CheckResult(True, "Correct: sum_a softmax(logits)_a r(x, a). Its gradient raises the logit of every "
                                      "action whose disagreement is above the policy's average, all from one state."))
+
+
+def check_straight_through(candidate: Callable[[torch.Tensor], torch.Tensor]) -> CheckResult:
+    """Check a learner's straight-through sample `candidate(logits [B, A]) -> [B, A]`: forward an exact one-hot sample
+    of softmax(logits), backward the gradient of softmax(logits) (as `nets.straight_through`)."""
+    generator = torch.Generator().manual_seed(0)
+    logits = torch.randn(256, 6, generator=generator, requires_grad=True)
+    weights = torch.randn(256, 6, generator=generator)
+    try:
+        sample = candidate(logits)
+        flat = candidate(torch.zeros(2000, 4, requires_grad=True))
+    except NotImplementedError:
+        return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your sample."))
+    except Exception as error:  # a learner's code may fail in any way; say how
+        return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+    if not isinstance(sample, torch.Tensor) or sample.shape != logits.shape:
+        return _report(CheckResult(False, f"Return a tensor of the logits' shape {tuple(logits.shape)}, one one-hot row per state."))
+    values = sample.detach()
+    if not (torch.all((values == 0) | (values == 1)) and torch.all(values.sum(-1) == 1)):
+        if torch.allclose(values, torch.softmax(logits, -1).detach(), atol=1e-6):
+            return _report(CheckResult(False, "Not yet (the probabilities): forward, the sample must be an exact one-hot action, "
+                                              "the one the agent takes; only its gradient is the softmax's."))
+        return _report(CheckResult(False, "Not yet: forward, every row must be one-hot (one 1, the rest 0)."))
+    if len(torch.unique(flat.detach().argmax(-1))) == 1:
+        return _report(CheckResult(False, "Not yet (argmax): with equal logits every action is as likely, yet your rows all pick "
+                                          "the same one; draw the action from the softmax (torch.multinomial)."))
+    if not sample.requires_grad:
+        return _report(CheckResult(False, "Not yet (no gradient): a one-hot has no gradient of its own; add "
+                                          "probs - probs.detach(), which is zero forward and the softmax's gradient backward."))
+    grad, = torch.autograd.grad((sample * weights).sum(), logits)
+    softmax_grad, = torch.autograd.grad((torch.softmax(logits, -1) * weights).sum(), logits)
+    log_softmax_grad, = torch.autograd.grad((torch.log_softmax(logits, -1) * weights).sum(), logits)
+    if torch.allclose(grad, log_softmax_grad, atol=1e-5):
+        return _report(CheckResult(False, "Not yet (log-probabilities): that is REINFORCE's gradient; straight-through passes "
+                                          "the gradient of the probabilities themselves, softmax(logits)."))
+    if not torch.allclose(grad, softmax_grad, atol=1e-5):
+        return _report(CheckResult(False, "Not yet: the forward pass is right, the gradient is not that of softmax(logits)."))
+    return _report(CheckResult(True, "Correct: the agent takes a real action, and the gradient tells every action's logit how "
+                                     "the objective would change with its probability."))

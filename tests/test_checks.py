@@ -118,3 +118,21 @@ def test_the_expected_disagreement_check_passes_minilibs_and_names_the_usual_sli
         raise NotImplementedError
 
     assert "Not attempted" in checks.check_expected_disagreement(not_yet).message
+
+
+def test_the_straight_through_check_passes_minilibs_sample_and_names_each_mistake():
+    import torch
+    from torch.nn import functional as F
+
+    from minilib.checks import check_straight_through
+    from minilib.nets import straight_through
+
+    def hard(logits):
+        return F.one_hot(torch.multinomial(torch.softmax(logits, -1).detach(), 1).squeeze(-1), logits.shape[-1]).float()
+
+    assert check_straight_through(straight_through)
+    assert "(the probabilities)" in check_straight_through(lambda l: torch.softmax(l, -1)).message
+    assert "(argmax)" in check_straight_through(lambda l: F.one_hot(l.argmax(-1), l.shape[-1]).float() + 0 * l).message
+    assert "(no gradient)" in check_straight_through(hard).message
+    log_version = lambda l: hard(l) + torch.log_softmax(l, -1) - torch.log_softmax(l, -1).detach()
+    assert "(log-probabilities)" in check_straight_through(log_version).message
