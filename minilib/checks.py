@@ -79,6 +79,34 @@ def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> Che
     return _report(CheckResult(True, "Correct: your function matches eq. 1 (population variance over members, mean over dims)."))
 
 
+def _attempt(candidate: Callable, *args, what: str = "your formula"):
+    """`candidate(*args)` and None, or None and the result that says why a learner's function gave no answer
+    (test it with `is not None`: a failed CheckResult is falsy)."""
+    try:
+        return candidate(*args), None
+    except NotImplementedError:
+        return None, CheckResult(False, f"Not attempted yet: replace `raise NotImplementedError` with {what}.")
+    except Exception as error:  # a learner's code may fail in any way; say how
+        return None, CheckResult(False, f"Your function raised {type(error).__name__}: {error}")
+
+
+def _check_formula(candidate: Callable[..., float], cases: list[tuple], expected: Callable[..., float],
+                   mistakes: dict[str, tuple[Callable[..., float], str]], not_yet: Callable[..., str], correct: str) -> CheckResult:
+    """A learner's scalar formula against `expected` on every case; a known mistake is named with its hint."""
+    for case in cases:
+        answer, failed = _attempt(candidate, *case)
+        if failed is not None:
+            return _report(failed)
+        answer = float(answer)
+        if abs(answer - expected(*case)) < 1e-9:
+            continue
+        for name, (mistake, hint) in mistakes.items():
+            if abs(answer - mistake(*case)) < 1e-9:
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, not_yet(answer, *case)))
+    return _report(CheckResult(True, correct))
+
+
 def _report(result: CheckResult) -> CheckResult:
     print(("PASS: " if result.passed else "TRY AGAIN: ") + result.message)
     return result
@@ -123,23 +151,12 @@ IRREDUCIBLE_MISTAKES: dict[str, tuple[Callable[[int, int], float], str]] = {
 def check_irreducible_error(candidate: Callable[[int, int], float]) -> CheckResult:
     """Check a learner's `candidate(n, d)`: the least mean squared error (averaged over the d dims) of any
     prediction of a one-hot d-dim feature that is uniform over n of its dims."""
-    for n, d in ((8, 10), (2, 2), (5, 7)):
-        expected = (1 - 1 / n) / d
-        try:
-            answer = float(candidate(n, d))
-        except NotImplementedError:
-            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your formula."))
-        except Exception as error:  # a learner's code may fail in any way; say how
-            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
-        if abs(answer - expected) < 1e-9:
-            continue
-        for name, (mistake, hint) in IRREDUCIBLE_MISTAKES.items():
-            if abs(answer - mistake(n, d)) < 1e-9:
-                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims "
-                                          "is 1 with chance 1/n; add up their variances and average over all d dims."))
-    return _report(CheckResult(True, "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, "
-                                     "one outcome, it is 0. No amount of training takes a forward model below it."))
+    return _check_formula(
+        candidate, [(8, 10), (2, 2), (5, 7)], lambda n, d: (1 - 1 / n) / d, IRREDUCIBLE_MISTAKES,
+        lambda answer, n, d: (f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims is 1 "
+                              "with chance 1/n; add up their variances and average over all d dims."),
+        "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, one outcome, it is 0. "
+        "No amount of training takes a forward model below it.")
 
 
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float, episodic: bool) -> np.ndarray:
@@ -171,12 +188,10 @@ def check_returns(candidate: Callable[[np.ndarray, np.ndarray, float, bool], np.
     for rewards, dones, gamma in cases:
         for episodic in (True, False):
             expected = _returns(rewards, dones, gamma, episodic)
-            try:
-                answer = np.asarray(candidate(rewards.copy(), dones.copy(), gamma, episodic), dtype=float)
-            except NotImplementedError:
-                return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your loop."))
-            except Exception as error:  # a learner's code may fail in any way; say how
-                return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+            answer, failed = _attempt(candidate, rewards.copy(), dones.copy(), gamma, episodic, what="your loop")
+            if failed is not None:
+                return _report(failed)
+            answer = np.asarray(answer, dtype=float)
             if answer.shape == expected.shape and np.allclose(answer, expected, atol=1e-5):
                 continue
             for name, (mistake, hint) in RETURN_MISTAKES.items():
@@ -202,23 +217,12 @@ STICKY_FRAME_MISTAKES: dict[str, tuple[Callable[[float, int], float], str]] = {
 def check_sticky_frames(candidate: Callable[[float, int], float]) -> CheckResult:
     """Check a learner's expected number of the `skip` raw frames of one agent step that still run the
     previous action, when each raw frame repeats the previously executed action with chance p."""
-    for p, skip in ((0.25, 4), (0.5, 3), (0.1, 8)):
-        expected = sum(p ** k for k in range(1, skip + 1))
-        try:
-            answer = float(candidate(p, skip))
-        except NotImplementedError:
-            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your formula."))
-        except Exception as error:  # a learner's code may fail in any way; say how
-            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
-        if abs(answer - expected) < 1e-9:
-            continue
-        for name, (mistake, hint) in STICKY_FRAME_MISTAKES.items():
-            if abs(answer - mistake(p, skip)) < 1e-9:
-                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, f"Not yet: for p = {p}, skip = {skip} the answer is not {answer:.4f}. The old "
-                                          "action runs on frame k only if it was repeated on frames 1 to k."))
-    return _report(CheckResult(True, "Correct: sum over k of p**k, about 0.33 of a frame per agent step at p = 0.25, "
-                                     "skip 4: a small, random delay that makes every step's outcome uncertain."))
+    return _check_formula(
+        candidate, [(0.25, 4), (0.5, 3), (0.1, 8)], lambda p, skip: sum(p ** k for k in range(1, skip + 1)), STICKY_FRAME_MISTAKES,
+        lambda answer, p, skip: (f"Not yet: for p = {p}, skip = {skip} the answer is not {answer:.4f}. The old action runs on "
+                                 "frame k only if it was repeated on frames 1 to k."),
+        "Correct: sum over k of p**k, about 0.33 of a frame per agent step at p = 0.25, skip 4: a small, random delay that "
+        "makes every step's outcome uncertain.")
 
 
 STICKY_ERROR_MISTAKES: dict[str, tuple[Callable[[float], float], str]] = {
@@ -237,12 +241,10 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
     next state is one of two one-hot cells ("the new action ran", chance 1 - p; "the old one repeated", chance p),
     once every forward model has converged to the squared-error optimum."""
     for p in (0.25, 0.1, 0.5):
-        try:
-            prediction_error, disagreement_value = map(float, candidate(p))
-        except NotImplementedError:
-            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your two formulas."))
-        except Exception as error:  # a learner's code may fail in any way; say how
-            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        answer, failed = _attempt(candidate, p, what="your two formulas")
+        if failed is not None:
+            return _report(failed)
+        prediction_error, disagreement_value = map(float, answer)
         if abs(disagreement_value) > 1e-9:
             return _report(CheckResult(False, f"Not yet (disagreement {disagreement_value:.4g} at p = {p}): every member, trained "
                                               "with squared error on the same kind of outcomes, converges to the same mean "
@@ -311,13 +313,11 @@ def check_straight_through(candidate: Callable[[torch.Tensor], torch.Tensor]) ->
     generator = torch.Generator().manual_seed(0)
     logits = torch.randn(256, 6, generator=generator, requires_grad=True)
     weights = torch.randn(256, 6, generator=generator)
-    try:
-        sample = candidate(logits)
-        flat = candidate(torch.zeros(2000, 4, requires_grad=True))
-    except NotImplementedError:
-        return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your sample."))
-    except Exception as error:  # a learner's code may fail in any way; say how
-        return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+    sample, failed = _attempt(candidate, logits, what="your sample")
+    if failed is None:
+        flat, failed = _attempt(candidate, torch.zeros(2000, 4, requires_grad=True), what="your sample")
+    if failed is not None:
+        return _report(failed)
     if not isinstance(sample, torch.Tensor) or sample.shape != logits.shape:
         return _report(CheckResult(False, f"Return a tensor of the logits' shape {tuple(logits.shape)}, one one-hot row per state."))
     values = sample.detach()
