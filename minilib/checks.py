@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from minilib.ppo import gae
+from minilib.ppo import clipped_surrogate_loss, gae
 from minilib.rewards import disagreement
 
 
@@ -342,3 +342,151 @@ def check_straight_through(candidate: Callable[[torch.Tensor], torch.Tensor]) ->
         return _report(CheckResult(False, "Not yet: the forward pass is right, the gradient is not that of softmax(logits)."))
     return _report(CheckResult(True, "Correct: the agent takes a real action, and the gradient tells every action's logit how "
                                      "the objective would change with its probability."))
+
+
+CLIPPED_SURROGATE_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor], str]] = {
+    "the objective, not the loss": (lambda r, a, c: -clipped_surrogate_loss(r, a, c),
+                                    "that is the surrogate PPO maximises; an optimiser minimises, so return its negative."),
+    "max instead of min": (lambda r, a, c: -torch.max(r * a, r.clamp(1 - c, 1 + c) * a).mean(),
+                           "the min makes the objective a pessimistic bound: a step is never paid for pushing the ratio "
+                           "past 1 +- eps in the direction the advantage favours; the max would pay it."),
+    "no clipping": (lambda r, a, c: -(r * a).mean(), "that is the unclipped surrogate, which lets one update move the policy as far as it likes."),
+    "only the clipped term": (lambda r, a, c: -(r.clamp(1 - c, 1 + c) * a).mean(),
+                              "with only the clipped term, a ratio that has moved the wrong way past the clip gets no "
+                              "gradient to come back; the min keeps the unclipped term where it is the smaller."),
+    "the advantage clipped": (lambda r, a, c: -torch.min(r * a, r * a.clamp(1 - c, 1 + c)).mean(),
+                              "eps clips the probability ratio pi / pi_old, not the advantage."),
+}
+
+
+def check_clipped_surrogate(candidate: Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]) -> CheckResult:
+    """Check a learner's PPO policy loss `candidate(ratio [B], advantage [B], clip) -> scalar`: minus the mean of
+    min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A): `ppo.clipped_surrogate_loss`, which the trainer minimises."""
+    generator = torch.Generator().manual_seed(0)
+    ratio, advantage = torch.exp(0.4 * torch.randn(64, generator=generator)), torch.randn(64, generator=generator)
+    expected = clipped_surrogate_loss(ratio, advantage, 0.1)
+    answer, failed = _attempt(candidate, ratio.clone(), advantage.clone(), 0.1, what="your loss")
+    if failed is not None:
+        return _report(failed)
+    if not torch.is_tensor(answer) or answer.numel() != 1:
+        return _report(CheckResult(False, "Return one number, the loss averaged over the batch, as a torch tensor."))
+    if torch.allclose(answer.float(), expected, atol=1e-6):
+        return _report(CheckResult(True, "Correct: the clip stops paying a step once the ratio has left [1 - eps, 1 + eps] on "
+                                         "the side the advantage favours, so one rollout cannot pull the policy far."))
+    for name, (mistake, hint) in CLIPPED_SURROGATE_MISTAKES.items():
+        if torch.allclose(answer.float(), mistake(ratio, advantage, 0.1), atol=1e-6):
+            return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+    return _report(CheckResult(False, f"Not yet: the loss is {expected.item():.4f}, not {answer.item():.4f}. Take both terms, "
+                                      "ratio * A and the clipped ratio times A, their min per sample, then minus the mean."))
+
+
+def _straight_through_direction(probs: torch.Tensor, cov: torch.Tensor) -> torch.Tensor:
+    return 2 * cov @ probs
+
+
+STRAIGHT_THROUGH_DIRECTION_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
+    "the exact gradient": (lambda p, c: torch.diagonal(c),
+                           "diag(C) is the gradient of the exact expectation sum_j pi_j C_jj in pi; the straight-through "
+                           "estimate differentiates r(a) = a^T C a itself, at the one-hot a = e_j it sampled."),
+    "no covariances": (lambda p, c: 2 * p * torch.diagonal(c),
+                       "the gradient of a^T C a at e_j is 2 C e_j: a component for every action i, 2 C_ij, the covariance of "
+                       "action i's predictions with action j's, not only for j itself."),
+    "the factor 2": (lambda p, c: c @ p, "a^T C a is quadratic in a: its gradient is 2 C a."),
+    "one sample": (lambda p, c: 2 * c[:, int(p.argmax())], "that is the gradient at the likeliest action; the expectation "
+                                                           "weighs the gradient at each e_j by the chance pi_j of sampling it."),
+}
+
+
+def check_straight_through_direction(candidate: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> CheckResult:
+    """Check a learner's `candidate(probs [A], cov [A, A]) -> [A]`: the straight-through gradient of the disagreement
+    r(a) = a^T C a in the action a, at a one-hot e_j, in expectation over j ~ probs: 2 C pi."""
+    generator = torch.Generator().manual_seed(0)
+    for n_actions in (5, 8):
+        spread = torch.randn(n_actions, 3, generator=generator)
+        cov = spread @ spread.T / 3  # the members' covariances between actions: symmetric, positive semi-definite
+        probs = torch.softmax(torch.randn(n_actions, generator=generator), dim=0)
+        answer, failed = _attempt(candidate, probs.clone(), cov.clone(), what="your expectation")
+        if failed is not None:
+            return _report(failed)
+        if not torch.is_tensor(answer) or answer.shape != probs.shape:
+            return _report(CheckResult(False, f"Return one number per action, a tensor of shape {tuple(probs.shape)}."))
+        if torch.allclose(answer.float(), _straight_through_direction(probs, cov), atol=1e-5):
+            continue
+        for name, (mistake, hint) in STRAIGHT_THROUGH_DIRECTION_MISTAKES.items():
+            if torch.allclose(answer.float(), mistake(probs, cov), atol=1e-5):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, "Not yet: differentiate a^T C a in a, evaluate it at e_j, and average over j with "
+                                          "weights pi_j."))
+    return _report(CheckResult(True, "Correct: 2 C pi, against the exact diag(C). They point alike when the covariances "
+                                     "between different actions vanish and the policy is near uniform; where actions' "
+                                     "predictions move together, the straight-through gradient spreads over them."))
+
+
+def _two_step(ensemble, policy, feat: torch.Tensor, discount: float) -> torch.Tensor:
+    from minilib.differentiable import multi_step_disagreement
+    return multi_step_disagreement(ensemble, policy, feat, horizon=2, discount=discount)
+
+
+def _imagined(ensemble, policy, feat: torch.Tensor, discount: float, next_state: Callable, detach: bool = False) -> torch.Tensor:
+    from minilib.nets import straight_through
+    first = ensemble(feat, straight_through(policy(feat)))
+    state = next_state(first)
+    second = ensemble(state.detach() if detach else state, straight_through(policy(state.detach() if detach else state)))
+    return disagreement(first) + discount * disagreement(second)
+
+
+TWO_STEP_MISTAKES: dict[str, tuple[Callable, str]] = {
+    "no discount": (lambda e, p, f, g: _imagined(e, p, f, 1.0, lambda preds: preds.mean(0)),
+                    "the second step's disagreement counts `discount` times."),
+    "one member's prediction": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds[0]),
+                                "the imagined next state is the ensemble's mean prediction, not one member's."),
+    "the state detached": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds.mean(0), detach=True),
+                           "the value is right, but the first action gets no gradient from the second step: the "
+                           "imagined state must stay differentiable, so that a_0 is pushed towards where the models "
+                           "will disagree next."),
+}
+
+
+def check_two_step_disagreement(candidate: Callable) -> CheckResult:
+    """Check a learner's two-step objective of section 3.3, `candidate(ensemble, policy, feat [B, D], discount) -> [B]`:
+    r(x_0, a_0) + discount * r(x_1, a_1) with straight-through actions (`nets.straight_through`, drawn in that order from
+    torch's global generator) and x_1 the ensemble's mean prediction; values and the policy's gradient must be
+    `differentiable.multi_step_disagreement`'s at horizon 2."""
+    from minilib.ensemble import ForwardEnsemble
+    from minilib.nets import mlp
+
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        ensemble = ForwardEnsemble(k=3, feat_dim=4, n_actions=3, hidden=16, n_blocks=1)
+        policy = mlp(4, 16, 3, n_hidden=1)
+        feat = torch.randn(6, 4)
+
+        def value_and_grad(objective: Callable) -> tuple[torch.Tensor, torch.Tensor]:
+            torch.manual_seed(1)
+            value = objective(ensemble, policy, feat, 0.9)
+            weights = list(policy.parameters())
+            grads = torch.autograd.grad(value.sum(), weights, allow_unused=True) if value.requires_grad else [None] * len(weights)
+            return value.detach(), torch.cat([(g if g is not None else torch.zeros_like(w)).flatten() for g, w in zip(grads, weights)])
+
+        expected, expected_grad = value_and_grad(_two_step)
+        try:
+            answer, answer_grad = value_and_grad(candidate)
+        except NotImplementedError:
+            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your two steps."))
+        except Exception as error:  # a learner's code may fail in any way; say how
+            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        if answer.shape != expected.shape:
+            return _report(CheckResult(False, f"Return one number per start state, shape {tuple(expected.shape)}; got {tuple(answer.shape)}."))
+        close = lambda a, b: torch.allclose(a, b, atol=1e-6, rtol=1e-4)
+        if close(answer, expected) and close(answer_grad, expected_grad):
+            return _report(CheckResult(True, "Correct: the imagined trajectory is differentiable end to end, so the first action "
+                                             "is pushed towards states where the models will disagree, not only where they do now."))
+        for name, (mistake, hint) in TWO_STEP_MISTAKES.items():
+            wrong, wrong_grad = value_and_grad(mistake)
+            if close(answer, wrong) and close(answer_grad, wrong_grad):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        if close(answer, expected):
+            return _report(CheckResult(False, "The values are right, the policy's gradient is not: keep every step in torch, "
+                                              "with straight-through actions."))
+    return _report(CheckResult(False, "Not yet: the values differ. Step 0: a_0 = straight_through(policy(x_0)), predictions "
+                                      "of the ensemble, their disagreement; x_1 = their mean; step 1 the same from x_1."))

@@ -127,6 +127,11 @@ def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tu
     return observation_mean_std(np.concatenate(seen))
 
 
+def clipped_surrogate_loss(ratio: torch.Tensor, advantage: torch.Tensor, clip: float) -> torch.Tensor:
+    """PPO's policy loss (Schulman et al. 2017, eq. 7), to minimise: -mean(min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A))."""
+    return -torch.min(ratio * advantage, ratio.clamp(1 - clip, 1 + clip) * advantage).mean()
+
+
 def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
     """Generalised advantage estimation over a rollout [T, N]; `dones[t]` cuts the return after step t.
 
@@ -379,7 +384,7 @@ class PPOTrainer:
         log_ratio = dist.log_prob(self._tensor(flat.action[index])) - self._tensor(flat.logp[index])
         ratio = log_ratio.exp()
         advantage = self._tensor(targets.advantage[index])
-        policy_loss = -torch.min(ratio * advantage, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * advantage).mean()
+        policy_loss = clipped_surrogate_loss(ratio, advantage, cfg.clip)
         value_loss = ((value_int - self._tensor(targets.return_int[index])) ** 2).mean()
         if value_ext is not None:
             value_loss = value_loss + ((value_ext.float() - self._tensor(targets.return_ext[index])) ** 2).mean()

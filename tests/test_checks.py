@@ -136,3 +136,42 @@ def test_the_straight_through_check_passes_minilibs_sample_and_names_each_mistak
     assert "(no gradient)" in check_straight_through(hard).message
     log_version = lambda l: hard(l) + torch.log_softmax(l, -1) - torch.log_softmax(l, -1).detach()
     assert "(log-probabilities)" in check_straight_through(log_version).message
+
+
+def test_the_clipped_surrogate_check_passes_ppos_loss_and_names_each_slip():
+    from minilib.ppo import clipped_surrogate_loss
+
+    assert checks.check_clipped_surrogate(clipped_surrogate_loss)
+    assert checks.check_clipped_surrogate(lambda r, a, c: -torch.min(r * a, torch.clamp(r, 1 - c, 1 + c) * a).mean())
+    for name, (mistake, _) in checks.CLIPPED_SURROGATE_MISTAKES.items():
+        result = checks.check_clipped_surrogate(mistake)
+        assert not result and name in result.message
+    assert "one number" in checks.check_clipped_surrogate(lambda r, a, c: r * a).message
+
+
+def test_the_straight_through_direction_is_what_autograd_gives_the_sampled_one_hot_on_average():
+    from minilib.rewards import disagreement
+
+    torch.manual_seed(0)
+    maps = torch.randn(4, 6, 3)  # K members' predictions for 6 actions, 3 dims
+    centred = maps - maps.mean(0)
+    cov = torch.einsum("kad,kbd->ab", centred, centred) / (4 * 3)  # disagreement(onehot a) = a^T C a
+    probs = torch.softmax(torch.randn(6), 0)
+    actions = torch.nn.functional.one_hot(torch.multinomial(probs, 40_000, replacement=True), 6).float().requires_grad_()
+    grad, = torch.autograd.grad(disagreement(torch.einsum("sa,kad->ksd", actions, maps)).sum(), actions)
+    torch.testing.assert_close(grad.mean(0), 2 * cov @ probs, atol=0.02, rtol=0.02)  # Monte Carlo: ~0.003 of error
+    assert checks.check_straight_through_direction(lambda p, c: 2 * c @ p)
+    for name, (mistake, _) in checks.STRAIGHT_THROUGH_DIRECTION_MISTAKES.items():
+        result = checks.check_straight_through_direction(mistake)
+        assert not result and name in result.message
+
+
+def test_the_two_step_check_passes_minilibs_objective_and_catches_a_detached_imagined_state():
+    from minilib.differentiable import multi_step_disagreement
+
+    assert checks.check_two_step_disagreement(lambda e, p, f, g: multi_step_disagreement(e, p, f, horizon=2, discount=g))
+    for name, (mistake, _) in checks.TWO_STEP_MISTAKES.items():
+        result = checks.check_two_step_disagreement(mistake)
+        assert not result and name in result.message
+    one_step = checks.check_two_step_disagreement(lambda e, p, f, g: multi_step_disagreement(e, p, f, horizon=1))
+    assert not one_step and "values differ" in one_step.message

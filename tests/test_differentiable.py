@@ -3,7 +3,7 @@ import pytest
 import torch
 from torch import nn
 
-from minilib import differentiable
+from minilib import differentiable, explorers
 from minilib.ensemble import ForwardEnsemble
 from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy, frozen, straight_through
 from minilib.rewards import disagreement
@@ -176,14 +176,14 @@ def test_the_image_change_is_zero_for_an_untouched_table_and_tells_a_move_from_a
     moved, removed = before.copy(), before.copy()
     moved[0, :, 2:4, 2:4], moved[0, :, 2:4, 4:6] = 0, 200
     removed[1, :, 2:4, 2:4] = 0
-    assert differentiable.image_change(before, before).abs().max() == 0
-    change = differentiable.image_change(before, np.stack([moved[0], removed[1]]))
+    assert explorers.image_change(before, before).abs().max() == 0
+    change = explorers.image_change(before, np.stack([moved[0], removed[1]]))
     assert change.shape == (2, 8) and (change[:, :4] > 0).all()
     assert change[0, 4:].abs().max() < 1e-6 and (change[1, 4:] < 0).all()  # a move keeps the sum, a removal lowers it
 
 
 def test_every_minibatch_of_the_models_holds_the_newest_transitions():
-    buffer = differentiable.ReplayBuffer((1, 2, 2), capacity=10)
+    buffer = explorers.ReplayBuffer((1, 2, 2), capacity=10)
     for step in range(4):  # 12 transitions into 10 places: the newest three lie at 9, 0, 1
         buffer.add(np.full((3, 1, 2, 2), step, np.uint8), np.arange(3) + 3 * step, np.zeros((3, 1, 2, 2), np.uint8))
     index = buffer.sample(8, np.random.default_rng(0), with_latest=True)
@@ -194,8 +194,24 @@ def test_every_minibatch_of_the_models_holds_the_newest_transitions():
 def test_reinforce_refuses_a_reward_it_does_not_know_or_models_that_do_not_fit_it():
     obs_shape = (4, 8, 8)
     policy = RotatedFCNPolicy(obs_shape, 2)
-    single = differentiable.ForwardModel(ActionMapForwardNet(obs_shape, 2, 4, outputs=8))
+    single = explorers.ForwardModel(ActionMapForwardNet(obs_shape, 2, 4, outputs=8))
     with pytest.raises(ValueError, match="choose one of prediction_error, disagreement"):
-        differentiable.Reinforce(policy, single, differentiable.image_change, 1e-3, 1e-3, reward="surprise")
+        explorers.Reinforce(policy, single, explorers.image_change, 1e-3, 1e-3, reward="surprise")
     with pytest.raises(ValueError, match="ForwardEnsemble"):
-        differentiable.Reinforce(policy, single, differentiable.image_change, 1e-3, 1e-3, reward="disagreement")
+        explorers.Reinforce(policy, single, explorers.image_change, 1e-3, 1e-3, reward="disagreement")
+
+
+def test_the_straight_through_gradient_points_the_exact_ones_way_where_actions_do_not_covary():
+    # each action's predictions vary in a dimension of its own, so the covariance between different actions is 0
+    # and, under a uniform policy, the straight-through gradient's expectation 2 C pi is parallel to the exact diag(C)
+    n_actions, batch = 8, 3
+    spread = torch.rand(4, batch, n_actions, generator=torch.Generator().manual_seed(0)) + 0.1
+    maps = torch.diag_embed(spread * torch.tensor([1.0, -1.0, 2.0, -2.0])[:, None, None])  # [K, B, A, D = A]
+    policy = nn.Linear(5, n_actions)
+    nn.init.zeros_(policy.weight), nn.init.zeros_(policy.bias)
+    obs = torch.randn(batch, 5)
+    in_logits, in_weights = differentiable.gradient_cosines(policy, maps, obs, 4_000, torch.Generator().manual_seed(1))
+    assert in_logits.shape == (batch,) and (in_logits > 0.95).all() and in_weights > 0.95
+    # one sample a state: the gradient at one action mostly points elsewhere
+    one, _ = differentiable.gradient_cosines(policy, maps, obs, 1, torch.Generator().manual_seed(1))
+    assert (one < in_logits).all()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from minilib import differentiable
+from minilib import explorers
 from minilib.__main__ import main
 from minilib.experiments import tabletop
 
@@ -34,12 +34,16 @@ def test_every_method_takes_its_tuned_policy_steps_a_round_unless_told():
 
 
 def test_every_learning_method_gets_the_same_entropy_bonus_and_the_bonus_spreads_a_policy():
-    config = tabletop.TabletopConfig.for_budget("quick", entropy_coef=0.3)
-    explorers = {m: tabletop.make_explorer(config, (4, 32, 32), 2 * 4 * 32 * 32) for m in tabletop.METHODS if m != "random"}
-    assert {m: e.entropy_coef for m, e in explorers.items()} == dict.fromkeys(explorers, 0.3)
-    explorer = explorers["reinforce_curiosity"]
+    configs = {m: tabletop.TabletopConfig.for_budget("quick", method=m, entropy_coef=0.3) for m in tabletop.METHODS if m != "random"}
+    made = {m: tabletop.make_explorer(config, (4, 32, 32), 2 * 4 * 32 * 32) for m, config in configs.items()}
+    assert {type(e).__name__ for e in made.values()} == {"DifferentiableDisagreement", "Reinforce"}
+    assert {m: e.entropy_coef for m, e in made.items()} == dict.fromkeys(made, 0.3)
+    explorer = made["reinforce_curiosity"]
     obs = explorer.scaled(np.random.default_rng(0).integers(0, 256, (4, 4, 32, 32), dtype=np.uint8))
-    entropy = lambda: differentiable.normalised_entropy(explorer.policy(obs)).item()
+    with torch.no_grad():  # a peaked policy (a fresh one can be so near uniform that Adam's first steps overshoot)
+        for weight in explorer.policy.parameters():
+            weight.mul_(3)
+    entropy = lambda: explorers.normalised_entropy(explorer.policy(obs)).item()
     before = entropy()
     for _ in range(5):  # no reward at all: only the bonus moves the policy, towards uniform actions
         explorer.policy_update(torch.zeros(()), explorer.policy(obs), "bonus alone")
@@ -120,7 +124,7 @@ def test_the_tuned_steps_are_those_of_the_highest_mean_rate_so_a_collapse_after_
 
 
 def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_disagree():
-    from minilib import differentiable
+    from minilib import explorers
     from minilib.ensemble import ForwardEnsemble
     from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 
@@ -140,7 +144,7 @@ def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_di
             optimiser.zero_grad()
             ((net.outcome_map(x) - target) ** 2).mean().backward()
             optimiser.step()
-    explorer = differentiable.DifferentiableDisagreement(RotatedFCNPolicy(obs_shape, rotations, width=8), models, differentiable.image_change,
+    explorer = explorers.DifferentiableDisagreement(RotatedFCNPolicy(obs_shape, rotations, width=8), models, explorers.image_change,
                                                          lr_policy=3e-3, lr_model=0.0, policy_batch=1)
     explorer.buffer.add(obs, np.zeros(1, np.int64), obs)
     share = lambda: torch.softmax(explorer.policy(x), -1)[0, on_object.flatten()].sum().item()

@@ -18,6 +18,7 @@ import dataclasses
 import fcntl
 import json
 import os
+import pickle
 import platform
 import random
 import subprocess
@@ -31,6 +32,21 @@ import torch
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "data" / "results"
 CHECKPOINTS_DIR = ROOT / "data" / "checkpoints"
+# classes that moved to another module since a checkpoint may have pickled them: (old module, name) -> new module
+MOVED_CLASSES = {("minilib.differentiable", name): "minilib.explorers" for name in (
+    "ForwardModel", "ReplayBuffer", "Explorer", "RandomExplorer", "ModelExplorer", "DifferentiableDisagreement", "Reinforce")}
+
+
+class _CheckpointUnpickler(pickle.Unpickler):
+    """The unpickler of checkpoints: finds a moved class where it lives now (`MOVED_CLASSES`)."""
+
+    def find_class(self, module: str, name: str):
+        return super().find_class(MOVED_CLASSES.get((module, name), module), name)
+
+
+class _CheckpointPickle:
+    """`pickle` for `torch.load`, with the checkpoints' unpickler."""
+    Unpickler, load, __name__ = _CheckpointUnpickler, pickle.load, "pickle"
 
 
 class RunRefused(Exception):
@@ -186,7 +202,7 @@ class ResultsFile:
         if not self.checkpoint.exists():
             return None
         try:
-            saved = torch.load(self.checkpoint, weights_only=False)
+            saved = torch.load(self.checkpoint, weights_only=False, pickle_module=_CheckpointPickle)
             random.setstate(saved["rngs"]["python"])
             np.random.set_state(saved["rngs"]["numpy"])
             torch.set_rng_state(saved["rngs"]["torch"])

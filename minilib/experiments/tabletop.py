@@ -3,7 +3,7 @@ against REINFORCE on curiosity or disagreement, and random actions.
 
 Every method sees the RGB-D image and picks one of 2 x R x H x W actions (push or grasp, orientation,
 pixel) with the same rotated fully convolutional policy; the learning ones predict what each action does
-to the image (`differentiable.image_change`) with forward models that score every action in one pass.
+to the image (`explorers.image_change`) with forward models that score every action in one pass.
 The metric is the paper's: the share of actions that touch an object, which no method is rewarded for.
 
 The methods: `differentiable`, the paper's eq. 2 with straight-through actions; `differentiable_exact`, the
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
-from minilib import budget, differentiable
+from minilib import budget, explorers
 from minilib.ensemble import ForwardEnsemble
 from minilib.experiments.results import complete_runs
 from minilib.experiments.runs import ResumableRun
@@ -102,14 +102,14 @@ class TabletopConfig:
                 "object_set": self.object_set, "max_steps": self.episode_steps, **overrides}
 
 
-def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> differentiable.Explorer:
-    """The method's explorer: its policy and forward models at the config's sizes, predicting `differentiable.image_change`."""
+def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> explorers.Explorer:
+    """The method's explorer: its policy and forward models at the config's sizes, predicting `explorers.image_change`."""
     if config.method == "random":
-        return differentiable.RandomExplorer(n_actions, config.seed)
-    outcome_dim = 2 * obs_shape[0]  # differentiable.image_change's
+        return explorers.RandomExplorer(n_actions, config.seed)
+    outcome_dim = 2 * obs_shape[0]  # explorers.image_change's
     member = lambda: ActionMapForwardNet(obs_shape, config.rotations, config.model_width, outputs=outcome_dim)
     if config.method == "reinforce_curiosity":
-        models = differentiable.ForwardModel(member())
+        models = explorers.ForwardModel(member())
     else:
         models = ForwardEnsemble(config.k, outcome_dim, n_actions, member=member)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
@@ -118,10 +118,10 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
                   seed=config.seed)
     if config.method.startswith("differentiable"):
         samples = None if config.method == "differentiable_exact" else config.policy_samples
-        return differentiable.DifferentiableDisagreement(policy, models, differentiable.image_change, policy_batch=config.policy_batch,
+        return explorers.DifferentiableDisagreement(policy, models, explorers.image_change, policy_batch=config.policy_batch,
                                                          policy_samples=samples, **common)
     reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
-    return differentiable.Reinforce(policy, models, differentiable.image_change, reward=reward, **common)
+    return explorers.Reinforce(policy, models, explorers.image_change, reward=reward, **common)
 
 
 def make_tables(config: TabletopConfig, **env_overrides) -> gym.vector.SyncVectorEnv:
@@ -227,7 +227,7 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     for episode in range(episodes):
         obs, _ = env.reset(seed=table_seeds[episode])
         for _ in range(reset_every):
-            action = differentiable.sample_actions(policy, obs[None], generator)[0] if policy is not None else rng.integers(env.action_space.n)
+            action = explorers.sample_actions(policy, obs[None], generator)[0] if policy is not None else rng.integers(env.action_space.n)
             obs, _, _, _, info = env.step(int(action))
             touched += info["interaction"]
     env.close()
