@@ -3,7 +3,7 @@ the README as the front page. Nothing is executed at build time."""
 
 project = "Exploration by disagreement: a course"
 author = "the disagreement-exploration developers"
-extensions = ["myst_nb"]
+extensions = ["myst_nb", "sphinx-mathjax-offline"]  # MathJax from the site itself, not a CDN
 root_doc = "docs/index"
 exclude_patterns = [".venv", "build", "data", "tests", "minilib", "benchmarks", ".ci", "**/.ipynb_checkpoints", ".pytest_cache",
                     "*.egg-info", "MUJOCO_LOG.TXT"]
@@ -13,5 +13,6 @@ myst_enable_extensions = ["dollarmath", "amsmath", "html_image"]
 myst_heading_anchors = 3
 html_theme = "sphinx_book_theme"
 html_title = "Exploration by disagreement"
-html_theme_options = {"show_toc_level": 2}
+# the results page is one wide table: no contents column beside it
+html_theme_options = {"show_toc_level": 2, "secondary_sidebar_items": {"**": ["page-toc"], "docs/results": []}}
 html_extra_path = ["root"]  # build/site/index.html: a pointer to the front page, docs/index.html
