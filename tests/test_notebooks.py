@@ -1,6 +1,7 @@
 """The committed notebooks: executed top to bottom in one kernel, with no error output, each with a claim cell."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -37,3 +38,12 @@ def test_committed_notebook_ran_at_the_course_budget_and_asserts_its_claim(path)
     printed = "".join("".join(o.get("text", "")) for c in cells for o in c.get("outputs", []) if o["output_type"] == "stream")
     assert "budget: course" in printed, f"{path.name} was not committed executed at the course budget"
     assert any("assert " in "".join(c["source"]) for c in cells), f"{path.name} has no claim cell with an assert"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_committed_notebook_prints_no_memory_address(path):
+    # an address (`<torch._C.Generator at 0x7f...>`) differs on every run: it breaks output comparison, and says nothing
+    for cell in _code_cells(path):
+        for output in cell.get("outputs", []):
+            shown = "".join(output.get("text", "")) + "".join(output.get("data", {}).get("text/plain", ""))
+            assert not re.search(r" at 0x[0-9a-f]{6,}", shown), f"{path.name}: {shown.strip()[:80]}"
