@@ -32,14 +32,21 @@ def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, si
         parser().parse_args(["--budget", "quick", *argv])  # exits on a bad argument
 
 
+# the commits of the ALE runs made before the fidelity fixes (b7e6482), kept in data/results/atari/course/
+PRE_FIX_COMMITS = ("21e52fe", "339e55a", "3c76065", "9c95c6c", "b917f38", "b92f4e6")
+
+
 def test_the_ale_grids_take_other_seeds_than_the_runs_made_before_the_fidelity_fixes():
     # a rerun of a grid skips a complete run of the same name and settings: a pre-fix run must not pass for a new one
     from minilib.experiments.atari import load_cli_results
 
-    before = {(game, seed) for (game, _, _, seed) in {**load_cli_results(), **load_cli_results(differentiable_coef=1.0)}}
-    assert before, "the pre-fix ALE runs are committed in data/results/atari/course/"
-    for argv in GRIDS["atari"] + GRIDS["enduro"]:
-        assert (argv[argv.index("--game") + 1], int(argv[argv.index("--seed") + 1])) not in before
+    committed = {**load_cli_results(), **load_cli_results(differentiable_coef=1.0)}
+    made_before = {(game, seed) for (game, _, _, seed), (_, m) in committed.items() if m["git_commit"][:7] in PRE_FIX_COMMITS}
+    assert made_before, "the pre-fix ALE runs are committed in data/results/atari/course/"
+    grid_runs = {(argv[argv.index("--game") + 1], int(argv[argv.index("--seed") + 1])) for argv in GRIDS["atari"] + GRIDS["enduro"]}
+    assert not grid_runs & made_before
+    made_after = {(game, seed) for (game, _, _, seed), (_, m) in committed.items() if m["git_commit"][:7] not in PRE_FIX_COMMITS}
+    assert made_after <= grid_runs, "every other committed ALE run is one of the grids'"
 
 
 def test_a_sweep_refuses_help_meant_for_its_runs(capsys):
