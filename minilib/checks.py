@@ -427,20 +427,19 @@ def _two_step(ensemble, policy, feat: torch.Tensor, discount: float) -> torch.Te
     return multi_step_disagreement(ensemble, policy, feat, horizon=2, discount=discount)
 
 
-def _imagined(ensemble, policy, feat: torch.Tensor, discount: float, next_state: Callable, detach: bool = False) -> torch.Tensor:
+def _imagined(ensemble, policy, feat: torch.Tensor, discount: float, next_state: Callable) -> torch.Tensor:
+    """Two imagined steps with `next_state(predictions)` as x_1: the mistakes' version of `_two_step`."""
     from minilib.nets import straight_through
     first = ensemble(feat, straight_through(policy(feat)))
     state = next_state(first)
-    second = ensemble(state.detach() if detach else state, straight_through(policy(state.detach() if detach else state)))
-    return disagreement(first) + discount * disagreement(second)
+    return disagreement(first) + discount * disagreement(ensemble(state, straight_through(policy(state))))
 
 
 TWO_STEP_MISTAKES: dict[str, tuple[Callable, str]] = {
-    "no discount": (lambda e, p, f, g: _imagined(e, p, f, 1.0, lambda preds: preds.mean(0)),
-                    "the second step's disagreement counts `discount` times."),
+    "no discount": (lambda e, p, f, g: _two_step(e, p, f, 1.0), "the second step's disagreement counts `discount` times."),
     "one member's prediction": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds[0]),
                                 "the imagined next state is the ensemble's mean prediction, not one member's."),
-    "the state detached": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds.mean(0), detach=True),
+    "the state detached": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds.mean(0).detach()),
                            "the value is right, but the first action gets no gradient from the second step: the "
                            "imagined state must stay differentiable, so that a_0 is pushed towards where the models "
                            "will disagree next."),
@@ -469,12 +468,10 @@ def check_two_step_disagreement(candidate: Callable) -> CheckResult:
             return value.detach(), torch.cat([(g if g is not None else torch.zeros_like(w)).flatten() for g, w in zip(grads, weights)])
 
         expected, expected_grad = value_and_grad(_two_step)
-        try:
-            answer, answer_grad = value_and_grad(candidate)
-        except NotImplementedError:
-            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your two steps."))
-        except Exception as error:  # a learner's code may fail in any way; say how
-            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        answered, failed = _attempt(value_and_grad, candidate, what="your two steps")
+        if failed is not None:
+            return _report(failed)
+        answer, answer_grad = answered
         if answer.shape != expected.shape:
             return _report(CheckResult(False, f"Return one number per start state, shape {tuple(expected.shape)}; got {tuple(answer.shape)}."))
         close = lambda a, b: torch.allclose(a, b, atol=1e-6, rtol=1e-4)
