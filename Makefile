@@ -65,7 +65,7 @@ FRAMES ?= 1000000
 atari-results: $(STAMP)
 	$(SWEEP) atari $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term, seeds 1-2
+# notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term, seeds 1-2
 enduro-results: $(STAMP)
 	$(SWEEP) enduro $(SWEEP_WHERE) -- --frames $(FRAMES)
 

@@ -47,7 +47,7 @@ GRIDS: dict[str, list[list[str]]] = {
                 for r in ("disagreement", "prediction_error") for s in minatar.REPORTED_SEEDS]
                + [["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
                   for r in ("icm", "dropout_disagreement") for s in minatar.REPORTED_SEEDS],
-    # notebook 04: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
+    # notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
                for c in ("0", "1") for s in ENDURO_SEEDS],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
