@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results tabletop-tuning tabletop-results clean
+.PHONY: setup run test unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results minatar-differentiable-results tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -68,6 +68,10 @@ atari-results: $(STAMP)
 # notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term, seeds 1-2
 enduro-results: $(STAMP)
 	$(SWEEP) enduro $(SWEEP_WHERE) -- --frames $(FRAMES)
+
+# notebook 05: the differentiable term in PPO on MinAtar (sticky Breakout and Space Invaders, seeds 6-10, both arms)
+minatar-differentiable-results: $(STAMP)
+	$(SWEEP) minatar-differentiable $(SWEEP_WHERE) -- --steps $(STEPS)
 
 # notebook 04: the tuning of each tabletop method's policy steps a round (seeds 0-2 of the 2D table, 1/4/16 steps,
 # 1,000 samples each), then every method at its tuned steps (tabletop.POLICY_STEPS) on the fresh seeds 3-7 of both tables

@@ -27,7 +27,7 @@ from minilib.envs.minatar import GAMES as MINATAR_GAMES
 from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
 from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
-from minilib.experiments.results import ResultsFile, RunRefused, plain
+from minilib.experiments.results import ResultsFile, RunRefused, same_settings
 from minilib.experiments.runs import ResumableRun
 from minilib.experiments.sweep import GRIDS, run_sweep
 from minilib.experiments.tabletop import METHODS, POLICY_STEPS, TABLES, TabletopConfig, TabletopRun
@@ -68,7 +68,7 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     """A run with rows but no checkpoint (a fresh clone: checkpoints are not committed): done if it is complete
     with these arguments, else refused, since going on would mean deleting its rows."""
     manifest = results.read_manifest()
-    if manifest.get("status") == "complete" and manifest.get("config") == plain(config):
+    if manifest.get("status") == "complete" and same_settings(manifest.get("config", {}), config):
         print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
         return results
     state = "complete with other settings" if manifest.get("status") == "complete" else "unfinished"
@@ -133,18 +133,15 @@ def atari(args: argparse.Namespace) -> ResultsFile:
     overrides = {"total_steps": args.frames // FRAME_SKIP} if args.frames is not None else {}
     config = _valid(AtariConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed,
                     differentiable_coef=args.differentiable_coef, **overrides)
-    differentiable = f"-differentiable{config.differentiable_coef:g}" if config.differentiable_coef else ""
-    run_name = f"{config.game.lower()}-{config.reward}{differentiable}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
-    return run_resumable("atari", run_name, config, AtariRun, args)
+    return run_resumable("atari", config.run_name, config, AtariRun, args)
 
 
 def minatar(args: argparse.Namespace) -> ResultsFile:
     """PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded."""
     overrides = {"total_steps": args.steps} if args.steps is not None else {}
     config = _valid(MinAtarConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed,
-                    **overrides)
-    run_name = f"{config.game}-{config.reward}-{'sticky' if config.sticky else 'nosticky'}-seed{config.seed}"
-    return run_resumable("minatar", run_name, config, MinAtarRun, args)
+                    differentiable_coef=args.differentiable_coef, **overrides)
+    return run_resumable("minatar", config.run_name, config, MinAtarRun, args)
 
 
 def tabletop(args: argparse.Namespace) -> ResultsFile:
@@ -213,6 +210,8 @@ def _coefficient(text: str) -> float:
 
 
 SEED, LENGTH = _at_least(0), _at_least(1)
+DIFFERENTIABLE_COEF = dict(type=_coefficient, default=0.0, help="weight of the differentiable disagreement term added to "
+                           "PPO's loss (at 1 its gradient on the policy has the surrogate's norm; default 0: PPO alone)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -236,8 +235,7 @@ def parser() -> argparse.ArgumentParser:
     game.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions (--no-sticky: off)")
     game.add_argument("--seed", type=SEED, default=0)
     game.add_argument("--frames", type=LENGTH, default=None, help="raw frames in all, 4 per agent step (default: the budget's)")
-    game.add_argument("--differentiable-coef", type=_coefficient, default=0.0,
-                      help="weight of the differentiable disagreement term added to PPO's loss (default 0: PPO alone)")
+    game.add_argument("--differentiable-coef", **DIFFERENTIABLE_COEF)
     game.set_defaults(run=atari)
 
     mini = experiments.add_parser("minatar", help=minatar.__doc__)
@@ -246,6 +244,7 @@ def parser() -> argparse.ArgumentParser:
     mini.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions, 0.25 a step (--no-sticky: off)")
     mini.add_argument("--seed", type=SEED, default=0)
     mini.add_argument("--steps", type=LENGTH, default=None, help="agent steps in all (default: the budget's)")
+    mini.add_argument("--differentiable-coef", **DIFFERENTIABLE_COEF)
     mini.set_defaults(run=minatar)
 
     table = experiments.add_parser("tabletop", help=tabletop.__doc__)

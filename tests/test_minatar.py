@@ -96,3 +96,33 @@ def test_the_claims_are_differences_of_final_scores_whose_intervals_give_the_ver
     assert found["breakout sanity: D - PE, sticky off"].estimate == pytest.approx(-1.0)
     assert found["breakout sticky hurts PE more"].estimate == pytest.approx(4.0)
     assert isinstance(found["breakout sticky hurts PE more"], statistics.Interval)
+
+
+def test_the_differentiable_term_runs_on_minatar_beside_disagreement_only_and_its_runs_are_told_apart(tmp_path):
+    from minilib.__main__ import main
+
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    run = ["minatar", "--game", "breakout", "--reward", "disagreement", "--steps", "1024"]
+    for extra in ([], ["--differentiable-coef", "1"]):
+        main([*dirs, *run, *extra])
+    plain = minatar.load_cli_results(tmp_path / "r", budget="quick")
+    differentiable = minatar.load_cli_results(tmp_path / "r", budget="quick", differentiable_coef=1.0)
+    assert list(plain) == list(differentiable) == [("breakout", "disagreement", True, 0)]
+    row = differentiable["breakout", "disagreement", True, 0][0][-1]
+    assert float(row["differentiable_disagreement"]) > 0 and "differentiable_disagreement" not in plain["breakout", "disagreement", True, 0][0][-1]
+    assert minatar.load_cli_results(tmp_path / "r", budget="quick", seeds=(1,)) == {}
+    with pytest.raises(ValueError, match="needs reward 'disagreement'"):
+        MinAtarConfig.for_budget("quick", reward="prediction_error", differentiable_coef=1.0)
+
+
+def test_the_differentiable_claims_compare_the_whole_run_and_its_end():
+    # with the term: 1 early, 5 late; alone: 0 early, 5 late (each seed 0.1 above or not). Faster (the whole run's mean
+    # score), the same at the end
+    def runs(early, late, seeds):
+        return {("breakout", "disagreement", True, seed): (_rows([early + 0.1 * (seed % 2)] * 5 + [late + 0.1 * (seed % 2)] * 5), {})
+                for seed in seeds}
+
+    found = minatar.differentiable_claims(runs(0.0, 5.0, range(5)), runs(1.0, 5.0, range(5, 10)), games=("breakout",))
+    faster, final = found["breakout: PPO + term - PPO, learns faster"], found["breakout: PPO + term - PPO, final"]
+    assert faster.estimate == pytest.approx(3.06 - 2.54) and final.estimate == pytest.approx(5.06 - 5.04)
+    assert faster.above() == "supported" and final.above() == "undecided"

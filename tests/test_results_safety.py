@@ -188,3 +188,28 @@ def test_a_checkpoint_that_pickled_an_explorer_before_it_moved_module_still_load
     assert not hasattr(differentiable, "RandomExplorer")
     loaded = results.load_checkpoint()["explorer"]
     assert type(loaded) is explorers.RandomExplorer and loaded.n_actions == 7
+
+
+def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_stays_at_its_default(cli):
+    # a fresh clone's `make minatar-results` after MinAtarConfig gained differentiable_coef: its runs are not redone
+    from dataclasses import dataclass
+
+    from minilib.experiments.results import same_settings
+
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()
+    manifest = json.loads(results.manifest.read_text())
+    added = next(iter(manifest["config"]))
+    results.manifest.write_text(json.dumps({**manifest, "config": {k: v for k, v in manifest["config"].items() if k != added}}))
+    before = snapshot(results)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status is None and "nothing to do" in err and snapshot(results) == before
+
+    @dataclass
+    class Settings:
+        seed: int = 0
+        coef: float = 0.0
+
+    assert same_settings({"seed": 1}, Settings(seed=1)) and same_settings({"seed": 1, "coef": 0.0}, Settings(seed=1))
+    assert not same_settings({"seed": 1}, Settings(seed=1, coef=1.0))  # the added field away from its default
+    assert not same_settings({"seed": 2}, Settings(seed=1)) and not same_settings({"seed": 1, "gone": 3}, Settings(seed=1))

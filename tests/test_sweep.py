@@ -49,6 +49,21 @@ def test_the_ale_grids_take_other_seeds_than_the_runs_made_before_the_fidelity_f
     assert made_after <= grid_runs, "every other committed ALE run is one of the grids'"
 
 
+def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and_the_committed_runs_stay_complete():
+    # its PPO-alone arm has the grid's file names: on the grid's seeds it would pass the grid's runs (another commit) for its own
+    from minilib.experiments import minatar
+    from minilib.experiments.results import same_settings
+
+    def seeds(grid):
+        return {int(argv[argv.index("--seed") + 1]) for argv in GRIDS[grid]}
+
+    assert seeds("minatar-differentiable") == set(minatar.DIFFERENTIABLE_SEEDS) and not seeds("minatar") & seeds("minatar-differentiable")
+    committed = minatar.load_cli_results(seeds=minatar.REPORTED_SEEDS)
+    assert committed, "the MinAtar grid's runs are committed in data/results/minatar/course/"
+    for (_, _, _, seed), (_, manifest) in committed.items():  # made before MinAtarConfig had differentiable_coef
+        assert seed in minatar.REPORTED_SEEDS and same_settings(manifest["config"], minatar.MinAtarConfig(**manifest["config"]))
+
+
 def test_a_sweep_refuses_help_meant_for_its_runs(capsys):
     with pytest.raises(SystemExit) as stop:
         main(["sweep", "smoke", "--", "--help"])

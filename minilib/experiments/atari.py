@@ -16,8 +16,7 @@ import numpy as np
 
 from minilib import budget, ppo
 from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id, make_atari
-from minilib.experiments.results import complete_runs
-from minilib.experiments.runs import GameExplorationConfig, PPORun, check_ppo_experiment, random_agent_scores, reward_builder
+from minilib.experiments.runs import GameExplorationConfig, PPORun, check_ppo_experiment, load_game_runs, random_agent_scores, reward_builder
 from minilib.nets import DQN_2013_CONV
 from minilib.seeding import derived_seeds
 
@@ -28,12 +27,9 @@ class AtariConfig(GameExplorationConfig):
     `for_budget` gives the quick, course and paper sizes."""
 
     game: str = "Breakout"  # any game that ships with ale-py
-    differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (Enduro, paper section 5.3 A)
 
     def __post_init__(self):
         check_ppo_experiment(self)
-        if self.differentiable_coef and self.reward != "disagreement":
-            raise ValueError(f"differentiable_coef needs reward 'disagreement' (it does not depend on the next state), got {self.reward!r}")
         atari_id(self.game)
 
     @property
@@ -99,13 +95,6 @@ def replay_difference(game: str, sticky: bool, n_steps: int = 200, seeds: tuple[
 
 
 def load_cli_results(results_dir=None, games: tuple[str, ...] | None = None, differentiable_coef: float = 0.0,
-                     budget: str = "course") -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib --budget <budget> atari` (of `games`, all by default) made with this
-    weight of the differentiable term (0: PPO alone): (game, reward, sticky, seed) -> (CSV rows, manifest)."""
-    runs = {}
-    for name, (rows, manifest) in complete_runs("atari", results_dir, budget).items():
-        config = manifest["config"]
-        if config.get("differentiable_coef", 0.0) != differentiable_coef or (games and config["game"] not in games):
-            continue
-        runs[(config["game"], config["reward"], config["sticky"], config["seed"])] = (rows, manifest)
-    return runs
+                     budget: str = "course", seeds: tuple[int, ...] | None = None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib --budget <budget> atari` (`runs.load_game_runs`)."""
+    return load_game_runs("atari", results_dir, budget, differentiable_coef, games, seeds)

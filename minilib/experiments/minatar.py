@@ -19,12 +19,14 @@ import numpy as np
 from minilib import budget, ppo, statistics
 from minilib.envs.atari import STICKY_PROBABILITY
 from minilib.envs.minatar import GAMES, make_minatar, minatar_game
-from minilib.experiments.results import complete_runs
-from minilib.experiments.runs import GameExplorationConfig, PPORun, check_ppo_experiment, random_agent_scores, reward_builder
+from minilib.experiments.runs import GameExplorationConfig, PPORun, check_ppo_experiment, load_game_runs, random_agent_scores, reward_builder
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
 CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given their start (module docstring)
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
+# the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
+# on fresh seeds of its own, both arms made at one commit (notebook 05)
+DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6, 7, 8, 9, 10)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
 
 
@@ -62,7 +64,8 @@ class MinAtarConfig(GameExplorationConfig):
         return cls(**{**sized, "budget": name, **overrides})
 
     def ppo_config(self) -> ppo.PPOConfig:
-        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed, **self.ppo)
+        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed,
+                                        differentiable_coef=self.differentiable_coef, **self.ppo)
 
 
 class MinAtarRun(PPORun):
@@ -81,13 +84,10 @@ def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, s
     return random_agent_scores(ppo.make_vector_env(partial(make_minatar, game, probability), n_episodes), seed)
 
 
-def load_cli_results(results_dir=None, budget: str = "course") -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib --budget <budget> minatar`: (game, reward, sticky, seed) -> (CSV rows, manifest)."""
-    runs = {}
-    for rows, manifest in complete_runs("minatar", results_dir, budget).values():
-        config = manifest["config"]
-        runs[(config["game"], config["reward"], config["sticky"], config["seed"])] = (rows, manifest)
-    return runs
+def load_cli_results(results_dir=None, budget: str = "course", differentiable_coef: float = 0.0,
+                     seeds: tuple[int, ...] | None = None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib --budget <budget> minatar` (`runs.load_game_runs`)."""
+    return load_game_runs("minatar", results_dir, budget, differentiable_coef, seeds=seeds)
 
 
 def final_score(rows: list[dict], share: float = FINAL_SHARE) -> float:
@@ -127,4 +127,25 @@ def claims(runs: dict, games: tuple[str, ...] = CLAIM_GAMES) -> dict[str, statis
     return found
 
 
-__all__ = ["CLAIM_GAMES", "GAMES", "MinAtarConfig", "MinAtarRun", "random_agent_returns", "load_cli_results", "final_score", "claims", "REPORTED_SEEDS"]
+def differentiable_claims(plain: dict, differentiable: dict, games: tuple[str, ...]) -> dict[str, statistics.Interval]:
+    """Section 5.3 A's claim, "differentiability helps the agent learn faster", on each game: PPO on disagreement
+    with the differentiable term against PPO alone (sticky actions, runs keyed as `load_cli_results` gives them),
+    as bootstrap 95% intervals over seeds of
+    - "learns faster": the difference of the mean score of every episode of a run (the area under its learning
+      curve over its length);
+    - "final": the difference of the final scores (`final_score`).
+    Written, with the verdict rule `Interval.above()`, before the runs were made.
+    """
+    def scores(runs, game, share):
+        return [final_score(rows, share) for (g, r, s, _), (rows, _) in sorted(runs.items()) if (g, r, s) == (game, "disagreement", True)]
+
+    found = {}
+    for game in games:
+        for name, share in (("learns faster", 1.0), ("final", FINAL_SHARE)):
+            found[f"{game}: PPO + term - PPO, {name}"] = statistics.bootstrap(
+                statistics.difference_of_means, scores(differentiable, game, share), scores(plain, game, share))
+    return found
+
+
+__all__ = ["CLAIM_GAMES", "GAMES", "MinAtarConfig", "MinAtarRun", "random_agent_returns", "load_cli_results", "final_score", "claims", "REPORTED_SEEDS",
+           "DIFFERENTIABLE_GAMES", "DIFFERENTIABLE_SEEDS", "differentiable_claims"]

@@ -72,6 +72,16 @@ def plain(config) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config), default=str))
 
 
+def same_settings(made: dict, config) -> bool:
+    """Whether a manifest's config `made` is `config`: a field added to the config since the run was made is
+    absent from its manifest, and counts as the same where `config` leaves it at its default (what the run used)."""
+    added = [f for f in dataclasses.fields(config) if f.name not in made]
+    if any(f.default is dataclasses.MISSING or getattr(config, f.name) != f.default for f in added):
+        return False
+    now = plain(config)
+    return {name: now[name] for name in made.keys() & now.keys()} == made and made.keys() <= now.keys()
+
+
 def complete_runs(experiment: str, results_dir: Path | None = None, budget: str = "course") -> dict[str, tuple[list[dict[str, str]], dict]]:
     """Every finished run of `python -m minilib --budget <budget> <experiment>`: run name -> (CSV rows, manifest)."""
     runs = {}

@@ -17,6 +17,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from minilib import budget, rewards
+from minilib.experiments.results import complete_runs
 from minilib.ppo import PPOTrainer
 from minilib.seeding import derived_seeds
 
@@ -37,14 +38,39 @@ class GameExplorationConfig:
     reward_lr: float = 1e-4  # Adam learning rate of the reward module (the reference's, shared with PPO)
     ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
     budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
+    differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (paper section 5.3 A)
+
+    @property
+    def run_name(self) -> str:
+        """The run's file name: game, reward, the differentiable term's weight where it is on, sticky, seed."""
+        differentiable = f"-differentiable{self.differentiable_coef:g}" if self.differentiable_coef else ""
+        return f"{self.game.lower()}-{self.reward}{differentiable}-{'sticky' if self.sticky else 'nosticky'}-seed{self.seed}"
 
 
 def check_ppo_experiment(config) -> None:
-    """What every PPO experiment's config must hold: a known reward and budget, and at least one rollout."""
+    """What every PPO experiment's config must hold: a known reward and budget, and at least one rollout; on a
+    game, the differentiable term only beside the disagreement reward (the one that does not need the next state)."""
     if config.reward not in rewards.REWARDS:
         raise ValueError(f"unknown reward {config.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+    if getattr(config, "differentiable_coef", 0.0) and config.reward != "disagreement":
+        raise ValueError(f"differentiable_coef needs reward 'disagreement' (it does not depend on the next state), got {config.reward!r}")
     budget.validate(config.budget)
     config.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
+
+
+def load_game_runs(experiment: str, results_dir=None, budget: str = "course", differentiable_coef: float = 0.0,
+                   games: tuple[str, ...] | None = None, seeds: tuple[int, ...] | None = None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
+    """The complete runs of `python -m minilib --budget <budget> <experiment>` (atari or minatar) made with this
+    weight of the differentiable term (0: PPO alone), of `games` and `seeds` (all by default):
+    (game, reward, sticky, seed) -> (CSV rows, manifest)."""
+    runs = {}
+    for rows, manifest in complete_runs(experiment, results_dir, budget).values():
+        config = manifest["config"]
+        if (config.get("differentiable_coef", 0.0) != differentiable_coef or (games and config["game"] not in games)
+                or (seeds and config["seed"] not in seeds)):
+            continue
+        runs[(config["game"], config["reward"], config["sticky"], config["seed"])] = (rows, manifest)
+    return runs
 
 
 def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):

@@ -50,6 +50,10 @@ GRIDS: dict[str, list[list[str]]] = {
     # notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
                for c in ("0", "1") for s in ENDURO_SEEDS],
+    # notebook 05: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
+    # sticky, fresh seeds 6-10 (both arms at one commit; the Makefile adds --steps)
+    "minatar-differentiable": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
+                               for g in minatar.DIFFERENTIABLE_GAMES for c in ("1", "0") for s in minatar.DIFFERENTIABLE_SEEDS],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
     "tabletop-tuning": [["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
                         for n in sorted(POLICY_STEPS_GRID, reverse=True) for m in LEARNING_METHODS for s in TUNING_SEEDS]
