@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results minatar-differentiable-results tabletop-tuning tabletop-results clean
+.PHONY: setup run test unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -72,6 +72,10 @@ enduro-results: $(STAMP)
 # notebook 05: the differentiable term in PPO on MinAtar (sticky Breakout and Space Invaders, seeds 6-10, both arms)
 minatar-differentiable-results: $(STAMP)
 	$(SWEEP) minatar-differentiable $(SWEEP_WHERE) -- --steps $(STEPS)
+
+# notebook 05: the term's weight tuned on seed 0 of both games (0.01, 0.1 or 1)
+minatar-differentiable-tuning: $(STAMP)
+	$(SWEEP) minatar-differentiable-tuning $(SWEEP_WHERE) -- --steps $(STEPS)
 
 # notebook 04: the tuning of each tabletop method's policy steps a round (seeds 0-2 of the 2D table, 1/4/16 steps,
 # 1,000 samples each), then every method at its tuned steps (tabletop.POLICY_STEPS) on the fresh seeds 3-7 of both tables

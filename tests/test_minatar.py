@@ -126,3 +126,15 @@ def test_the_differentiable_claims_compare_the_whole_run_and_its_end():
     faster, final = found["breakout: PPO + term - PPO, learns faster"], found["breakout: PPO + term - PPO, final"]
     assert faster.estimate == pytest.approx(3.06 - 2.54) and final.estimate == pytest.approx(5.06 - 5.04)
     assert faster.above() == "supported" and final.above() == "undecided"
+
+
+def test_the_tuned_weight_is_the_one_with_the_highest_whole_run_score_over_both_games_and_every_weight_must_have_run():
+    def runs(breakout, space_invaders):
+        return {(game, "disagreement", True, 0): (_rows([score] * 10), {})
+                for game, score in (("breakout", breakout), ("space_invaders", space_invaders))}
+
+    by_coef = {0.01: runs(4.0, 8.0), 0.1: runs(3.0, 10.0), 1.0: runs(0.5, 2.0)}
+    assert minatar.best_differentiable_coef(by_coef) == 0.1
+    assert minatar.best_differentiable_coef({**by_coef, 0.1: runs(4.0, 8.0)}) == 0.01  # a tie: the smaller weight
+    with pytest.raises(ValueError, match="make minatar-differentiable-tuning"):
+        minatar.best_differentiable_coef({0.01: by_coef[0.01], 1.0: by_coef[1.0]})

@@ -23,7 +23,8 @@ def rows(path):
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("minatar", 70), ("atari", 30), ("enduro", 4), ("tabletop-tuning", 39),
+@pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("minatar", 70), ("atari", 30), ("enduro", 4),
+                                        ("minatar-differentiable", 20), ("minatar-differentiable-tuning", 6), ("tabletop-tuning", 39),
                                         ("tabletop-results", 50), ("smoke", 3)])
 def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, size):
     runs = GRIDS[grid]

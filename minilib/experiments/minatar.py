@@ -27,6 +27,9 @@ REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
 # on fresh seeds of its own, both arms made at one commit (notebook 05)
 DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6, 7, 8, 9, 10)
+# its weight, tuned after the runs at weight 1 (the surrogate's gradient norm) collapsed the policy: the best of
+# DIFFERENTIABLE_WEIGHTS on seed 0 of both games (`best_differentiable_coef`), then reported on seeds 6-10 like weight 1
+DIFFERENTIABLE_WEIGHTS, DIFFERENTIABLE_TUNING_SEEDS = (0.01, 0.1, 1.0), (0,)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
 
 
@@ -147,5 +150,20 @@ def differentiable_claims(plain: dict, differentiable: dict, games: tuple[str, .
     return found
 
 
+def best_differentiable_coef(runs_by_coef: dict[float, dict], seeds: tuple[int, ...] = DIFFERENTIABLE_TUNING_SEEDS) -> float:
+    """Of DIFFERENTIABLE_WEIGHTS, the term's weight whose runs on `seeds` (sticky, both DIFFERENTIABLE_GAMES) have the
+    highest whole-run mean score summed over the games, ties to the smaller weight; runs keyed as `load_cli_results`
+    gives them, by weight."""
+    totals = {}
+    for coef in DIFFERENTIABLE_WEIGHTS:
+        keys = [(game, "disagreement", True, seed) for game in DIFFERENTIABLE_GAMES for seed in seeds]
+        missing = [key for key in keys if key not in runs_by_coef.get(coef, {})]
+        if missing:
+            raise ValueError(f"no complete run of weight {coef:g} for {missing}: make minatar-differentiable-tuning makes them")
+        totals[coef] = sum(final_score(runs_by_coef[coef][key][0], share=1.0) for key in keys) / len(seeds)
+    return max(totals, key=lambda coef: (totals[coef], -coef))
+
+
 __all__ = ["CLAIM_GAMES", "GAMES", "MinAtarConfig", "MinAtarRun", "random_agent_returns", "load_cli_results", "final_score", "claims", "REPORTED_SEEDS",
-           "DIFFERENTIABLE_GAMES", "DIFFERENTIABLE_SEEDS", "differentiable_claims"]
+           "DIFFERENTIABLE_GAMES", "DIFFERENTIABLE_SEEDS", "DIFFERENTIABLE_WEIGHTS", "DIFFERENTIABLE_TUNING_SEEDS",
+           "differentiable_claims", "best_differentiable_coef"]

@@ -54,6 +54,10 @@ GRIDS: dict[str, list[list[str]]] = {
     # sticky, fresh seeds 6-10 (both arms at one commit; the Makefile adds --steps)
     "minatar-differentiable": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
                                for g in minatar.DIFFERENTIABLE_GAMES for c in ("1", "0") for s in minatar.DIFFERENTIABLE_SEEDS],
+    # notebook 05: the term's weight, tuned on seed 0 of both games (minatar.best_differentiable_coef)
+    "minatar-differentiable-tuning": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
+                                      for g in minatar.DIFFERENTIABLE_GAMES for c in minatar.DIFFERENTIABLE_WEIGHTS
+                                      for s in minatar.DIFFERENTIABLE_TUNING_SEEDS],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
     "tabletop-tuning": [["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
                         for n in sorted(POLICY_STEPS_GRID, reverse=True) for m in LEARNING_METHODS for s in TUNING_SEEDS]
