@@ -69,7 +69,8 @@ atari-results: $(STAMP)
 enduro-results: $(STAMP)
 	$(SWEEP) enduro $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# notebook 05: the differentiable term in PPO on MinAtar (sticky Breakout and Space Invaders, seeds 6-10, both arms)
+# notebook 05: the differentiable term in PPO on MinAtar (sticky Breakout and Space Invaders, seeds 6-10: at weight 1,
+# at the tuned weight, and PPO alone)
 minatar-differentiable-results: $(STAMP)
 	$(SWEEP) minatar-differentiable $(SWEEP_WHERE) -- --steps $(STEPS)
 

@@ -24,7 +24,7 @@ def rows(path):
 
 
 @pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("minatar", 70), ("atari", 30), ("enduro", 4),
-                                        ("minatar-differentiable", 20), ("minatar-differentiable-tuning", 6), ("tabletop-tuning", 39),
+                                        ("minatar-differentiable", 30), ("minatar-differentiable-tuning", 6), ("tabletop-tuning", 39),
                                         ("tabletop-results", 50), ("smoke", 3)])
 def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, size):
     runs = GRIDS[grid]
@@ -59,6 +59,8 @@ def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and
         return {int(argv[argv.index("--seed") + 1]) for argv in GRIDS[grid]}
 
     assert seeds("minatar-differentiable") == set(minatar.DIFFERENTIABLE_SEEDS) and not seeds("minatar") & seeds("minatar-differentiable")
+    tuning = {coef: minatar.load_cli_results(differentiable_coef=coef, seeds=minatar.DIFFERENTIABLE_TUNING_SEEDS) for coef in minatar.DIFFERENTIABLE_WEIGHTS}
+    assert minatar.best_differentiable_coef(tuning) == minatar.TUNED_DIFFERENTIABLE_COEF  # the committed tuning runs chose it
     committed = minatar.load_cli_results(seeds=minatar.REPORTED_SEEDS)
     assert committed, "the MinAtar grid's runs are committed in data/results/minatar/course/"
     for (_, _, _, seed), (_, manifest) in committed.items():  # made before MinAtarConfig had differentiable_coef

@@ -30,6 +30,7 @@ DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6,
 # its weight, tuned after the runs at weight 1 (the surrogate's gradient norm) collapsed the policy: the best of
 # DIFFERENTIABLE_WEIGHTS on seed 0 of both games (`best_differentiable_coef`), then reported on seeds 6-10 like weight 1
 DIFFERENTIABLE_WEIGHTS, DIFFERENTIABLE_TUNING_SEEDS = (0.01, 0.1, 1.0), (0,)
+TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose (whole-run means summed: 0.01 8.31, 0.1 8.61, 1 2.30)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
 
 
@@ -165,5 +166,5 @@ def best_differentiable_coef(runs_by_coef: dict[float, dict], seeds: tuple[int, 
 
 
 __all__ = ["CLAIM_GAMES", "GAMES", "MinAtarConfig", "MinAtarRun", "random_agent_returns", "load_cli_results", "final_score", "claims", "REPORTED_SEEDS",
-           "DIFFERENTIABLE_GAMES", "DIFFERENTIABLE_SEEDS", "DIFFERENTIABLE_WEIGHTS", "DIFFERENTIABLE_TUNING_SEEDS",
+           "DIFFERENTIABLE_GAMES", "DIFFERENTIABLE_SEEDS", "DIFFERENTIABLE_WEIGHTS", "DIFFERENTIABLE_TUNING_SEEDS", "TUNED_DIFFERENTIABLE_COEF",
            "differentiable_claims", "best_differentiable_coef"]

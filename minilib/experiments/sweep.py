@@ -51,9 +51,11 @@ GRIDS: dict[str, list[list[str]]] = {
     "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
                for c in ("0", "1") for s in ENDURO_SEEDS],
     # notebook 05: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
-    # sticky, fresh seeds 6-10 (both arms at one commit; the Makefile adds --steps)
-    "minatar-differentiable": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
-                               for g in minatar.DIFFERENTIABLE_GAMES for c in ("1", "0") for s in minatar.DIFFERENTIABLE_SEEDS],
+    # sticky, fresh seeds 6-10, the term at weight 1 and at the tuned weight, and PPO alone (all at one commit; the
+    # Makefile adds --steps)
+    "minatar-differentiable": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
+                               for g in minatar.DIFFERENTIABLE_GAMES for c in (1.0, minatar.TUNED_DIFFERENTIABLE_COEF, 0.0)
+                               for s in minatar.DIFFERENTIABLE_SEEDS],
     # notebook 05: the term's weight, tuned on seed 0 of both games (minatar.best_differentiable_coef)
     "minatar-differentiable-tuning": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
                                       for g in minatar.DIFFERENTIABLE_GAMES for c in minatar.DIFFERENTIABLE_WEIGHTS
