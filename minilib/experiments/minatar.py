@@ -25,7 +25,7 @@ MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, st
 CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given their start (module docstring)
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
-# on fresh seeds of its own, both arms made at one commit (notebook 05)
+# on fresh seeds of its own, every arm made at one commit (notebook 05)
 DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6, 7, 8, 9, 10)
 # its weight, tuned after the runs at weight 1 (the surrogate's gradient norm) collapsed the policy: the best of
 # DIFFERENTIABLE_WEIGHTS on seed 0 of both games (`best_differentiable_coef`), then reported on seeds 6-10 like weight 1

@@ -79,7 +79,7 @@ def same_settings(made: dict, config) -> bool:
     if any(f.default is dataclasses.MISSING or getattr(config, f.name) != f.default for f in added):
         return False
     now = plain(config)
-    return {name: now[name] for name in made.keys() & now.keys()} == made and made.keys() <= now.keys()
+    return {name: value for name, value in now.items() if name in made} == made
 
 
 def complete_runs(experiment: str, results_dir: Path | None = None, budget: str = "course") -> dict[str, tuple[list[dict[str, str]], dict]]:
