@@ -4,12 +4,18 @@ For each experiment it measures, in one run: the env ceiling (random actions in 
 the compute-only limit (the same PPO update with disagreement, its env replaced by one that replays recorded
 observations at no cost: what the networks and the Python around them allow), and PPO + disagreement on the
 real env in each precision setting: fp32 in NCHW layout (the layout before channels_last), fp32
-channels_last, and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as agent steps per second
-and as shares of the ceiling and of the limit. Run: .venv/bin/python benchmarks/ppo_speed.py [updates]
+channels_last (the default), and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as agent
+steps per second and as shares of the ceiling and of the limit.
+
+The settings take turns, one update each, for `rounds` rounds after a warm-up update, and each is reported as
+its median over the rounds: a machine whose speed drifts by 20% within minutes (a shared host) slows every
+setting alike, so the ratios between them hold where one timing each would not.
+Run: .venv/bin/python benchmarks/ppo_speed.py [rounds]
 """
 
 import sys
 import time
+from collections import defaultdict
 from dataclasses import replace
 from functools import partial
 
@@ -24,6 +30,7 @@ from minilib.experiments import noisy_tv
 from minilib.experiments.atari import AtariConfig
 from minilib.experiments.minatar import MinAtarConfig
 from minilib.experiments.runs import reward_builder
+from minilib.seeding import has_fast_bf16
 
 
 class ReplayedObservations(gym.vector.VectorEnv):
@@ -58,22 +65,20 @@ def env_ceiling(envs: gym.vector.VectorEnv, n_steps: int = 200) -> float:
     return n_steps * envs.num_envs / (time.perf_counter() - start)
 
 
-def ppo_steps_per_second(config, envs, n_updates: int, **ppo_settings) -> float:
-    """PPO + disagreement's agent steps per second over `n_updates` updates after one warm-up update."""
+def build_trainer(config, envs, **ppo_settings) -> ppo.PPOTrainer:
+    """PPO + disagreement of the experiment's `config` on `envs`, with `ppo_settings` over its PPO config, warmed up
+    by one update."""
     ppo_config = replace(config.ppo_config(), **ppo_settings)
     trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n))
     trainer.run_update()
+    return trainer
+
+
+def update_speed(trainer: ppo.PPOTrainer) -> float:
+    """Agent steps per second of one more update."""
     start = time.perf_counter()
-    for _ in range(n_updates):
-        trainer.run_update()
-    return n_updates * ppo_config.batch_size / (time.perf_counter() - start)
-
-
-def has_bf16() -> bool:
-    try:
-        return torch.backends.cpu.get_cpu_capability() in ("AVX512", "AMX") and "bf16" in open("/proc/cpuinfo").read()
-    except OSError:
-        return False
+    trainer.run_update()
+    return trainer.config.batch_size / (time.perf_counter() - start)
 
 
 EXPERIMENTS = {
@@ -86,24 +91,31 @@ EXPERIMENTS = {
 }
 
 
-def main(n_updates: int = 3) -> None:
+def main(rounds: int = 5) -> None:
     settings = {"fp32 NCHW": dict(channels_last=False), "fp32 channels_last": dict(channels_last=True)}
-    if has_bf16():
+    if has_fast_bf16():
         settings["bf16 autocast"] = dict(channels_last=True, bf16=True)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}; "
-          f"PPO + disagreement at the course sizes, {n_updates} updates after a warm-up")
+          f"PPO + disagreement at the course sizes, the median of {rounds} rounds, one update of each setting a round")
     for name, (make_config, make_envs) in EXPERIMENTS.items():
         config = make_config()
         n_envs = config.ppo_config().n_envs
-        ceiling = env_ceiling(make_envs(n_envs))
-        limit = ppo_steps_per_second(config, ReplayedObservations(make_envs(n_envs)), n_updates)
+        ceiling_envs = make_envs(n_envs)
+        trainers = {"limit": build_trainer(config, ReplayedObservations(make_envs(n_envs)))}
+        trainers |= {label: build_trainer(config, make_envs(n_envs), **extra) for label, extra in settings.items()}
+        speeds = defaultdict(list)
+        for _ in range(rounds):
+            speeds["ceiling"].append(env_ceiling(ceiling_envs))
+            for label, trainer in trainers.items():
+                speeds[label].append(update_speed(trainer))
+        median = {label: float(np.median(values)) for label, values in speeds.items()}
+        ceiling, limit, before = median["ceiling"], median["limit"], median["fp32 NCHW"]
         print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; compute-only limit (fp32 channels_last) {limit:,.0f}")
-        before = None
-        for label, extra in settings.items():
-            speed = ppo_steps_per_second(config, make_envs(n_envs), n_updates, **extra)
-            before = before or speed
-            print(f"  {label:20s} {speed:7,.0f} agent steps/s = {speed / ceiling:.3f} of the ceiling, {speed / limit:.2f} of the limit, "
-                  f"{speed / before:.2f}x fp32 NCHW")
+        for label in settings:
+            speed = median[label]
+            spread = f"{min(speeds[label]):,.0f}-{max(speeds[label]):,.0f}"
+            print(f"  {label:20s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "
+                  f"{speed / limit:.2f} of the limit, {speed / before:.2f}x fp32 NCHW")
 
 
 if __name__ == "__main__":

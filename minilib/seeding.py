@@ -44,3 +44,13 @@ def device(name: str = "auto") -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ValueError("device 'cuda' was asked for but torch sees no CUDA device; use 'auto' or 'cpu'")
     return torch.device(name)
+
+
+def has_fast_bf16() -> bool:
+    """Whether this CPU computes bfloat16 in hardware (AVX512-BF16 or AMX), where `PPOConfig.bf16` pays."""
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            flags = cpuinfo.read()
+    except OSError:
+        return False
+    return torch.backends.cpu.get_cpu_capability() in ("AVX512", "AMX") and ("avx512_bf16" in flags or "amx_bf16" in flags)

@@ -210,3 +210,9 @@ def test_cli_results_are_told_apart_by_game_and_by_the_differentiable_term(tmp_p
     assert "differentiable_disagreement" in differentiable["Pong", "disagreement", True, 0][0][0]
     assert "differentiable_disagreement" not in plain["Pong", "disagreement", True, 0][0][0]
     assert load_cli_results(tmp_path / "r", games=("Breakout",), budget="quick") == {}
+
+
+def test_ppo_settings_given_to_an_atari_budget_keep_its_policy_cnn():
+    from minilib.experiments.atari import AtariConfig
+
+    assert AtariConfig.for_budget("course", game="Breakout", ppo=dict(bf16=True)).ppo == {"conv": DQN_2013_CONV, "bf16": True}

@@ -11,6 +11,7 @@ from minilib import statistics
 from minilib.envs.minatar import make_minatar
 from minilib.experiments import minatar
 from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
+from minilib.seeding import has_fast_bf16
 
 
 @pytest.mark.parametrize("env_id", sorted(minilib.envs.MINATAR_IDS))
@@ -58,15 +59,42 @@ def test_bad_games_and_probabilities_are_refused_with_the_choices():
     assert MinAtarConfig.for_budget("quick", game="SpaceInvaders").game == "space_invaders"
 
 
-def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
+def _breakout_run_on_disagreement(seed: int, **ppo_settings) -> list[dict]:
     # 24 PPO updates of the course sizes (49,152 agent steps): the score never reaches the agent, yet staying
     # alive and breaking bricks is what keeps its forward models surprised
-    config = MinAtarConfig.for_budget("course", game="breakout", reward="disagreement", sticky=True, total_steps=49_152, seed=0)
+    config = MinAtarConfig.for_budget("course", game="breakout", reward="disagreement", sticky=True, total_steps=49_152, seed=seed,
+                                      ppo=ppo_settings)
     run = MinAtarRun(config)
+    assert all(getattr(run.trainer.config, name) == value for name, value in ppo_settings.items())
     while not run.done:
         run.next_row()
+    return run.rows
+
+
+def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
     random_score = minatar.random_agent_returns("breakout", sticky=True).mean()
-    assert minatar.final_score(run.rows) > 2 * random_score
+    assert minatar.final_score(_breakout_run_on_disagreement(seed=0)) > 2 * random_score
+
+
+@pytest.mark.skipif(not has_fast_bf16(), reason="this CPU computes no bfloat16 in hardware (AVX512-BF16 or AMX)")
+def test_it_learns_in_bf16_as_well_as_in_fp32_five_seeds_each():
+    # the gate of PPOConfig.bf16: with the networks under bf16 autocast the agent still learns, and neither its
+    # learning curve (the whole run's mean score) nor its final score is worse than fp32's by the claims' rule
+    # (the bootstrap interval of bf16 - fp32 over the seeds lies wholly below 0); each seed's runs are paired
+    random_score = minatar.random_agent_returns("breakout", sticky=True).mean()
+    runs = {bf16: [_breakout_run_on_disagreement(seed, bf16=bf16) for seed in range(5)] for bf16 in (False, True)}
+    for share in (1.0, minatar.FINAL_SHARE):
+        scores = {bf16: [minatar.final_score(rows, share) for rows in runs[bf16]] for bf16 in runs}
+        difference = statistics.bootstrap(statistics.difference_of_means, scores[True], scores[False])
+        assert difference.above() != "reversed", (share, difference)
+    for bf16, arm in runs.items():
+        assert np.mean([minatar.final_score(rows) for rows in arm]) > 2 * random_score, bf16
+
+
+def test_ppo_settings_given_to_a_budget_are_added_to_its_own_not_put_in_their_place():
+    config = MinAtarConfig.for_budget("course", game="breakout", ppo=dict(bf16=True))
+    ppo_config = config.ppo_config()
+    assert ppo_config.bf16 and ppo_config.hidden == 128 and ppo_config.conv == minatar.MINATAR_CONV and ppo_config.n_envs == 16
 
 
 def _rows(scores_per_update, episodes=4):

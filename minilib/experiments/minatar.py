@@ -65,7 +65,7 @@ class MinAtarConfig(GameExplorationConfig):
             paper=dict(ppo=minatar_policy),
             budget=name,
         )
-        return cls(**{**sized, "budget": name, **overrides})
+        return cls.from_sizes(name, sized, overrides)
 
     def ppo_config(self) -> ppo.PPOConfig:
         return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed,

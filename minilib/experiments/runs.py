@@ -40,6 +40,13 @@ class GameExplorationConfig:
     budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
     differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (paper section 5.3 A)
 
+    @classmethod
+    def from_sizes(cls, name: str, sized: dict, overrides: dict) -> "GameExplorationConfig":
+        """The config of budget `name`: its sizes, then the overrides. Overrides of `ppo` are merged into the
+        budget's PPO settings, not put in their place: ppo=dict(bf16=True) keeps the budget's policy and rollouts."""
+        ppo_settings = {**sized.get("ppo", {}), **overrides.pop("ppo", {})}
+        return cls(**{**sized, "budget": name, **overrides, "ppo": ppo_settings})
+
     @property
     def run_name(self) -> str:
         """The run's file name: game, reward, the differentiable term's weight where it is on, sticky, seed."""
