@@ -7,7 +7,7 @@ real env in each precision setting: fp32 in NCHW layout (the layout before chann
 channels_last (the default), and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as agent
 steps per second and as shares of the ceiling and of the limit.
 
-The settings take turns, one update each, for `rounds` rounds after a warm-up update, and each is reported as
+The settings take turns, one update each (in a rotating order), for `rounds` rounds after a warm-up update, and each is reported as
 its median over the rounds: a machine whose speed drifts by 20% within minutes (a shared host) slows every
 setting alike, so the ratios between them hold where one timing each would not.
 Run: .venv/bin/python benchmarks/ppo_speed.py [rounds]
@@ -104,10 +104,12 @@ def main(rounds: int = 5) -> None:
         trainers = {"limit": build_trainer(config, ReplayedObservations(make_envs(n_envs)))}
         trainers |= {label: build_trainer(config, make_envs(n_envs), **extra) for label, extra in settings.items()}
         speeds = defaultdict(list)
+        order = list(trainers)
         for _ in range(rounds):
             speeds["ceiling"].append(env_ceiling(ceiling_envs))
-            for label, trainer in trainers.items():
-                speeds[label].append(update_speed(trainer))
+            for label in order:
+                speeds[label].append(update_speed(trainers[label]))
+            order = order[1:] + order[:1]  # each setting takes each place in a round in turn
         median = {label: float(np.median(values)) for label, values in speeds.items()}
         ceiling, limit, before = median["ceiling"], median["limit"], median["fp32 NCHW"]
         print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; compute-only limit (fp32 channels_last) {limit:,.0f}")

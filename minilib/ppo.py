@@ -148,9 +148,9 @@ def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: 
     return advantages, advantages + values
 
 
-# observations encoded at a time: the reference CNN on 2,048 Atari frames runs 1.4x faster in chunks of 512 than
-# in one batch (its activations stay in cache), with the same numbers; below 512 oneDNN picks other kernels
-ENCODER_CHUNK = 512
+# transitions encoded and scored at a time: the reference CNN encodes 2,048 Atari frames 1.4x faster in chunks of
+# 512 than in one batch (its activations stay in cache), with the same numbers (at 64-256 they differ in the last bits)
+ROLLOUT_CHUNK = 512
 
 RewardBuilder = Callable[..., IntrinsicReward]  # (obs_mean, obs_std, device=...) -> the reward module, on that device
 
@@ -316,7 +316,7 @@ class PPOTrainer:
             self._check_finite("extrinsic value", arrays["value_ext"])
         return Rollout(**arrays, episode_returns=np.array(finished))
 
-    def rollout_features(self, rollout: Rollout, chunk: int = ENCODER_CHUNK) -> dict[str, torch.Tensor]:
+    def rollout_features(self, rollout: Rollout, chunk: int = ROLLOUT_CHUNK) -> dict[str, torch.Tensor]:
         """phi(s) and phi(s') of every transition of the rollout, [T * N, D], each observation encoded once:
         s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of ended episodes are new."""
         T, N = rollout.action.shape
@@ -332,7 +332,7 @@ class PPOTrainer:
         next_feat[rows] = encode(rollout.next_obs[rows])
         return {"obs": feat.reshape(T * N, -1), "next_obs": next_feat.reshape(T * N, -1)}
 
-    def intrinsic_rewards(self, rollout: Rollout, chunk: int = ENCODER_CHUNK) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
+    def intrinsic_rewards(self, rollout: Rollout, chunk: int = ROLLOUT_CHUNK) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
         """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
         and the rollout's features phi(s), phi(s') [T * N, D], to reuse in every minibatch."""
         T, N = rollout.action.shape

@@ -40,7 +40,7 @@ def prediction_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Curiosity as prediction error: the squared error of one forward model, averaged over dims: [B]."""
     if pred.shape != target.shape or pred.dim() != 2:
         raise ValueError(f"pred and target must both be [B, D], got {tuple(pred.shape)} and {tuple(target.shape)}")
-    return ((pred - target) ** 2).mean(dim=-1)
+    return ((pred.float() - target.float()) ** 2).mean(dim=-1)  # in fp32 under bf16 autocast too
 
 
 class IntrinsicReward(nn.Module):
@@ -103,8 +103,9 @@ class IntrinsicReward(nn.Module):
             if not torch.isfinite(value):
                 raise FloatingPointError(f"{type(self).__name__}: the {name} is {value.item()}; lower the learning rate or check the inputs")
         self.optimiser.zero_grad(set_to_none=True)
-        total.backward()
-        self.optimiser.step()
+        with torch.autocast(self.device.type, enabled=False):  # a bf16 forward pass (PPOConfig.bf16) still steps in fp32
+            total.backward()
+            self.optimiser.step()
         return {name: value.item() for name, value in losses.items()}
 
 

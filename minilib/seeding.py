@@ -47,10 +47,11 @@ def device(name: str = "auto") -> torch.device:
 
 
 def has_fast_bf16() -> bool:
-    """Whether this CPU computes bfloat16 in hardware (AVX512-BF16 or AMX), where `PPOConfig.bf16` pays."""
+    """Whether this CPU computes bfloat16 in hardware (AVX512-BF16 or AMX), where `PPOConfig.bf16` can pay on the
+    CPU (a statement about the CPU only; on CUDA bf16 is fast from the Ampere GPUs on)."""
     try:
         with open("/proc/cpuinfo") as cpuinfo:
             flags = cpuinfo.read()
     except OSError:
         return False
-    return torch.backends.cpu.get_cpu_capability() in ("AVX512", "AMX") and ("avx512_bf16" in flags or "amx_bf16" in flags)
+    return torch.backends.cpu.get_cpu_capability() == "AVX512" and ("avx512_bf16" in flags or "amx_bf16" in flags)

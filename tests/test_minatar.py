@@ -79,8 +79,9 @@ def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_brea
 @pytest.mark.skipif(not has_fast_bf16(), reason="this CPU computes no bfloat16 in hardware (AVX512-BF16 or AMX)")
 def test_it_learns_in_bf16_as_well_as_in_fp32_five_seeds_each():
     # the gate of PPOConfig.bf16: with the networks under bf16 autocast the agent still learns, and neither its
-    # learning curve (the whole run's mean score) nor its final score is worse than fp32's by the claims' rule
-    # (the bootstrap interval of bf16 - fp32 over the seeds lies wholly below 0); each seed's runs are paired
+    # learning curve (the whole run's mean score) nor its final score is shown worse than fp32's by the claims' rule
+    # (reversed: the bootstrap interval of bf16 - fp32 over the five seeds lies wholly below 0). Not shown worse is
+    # not shown as good: five seeds bound the difference only to about +-0.1 of a score near 1.5
     random_score = minatar.random_agent_returns("breakout", sticky=True).mean()
     runs = {bf16: [_breakout_run_on_disagreement(seed, bf16=bf16) for seed in range(5)] for bf16 in (False, True)}
     for share in (1.0, minatar.FINAL_SHARE):

@@ -86,11 +86,12 @@ def test_ensemble_rejects_bad_shapes_and_sizes():
         ForwardEnsemble(k=2, feat_dim=3, keep_prob=0.0)
 
 
-def test_standardize_gives_uint8_pixels_and_their_float_copies_the_same_numbers_as_x_minus_mean_over_std():
+def test_standardize_gives_uint8_pixels_the_numbers_of_the_fused_pass_on_them_and_of_x_minus_mean_over_std():
     generator = torch.Generator().manual_seed(0)
     pixels = torch.randint(0, 256, (16, 4, 84, 84), dtype=torch.uint8, generator=generator)
     mean, std = torch.rand(4, 84, 84, generator=generator) * 255, 37.5
     standardize = Standardize(mean, std)
-    assert torch.equal(standardize(pixels), standardize(pixels.float()))
+    former = torch.addcmul(-standardize.mean / standardize.std, pixels, 1 / standardize.std)  # the fused pass on the uint8 pixels (slow)
+    assert torch.equal(standardize(pixels), former) and torch.equal(standardize(pixels), standardize(pixels.float()))
     torch.testing.assert_close(standardize(pixels), (pixels.float() - mean) / std, rtol=0, atol=1e-5)
     assert standardize(pixels).dtype == torch.float32

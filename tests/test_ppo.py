@@ -258,3 +258,21 @@ def test_every_network_of_an_experiments_trainer_lives_on_the_trainers_device(mo
     modules = (trainer.agent, trainer.reward)
     assert {t.device.type for m in modules for t in (*m.parameters(), *m.buffers())} == {"meta"}
     assert trainer.reward.device == trainer.device
+
+
+@pytest.mark.parametrize("reward, coef", [("disagreement", 0.0), ("disagreement", 1.0), ("icm", 0.0), ("prediction_error", 0.0)])
+def test_under_bf16_features_and_rewards_stay_fp32_and_every_network_still_takes_its_steps(reward, coef):
+    # autocast runs on any CPU (slowly without bf16 hardware): one MinAtar update of each path bf16 touches, the
+    # fixed features, ICM's learned ones and the differentiable term
+    from minilib.experiments import minatar
+
+    config = minatar.MinAtarConfig.for_budget("quick", reward=reward, differentiable_coef=coef, total_steps=512, ppo=dict(bf16=True))
+    trainer = minatar.MinAtarRun(config).trainer
+    r_int, features = trainer.intrinsic_rewards(trainer.collect())
+    assert r_int.dtype == np.float32 and np.isfinite(r_int).all() and (r_int > 0).any()
+    assert {f.dtype for f in features.values()} == {torch.float32}
+    trained = [p for module in (trainer.agent, trainer.reward) for p in module.parameters() if p.requires_grad]
+    before = [p.detach().clone() for p in trained]
+    row = trainer.run_update()
+    assert all(np.isfinite(row[name]) for name in ("policy_loss", "value_loss", "forward_loss", "intrinsic_reward"))
+    assert all(p.dtype == torch.float32 and not torch.equal(p, old) for p, old in zip(trained, before))

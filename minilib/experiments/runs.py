@@ -44,7 +44,7 @@ class GameExplorationConfig:
     def from_sizes(cls, name: str, sized: dict, overrides: dict) -> "GameExplorationConfig":
         """The config of budget `name`: its sizes, then the overrides. Overrides of `ppo` are merged into the
         budget's PPO settings, not put in their place: ppo=dict(bf16=True) keeps the budget's policy and rollouts."""
-        ppo_settings = {**sized.get("ppo", {}), **overrides.pop("ppo", {})}
+        ppo_settings = {**sized.get("ppo", {}), **(overrides.get("ppo") or {})}
         return cls(**{**sized, "budget": name, **overrides, "ppo": ppo_settings})
 
     @property
