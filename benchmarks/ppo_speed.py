@@ -7,9 +7,9 @@ real env in each precision setting: fp32 in NCHW layout (the layout before chann
 channels_last (the default), and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as agent
 steps per second and as shares of the ceiling and of the limit.
 
-The settings take turns, one update each (in a rotating order), for `rounds` rounds after a warm-up update, and each is reported as
-its median over the rounds: a machine whose speed drifts by 20% within minutes (a shared host) slows every
-setting alike, so the ratios between them hold where one timing each would not.
+The settings take turns, one update each in a rotating order, for `rounds` rounds after a warm-up update, and
+each is reported as its median over the rounds: a machine whose speed drifts by 20% within minutes (a shared
+host) slows every setting alike, so the ratios between them hold where one timing each would not.
 Run: .venv/bin/python benchmarks/ppo_speed.py [rounds]
 """
 

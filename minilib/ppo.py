@@ -321,6 +321,7 @@ class PPOTrainer:
         s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of ended episodes are new."""
         T, N = rollout.action.shape
         obs = rollout.obs.reshape(T * N, *self.obs_shape)
+
         def encode(batch: np.ndarray) -> torch.Tensor:
             with self._precision():
                 return torch.cat([self.reward.features(batch[i:i + chunk]) for i in range(0, len(batch), chunk)]).float()
