@@ -3,16 +3,20 @@
 For each experiment it measures, in one run: the env ceiling (random actions in the vector env PPO steps),
 the compute-only limit (the same PPO update with disagreement, its env replaced by one that replays recorded
 observations at no cost: what the networks and the Python around them allow), and PPO + disagreement on the
-real env in each precision setting: fp32 in NCHW layout (the layout before channels_last), fp32
-channels_last (the default), and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as agent
-steps per second and as shares of the ceiling and of the limit.
+real env in each setting: "before", fp32 in NCHW layout with glibc's allocator as it comes (the code before
+the speed work); fp32 NCHW with the allocator reusing freed memory (`memory.keep_freed_memory`, which PPOTrainer
+sets); fp32 channels_last (the default); and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as
+agent steps per second, as shares of the ceiling and of the limit, and as a ratio to "before".
 
-The settings take turns, one update each in a rotating order, for `rounds` rounds after a warm-up update, and
-each is reported as its median over the rounds: a machine whose speed drifts by 20% within minutes (a shared
-host) slows every setting alike, so the ratios between them hold where one timing each would not.
+The allocator belongs to the process, so each setting runs in a process of its own. The settings take turns,
+one update each in a rotating order, for `rounds` rounds after a warm-up update, and each is reported as its
+median over the rounds: a machine whose speed drifts by 20% within minutes (a shared host) slows every setting
+alike, so the ratios between them hold where one timing each would not. Memory: one trainer per setting,
+about 0.6 GB each on ALE.
 Run: .venv/bin/python benchmarks/ppo_speed.py [rounds]
 """
 
+import multiprocessing
 import sys
 import time
 from collections import defaultdict
@@ -65,22 +69,6 @@ def env_ceiling(envs: gym.vector.VectorEnv, n_steps: int = 200) -> float:
     return n_steps * envs.num_envs / (time.perf_counter() - start)
 
 
-def build_trainer(config, envs, **ppo_settings) -> ppo.PPOTrainer:
-    """PPO + disagreement of the experiment's `config` on `envs`, with `ppo_settings` over its PPO config, warmed up
-    by one update."""
-    ppo_config = replace(config.ppo_config(), **ppo_settings)
-    trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n))
-    trainer.run_update()
-    return trainer
-
-
-def update_speed(trainer: ppo.PPOTrainer) -> float:
-    """Agent steps per second of one more update."""
-    start = time.perf_counter()
-    trainer.run_update()
-    return trainer.config.batch_size / (time.perf_counter() - start)
-
-
 EXPERIMENTS = {
     "ALE Breakout": (lambda: AtariConfig.for_budget("course", game="Breakout"),
                      lambda n: AtariVector("Breakout", n, sticky=True)),
@@ -90,34 +78,76 @@ EXPERIMENTS = {
                          lambda n: ppo.make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
 }
 
+# label: (the allocator reuses freed memory, replayed observations instead of the env, PPOConfig settings)
+BEFORE = "before: fp32 NCHW, glibc's allocator"
+SETTINGS = {
+    "limit": (True, True, {}),
+    BEFORE: (False, False, dict(channels_last=False)),
+    "fp32 NCHW": (True, False, dict(channels_last=False)),
+    "fp32 channels_last": (True, False, dict(channels_last=True)),
+    "bf16 autocast": (True, False, dict(channels_last=True, bf16=True)),
+}
+
+
+def build_trainer(config, envs, **ppo_settings) -> ppo.PPOTrainer:
+    """PPO + disagreement of the experiment's `config` on `envs`, with `ppo_settings` over its PPO config, warmed up
+    by one update."""
+    ppo_config = replace(config.ppo_config(), **ppo_settings)
+    trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n))
+    trainer.run_update()
+    return trainer
+
+
+def setting_worker(experiment: str, label: str, connection) -> None:
+    """A process of its own for one setting: builds its trainer, then times one update each time it is asked."""
+    reuse_memory, replayed, ppo_settings = SETTINGS[label]
+    if not reuse_memory:
+        ppo.keep_freed_memory = lambda: False  # glibc's allocator as it comes, for this process only
+    make_config, make_envs = EXPERIMENTS[experiment]
+    config = make_config()
+    envs = make_envs(config.ppo_config().n_envs)
+    trainer = build_trainer(config, ReplayedObservations(envs) if replayed else envs, **ppo_settings)
+    connection.send("ready")
+    while connection.recv() == "update":
+        start = time.perf_counter()
+        trainer.run_update()
+        connection.send(trainer.config.batch_size / (time.perf_counter() - start))
+
 
 def main(rounds: int = 5) -> None:
-    settings = {"fp32 NCHW": dict(channels_last=False), "fp32 channels_last": dict(channels_last=True)}
-    if has_fast_bf16():
-        settings["bf16 autocast"] = dict(channels_last=True, bf16=True)
+    labels = [label for label in SETTINGS if label != "bf16 autocast" or has_fast_bf16()]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}; "
           f"PPO + disagreement at the course sizes, the median of {rounds} rounds, one update of each setting a round")
+    spawn = multiprocessing.get_context("spawn")
     for name, (make_config, make_envs) in EXPERIMENTS.items():
-        config = make_config()
-        n_envs = config.ppo_config().n_envs
+        n_envs = make_config().ppo_config().n_envs
         ceiling_envs = make_envs(n_envs)
-        trainers = {"limit": build_trainer(config, ReplayedObservations(make_envs(n_envs)))}
-        trainers |= {label: build_trainer(config, make_envs(n_envs), **extra) for label, extra in settings.items()}
+        workers = {}
+        for label in labels:  # built one at a time, so that no build competes with another for the cores
+            ours, theirs = spawn.Pipe()
+            process = spawn.Process(target=setting_worker, args=(name, label, theirs), daemon=True)
+            process.start()
+            assert ours.recv() == "ready"
+            workers[label] = (process, ours)
         speeds = defaultdict(list)
-        order = list(trainers)
+        order = list(labels)
         for _ in range(rounds):
             speeds["ceiling"].append(env_ceiling(ceiling_envs))
             for label in order:
-                speeds[label].append(update_speed(trainers[label]))
+                workers[label][1].send("update")
+                speeds[label].append(workers[label][1].recv())
             order = order[1:] + order[:1]  # each setting takes each place in a round in turn
+        for process, connection in workers.values():
+            connection.send("stop")
+            process.join()
         median = {label: float(np.median(values)) for label, values in speeds.items()}
-        ceiling, limit, before = median["ceiling"], median["limit"], median["fp32 NCHW"]
+        ceiling, limit, before = median["ceiling"], median["limit"], median[BEFORE]
         print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; compute-only limit (fp32 channels_last) {limit:,.0f}")
-        for label in settings:
+        for label in labels[1:]:
             speed = median[label]
             spread = f"{min(speeds[label]):,.0f}-{max(speeds[label]):,.0f}"
-            print(f"  {label:20s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "
-                  f"{speed / limit:.2f} of the limit, {speed / before:.2f}x fp32 NCHW")
+            print(f"  {label:37s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "
+                  f"{speed / limit:.2f} of the limit, {speed / before:.2f}x before")
 
 
 if __name__ == "__main__":

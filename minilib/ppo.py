@@ -28,6 +28,7 @@ from torch.distributions import Categorical
 from tqdm.auto import tqdm
 
 from minilib import budget
+from minilib.memory import keep_freed_memory
 from minilib.nets import ConvTrunk, Standardize, mlp, straight_through
 from minilib.normalize import IntrinsicRewardScaler, observation_mean_std
 from minilib.rewards import IntrinsicReward
@@ -218,6 +219,7 @@ class PPOTrainer:
         if envs.metadata.get("autoreset_mode") != gym.vector.AutoresetMode.SAME_STEP:
             raise ValueError("PPOTrainer needs a vector env with autoreset_mode=AutoresetMode.SAME_STEP")
         seed_everything(config.seed)
+        keep_freed_memory()  # large minibatches reuse freed memory instead of fresh pages (memory.py: 1.19x on an ALE update)
         self.envs, self.config = envs, config
         self.device = pick_device(config.device)
         self.obs_shape = envs.single_observation_space.shape

@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import ResidualForwardNet, Standardize, one_hot_actions
+from minilib.nets import ConvTrunk, ResidualForwardNet, Standardize, one_hot_actions
 
 
 def test_residual_forward_net_matches_the_reference_layout():
@@ -95,3 +95,32 @@ def test_standardize_gives_uint8_pixels_the_numbers_of_the_fused_pass_on_them_an
     assert torch.equal(standardize(pixels), former) and torch.equal(standardize(pixels), standardize(pixels.float()))
     torch.testing.assert_close(standardize(pixels), (pixels.float() - mean) / std, rtol=0, atol=1e-5)
     assert standardize(pixels).dtype == torch.float32
+
+
+def _copies_of(batch: torch.Tensor, run) -> int:
+    """How many aten::copy_ calls of a tensor of `batch`'s shape `run()` makes (layout conversions and casts)."""
+    from torch.profiler import ProfilerActivity, profile
+    with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+        run()
+    return sum(1 for event in prof.events() if event.name == "aten::copy_" and event.input_shapes and event.input_shapes[0] == list(batch.shape))
+
+
+def test_a_channels_last_trunk_converts_an_nchw_batch_once_for_both_passes_with_the_same_numbers():
+    torch.manual_seed(0)
+    trunk = ConvTrunk((4, 84, 84), 32, ((8, 8, 4), (8, 4, 2))).to(memory_format=torch.channels_last)
+    batch = torch.randn(16, 4, 84, 84)
+
+    def forward_backward(forward):
+        trunk.zero_grad()
+        out = forward(batch)
+        out.square().sum().backward()
+        return out.detach(), [p.grad.clone() for p in trunk.parameters()]
+
+    def unconverted(x):  # the convolutions given the NCHW batch as it is: mkldnn converts it in each pass
+        return trunk.linear(trunk.convs(x))
+
+    assert _copies_of(batch, lambda: forward_backward(trunk)) == 1
+    assert _copies_of(batch, lambda: forward_backward(unconverted)) == 2
+    (out, grads), (out_before, grads_before) = forward_backward(trunk), forward_backward(unconverted)
+    assert torch.equal(out, out_before) and all(torch.equal(g, h) for g, h in zip(grads, grads_before))
+    assert _copies_of(batch, lambda: ConvTrunk((4, 84, 84), 32, ((8, 8, 4),))(batch)) == 0  # NCHW weights: nothing to convert
