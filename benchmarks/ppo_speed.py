@@ -2,17 +2,19 @@
 
 For each experiment it measures, in one run: the env ceiling (random actions in the vector env PPO steps),
 the compute-only limit (the same PPO update with disagreement, its env replaced by one that replays recorded
-observations at no cost: what the networks and the Python around them allow), and PPO + disagreement on the
-real env in each setting: "before", fp32 in NCHW layout with glibc's allocator as it comes (the code before
-the speed work); fp32 NCHW with the allocator reusing freed memory (`memory.keep_freed_memory`, which PPOTrainer
-sets); fp32 channels_last (the default); and bf16 autocast (only where the CPU has AVX512-BF16 or AMX). Each as
-agent steps per second, as shares of the ceiling and of the limit, and as a ratio to "before".
+observations at no cost: what the networks and the Python around them allow; itself measured, so as noisy as
+the rest), and PPO + disagreement on the real env in each setting: "before", fp32 in NCHW layout with glibc's
+allocator as it comes (the code before the allocator setting, channels_last and the input converted once; fused
+Adam, the uint8 cast and the encoder's chunks it has); fp32 NCHW with the allocator reusing freed memory
+(`memory.keep_freed_memory`, which PPOTrainer sets); fp32 channels_last (the default); and bf16 autocast (only
+where the CPU has AVX512-BF16 or AMX). Each as agent steps per second, as shares of the ceiling and of the limit,
+and as a ratio to "before".
 
 The allocator belongs to the process, so each setting runs in a process of its own. The settings take turns,
 one update each in a rotating order, for `rounds` rounds after a warm-up update, and each is reported as its
 median over the rounds: a machine whose speed drifts by 20% within minutes (a shared host) slows every setting
 alike, so the ratios between them hold where one timing each would not. Memory: one trainer per setting,
-about 0.6 GB each on ALE.
+about 1 GB each on ALE, 5 GB in all (the maze and MinAtar far less): more than a 4 GB laptop has.
 Run: .venv/bin/python benchmarks/ppo_speed.py [rounds]
 """
 
@@ -22,6 +24,7 @@ import time
 from collections import defaultdict
 from dataclasses import replace
 from functools import partial
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -78,14 +81,19 @@ EXPERIMENTS = {
                          lambda n: ppo.make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
 }
 
-# label: (the allocator reuses freed memory, replayed observations instead of the env, PPOConfig settings)
-BEFORE = "before: fp32 NCHW, glibc's allocator"
+class Setting(NamedTuple):
+    reuse_freed_memory: bool  # memory.keep_freed_memory, as PPOTrainer sets it; False: glibc's allocator as it comes
+    replayed: bool  # replayed observations instead of the env: the compute-only limit
+    ppo_settings: dict  # over the experiment's PPOConfig
+
+
+LIMIT, BEFORE = "limit", "before: fp32 NCHW, glibc's allocator"
 SETTINGS = {
-    "limit": (True, True, {}),
-    BEFORE: (False, False, dict(channels_last=False)),
-    "fp32 NCHW": (True, False, dict(channels_last=False)),
-    "fp32 channels_last": (True, False, dict(channels_last=True)),
-    "bf16 autocast": (True, False, dict(channels_last=True, bf16=True)),
+    LIMIT: Setting(True, True, {}),
+    BEFORE: Setting(False, False, dict(channels_last=False)),
+    "fp32 NCHW": Setting(True, False, dict(channels_last=False)),
+    "fp32 channels_last": Setting(True, False, dict(channels_last=True)),
+    "bf16 autocast": Setting(True, False, dict(channels_last=True, bf16=True)),
 }
 
 
@@ -100,13 +108,13 @@ def build_trainer(config, envs, **ppo_settings) -> ppo.PPOTrainer:
 
 def setting_worker(experiment: str, label: str, connection) -> None:
     """A process of its own for one setting: builds its trainer, then times one update each time it is asked."""
-    reuse_memory, replayed, ppo_settings = SETTINGS[label]
-    if not reuse_memory:
+    setting = SETTINGS[label]
+    if not setting.reuse_freed_memory:
         ppo.keep_freed_memory = lambda: False  # glibc's allocator as it comes, for this process only
     make_config, make_envs = EXPERIMENTS[experiment]
     config = make_config()
     envs = make_envs(config.ppo_config().n_envs)
-    trainer = build_trainer(config, ReplayedObservations(envs) if replayed else envs, **ppo_settings)
+    trainer = build_trainer(config, ReplayedObservations(envs) if setting.replayed else envs, **setting.ppo_settings)
     connection.send("ready")
     while connection.recv() == "update":
         start = time.perf_counter()
@@ -127,7 +135,9 @@ def main(rounds: int = 5) -> None:
             ours, theirs = spawn.Pipe()
             process = spawn.Process(target=setting_worker, args=(name, label, theirs), daemon=True)
             process.start()
-            assert ours.recv() == "ready"
+            theirs.close()  # the worker's end: closed here, so that a worker that dies ends recv() with EOFError
+            if ours.recv() != "ready":
+                raise RuntimeError(f"the {label!r} worker of {name} did not start")
             workers[label] = (process, ours)
         speeds = defaultdict(list)
         order = list(labels)
@@ -141,9 +151,9 @@ def main(rounds: int = 5) -> None:
             connection.send("stop")
             process.join()
         median = {label: float(np.median(values)) for label, values in speeds.items()}
-        ceiling, limit, before = median["ceiling"], median["limit"], median[BEFORE]
+        ceiling, limit, before = median["ceiling"], median[LIMIT], median[BEFORE]
         print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; compute-only limit (fp32 channels_last) {limit:,.0f}")
-        for label in labels[1:]:
+        for label in (label for label in labels if label != LIMIT):
             speed = median[label]
             spread = f"{min(speeds[label]):,.0f}-{max(speeds[label]):,.0f}"
             print(f"  {label:37s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "

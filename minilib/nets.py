@@ -163,7 +163,8 @@ class ConvTrunk(nn.Module):
         self.linear = nn.Linear(flat, out_dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.convs[0].weight.is_contiguous(memory_format=torch.channels_last):
+        weight = self.convs[0].weight
+        if weight.is_contiguous(memory_format=torch.channels_last) and not weight.is_contiguous():
             # after .to(memory_format=torch.channels_last): given an NCHW batch, mkldnn converts it for the forward
             # pass and again for the backward pass (about 10 ms each for 256 Atari stacks); here once, same values
             x = x.contiguous(memory_format=torch.channels_last)

@@ -219,7 +219,7 @@ class PPOTrainer:
         if envs.metadata.get("autoreset_mode") != gym.vector.AutoresetMode.SAME_STEP:
             raise ValueError("PPOTrainer needs a vector env with autoreset_mode=AutoresetMode.SAME_STEP")
         seed_everything(config.seed)
-        keep_freed_memory()  # large minibatches reuse freed memory instead of fresh pages (memory.py: 1.19x on an ALE update)
+        keep_freed_memory()  # large minibatches reuse freed memory instead of fresh pages (memory.py)
         self.envs, self.config = envs, config
         self.device = pick_device(config.device)
         self.obs_shape = envs.single_observation_space.shape
@@ -237,6 +237,11 @@ class PPOTrainer:
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
         self.history: list[dict] = []
+
+    def __setstate__(self, state: dict) -> None:
+        """A trainer loaded from a checkpoint (torch.load builds it without __init__) sets the allocator too."""
+        keep_freed_memory()
+        self.__dict__.update(state)
 
     def run_update(self) -> dict[str, float]:
         """One PPO update, in CleanRL's order; returns the logged row."""

@@ -1,5 +1,6 @@
 import pytest
 import torch
+from torch.profiler import ProfilerActivity, profile
 
 from minilib.ensemble import ForwardEnsemble
 from minilib.nets import ConvTrunk, ResidualForwardNet, Standardize, one_hot_actions
@@ -99,7 +100,6 @@ def test_standardize_gives_uint8_pixels_the_numbers_of_the_fused_pass_on_them_an
 
 def _copies_of(batch: torch.Tensor, run) -> int:
     """How many aten::copy_ calls of a tensor of `batch`'s shape `run()` makes (layout conversions and casts)."""
-    from torch.profiler import ProfilerActivity, profile
     with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
         run()
     return sum(1 for event in prof.events() if event.name == "aten::copy_" and event.input_shapes and event.input_shapes[0] == list(batch.shape))

@@ -1,4 +1,5 @@
 import dataclasses
+import pickle
 from functools import partial
 
 import gymnasium as gym
@@ -276,3 +277,13 @@ def test_under_bf16_features_and_rewards_stay_fp32_and_every_network_still_takes
     row = trainer.run_update()
     assert all(np.isfinite(row[name]) for name in ("policy_loss", "value_loss", "forward_loss", "intrinsic_reward"))
     assert all(p.dtype == torch.float32 and not torch.equal(p, old) for p, old in zip(trained, before))
+
+
+def test_a_trainer_built_or_loaded_from_a_checkpoint_sets_the_allocator_to_reuse_freed_memory(monkeypatch):
+    calls = []
+    monkeypatch.setattr(ppo, "keep_freed_memory", lambda: calls.append(1) or True)
+    config = ppo.PPOConfig(n_envs=2, n_steps=8, n_minibatches=2, total_steps=16, hidden=8, obs_norm_steps=8)
+    trainer = ppo.PPOTrainer(_cartpole(2), config)
+    assert len(calls) == 1
+    pickle.loads(pickle.dumps(trainer))  # what the command line's checkpoints do (torch.save / torch.load)
+    assert len(calls) == 2
