@@ -81,6 +81,7 @@ EXPERIMENTS = {
                          lambda n: ppo.make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
 }
 
+
 class Setting(NamedTuple):
     reuse_freed_memory: bool  # memory.keep_freed_memory, as PPOTrainer sets it; False: glibc's allocator as it comes
     replayed: bool  # replayed observations instead of the env: the compute-only limit

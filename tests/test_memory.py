@@ -10,10 +10,10 @@ from minilib.memory import glibc
 # over and zero) of rounds 3 and 4, once the heap has grown to hold them
 FAULTS_OF_FREED_MINIBATCHES = """
 import ctypes, resource, sys
-from minilib.memory import keep_freed_memory
+from minilib.memory import glibc, keep_freed_memory
 if sys.argv[1] == "kept":
     assert keep_freed_memory()
-libc = ctypes.CDLL(None)
+libc = glibc()
 libc.malloc.restype, libc.malloc.argtypes, libc.free.argtypes = ctypes.c_void_p, [ctypes.c_size_t], [ctypes.c_void_p]
 libc.memset.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t]
 size = 256 * 4 * 84 * 84 * 4
