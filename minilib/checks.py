@@ -12,6 +12,7 @@ from minilib.ppo import clipped_surrogate_loss, gae
 from minilib.rewards import disagreement
 
 
+# --- shared helpers ---
 @dataclass
 class CheckResult:
     """The outcome of one check; shown in a notebook as its message."""
@@ -24,6 +25,63 @@ class CheckResult:
 
     def __bool__(self) -> bool:
         return self.passed
+
+
+def _report(result: CheckResult) -> CheckResult:
+    print(("PASS: " if result.passed else "TRY AGAIN: ") + result.message)
+    return result
+
+
+def _attempt(candidate: Callable, *args, what: str = "your formula"):
+    """`candidate(*args)` and None, or None and the result that says why a learner's function gave no answer
+    (test it with `is not None`: a failed CheckResult is falsy)."""
+    try:
+        return candidate(*args), None
+    except NotImplementedError:
+        return None, CheckResult(False, f"Not attempted yet: replace `raise NotImplementedError` with {what}.")
+    except Exception as error:  # a learner's code may fail in any way; say how
+        return None, CheckResult(False, f"Your function raised {type(error).__name__}: {error}")
+
+
+def _check_formula(candidate: Callable[..., float], cases: list[tuple], expected: Callable[..., float],
+                   mistakes: dict[str, tuple[Callable[..., float], str]], not_yet: Callable[..., str], correct: str) -> CheckResult:
+    """A learner's scalar formula against `expected` on every case; a known mistake is named with its hint."""
+    for case in cases:
+        answer, failed = _attempt(candidate, *case)
+        if failed is not None:
+            return _report(failed)
+        answer = float(answer)
+        if abs(answer - expected(*case)) < 1e-9:
+            continue
+        for name, (mistake, hint) in mistakes.items():
+            if abs(answer - mistake(*case)) < 1e-9:
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, not_yet(answer, *case)))
+    return _report(CheckResult(True, correct))
+
+
+# --- notebook 01: noisy MNIST ---
+IRREDUCIBLE_MISTAKES: dict[str, tuple[Callable[[int, int], float], str]] = {
+    "summed over dims": (lambda n, d: 1 - 1 / n, "that is the variance summed over the dims; minilib (and the authors' code) "
+                                                 "average the squared error over the D dims: divide by D."),
+    "one dim's variance": (lambda n, d: (1 / n) * (1 - 1 / n), "that is the variance of one of the n dims that can light up; "
+                                                               "there are n of them, each with the same variance."),
+    "a standard deviation": (lambda n, d: float((n * (1 / n) * (1 - 1 / n)) ** 0.5 / d),
+                             "squared error is a variance, not a standard deviation: no square root."),
+    "zero": (lambda n, d: 0.0, "the best model predicts the mean next feature, (1/n, ..., 1/n) on the n outcomes' dims, "
+                               "and every actual outcome is a one-hot vector some distance from it."),
+}
+
+
+def check_irreducible_error(candidate: Callable[[int, int], float]) -> CheckResult:
+    """Check a learner's `candidate(n, d)`: the least mean squared error (averaged over the d dims) of any
+    prediction of a one-hot d-dim feature that is uniform over n of its dims."""
+    return _check_formula(
+        candidate, [(8, 10), (2, 2), (5, 7)], lambda n, d: (1 - 1 / n) / d, IRREDUCIBLE_MISTAKES,
+        lambda answer, n, d: (f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims is 1 "
+                              "with chance 1/n; add up their variances and average over all d dims."),
+        "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, one outcome, it is 0. "
+        "No amount of training takes a forward model below it.")
 
 
 def _disagreement_cases() -> list[torch.Tensor]:
@@ -57,12 +115,9 @@ def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> Che
     """Check a learner's eq. 1: `candidate(preds [K, B, D]) -> [B]` must equal `rewards.disagreement`."""
     for preds in _disagreement_cases():
         expected = disagreement(preds)
-        try:
-            answer = candidate(preds.clone())
-        except NotImplementedError:
-            return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with eq. 1."))
-        except Exception as error:  # a learner's code may fail in any way; say how
-            return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
+        answer, failed = _attempt(candidate, preds.clone(), what="eq. 1")
+        if failed is not None:
+            return _report(failed)
         if not torch.is_tensor(answer):
             return _report(CheckResult(False, f"Return a torch tensor of shape [B]; you returned a {type(answer).__name__}."))
         if answer.shape != expected.shape:
@@ -79,39 +134,7 @@ def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> Che
     return _report(CheckResult(True, "Correct: your function matches eq. 1 (population variance over members, mean over dims)."))
 
 
-def _attempt(candidate: Callable, *args, what: str = "your formula"):
-    """`candidate(*args)` and None, or None and the result that says why a learner's function gave no answer
-    (test it with `is not None`: a failed CheckResult is falsy)."""
-    try:
-        return candidate(*args), None
-    except NotImplementedError:
-        return None, CheckResult(False, f"Not attempted yet: replace `raise NotImplementedError` with {what}.")
-    except Exception as error:  # a learner's code may fail in any way; say how
-        return None, CheckResult(False, f"Your function raised {type(error).__name__}: {error}")
-
-
-def _check_formula(candidate: Callable[..., float], cases: list[tuple], expected: Callable[..., float],
-                   mistakes: dict[str, tuple[Callable[..., float], str]], not_yet: Callable[..., str], correct: str) -> CheckResult:
-    """A learner's scalar formula against `expected` on every case; a known mistake is named with its hint."""
-    for case in cases:
-        answer, failed = _attempt(candidate, *case)
-        if failed is not None:
-            return _report(failed)
-        answer = float(answer)
-        if abs(answer - expected(*case)) < 1e-9:
-            continue
-        for name, (mistake, hint) in mistakes.items():
-            if abs(answer - mistake(*case)) < 1e-9:
-                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, not_yet(answer, *case)))
-    return _report(CheckResult(True, correct))
-
-
-def _report(result: CheckResult) -> CheckResult:
-    print(("PASS: " if result.passed else "TRY AGAIN: ") + result.message)
-    return result
-
-
+# --- notebook 02: rewards under noise ---
 TV_NOISE_HINTS = {
     "prediction_error": "prediction error's reward for pressing is the part of the next TV image it cannot predict: "
                         "the noisier the TV, the larger that part, and it never goes away.",
@@ -134,29 +157,6 @@ def check_tv_noise_answer(answer: str | None, pulls: dict[str, float]) -> CheckR
     if answer != grows_most:
         return _report(CheckResult(False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"))
     return _report(CheckResult(True, f"Correct ({measured}): {TV_NOISE_HINTS.get(answer, '')}"))
-
-
-IRREDUCIBLE_MISTAKES: dict[str, tuple[Callable[[int, int], float], str]] = {
-    "summed over dims": (lambda n, d: 1 - 1 / n, "that is the variance summed over the dims; minilib (and the authors' code) "
-                                                 "average the squared error over the D dims: divide by D."),
-    "one dim's variance": (lambda n, d: (1 / n) * (1 - 1 / n), "that is the variance of one of the n dims that can light up; "
-                                                               "there are n of them, each with the same variance."),
-    "a standard deviation": (lambda n, d: float((n * (1 / n) * (1 - 1 / n)) ** 0.5 / d),
-                             "squared error is a variance, not a standard deviation: no square root."),
-    "zero": (lambda n, d: 0.0, "the best model predicts the mean next feature, (1/n, ..., 1/n) on the n outcomes' dims, "
-                               "and every actual outcome is a one-hot vector some distance from it."),
-}
-
-
-def check_irreducible_error(candidate: Callable[[int, int], float]) -> CheckResult:
-    """Check a learner's `candidate(n, d)`: the least mean squared error (averaged over the d dims) of any
-    prediction of a one-hot d-dim feature that is uniform over n of its dims."""
-    return _check_formula(
-        candidate, [(8, 10), (2, 2), (5, 7)], lambda n, d: (1 - 1 / n) / d, IRREDUCIBLE_MISTAKES,
-        lambda answer, n, d: (f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims is 1 "
-                              "with chance 1/n; add up their variances and average over all d dims."),
-        "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, one outcome, it is 0. "
-        "No amount of training takes a forward model below it.")
 
 
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float, episodic: bool) -> np.ndarray:
@@ -205,24 +205,41 @@ def check_returns(candidate: Callable[[np.ndarray, np.ndarray, float, bool], np.
                                      "does not; PPO (notebook 03) computes both with GAE, V_ext on the first, V_int on the second."))
 
 
-STICKY_FRAME_MISTAKES: dict[str, tuple[Callable[[float, int], float], str]] = {
-    "independent frames": (lambda p, skip: p * skip,
-                           "you treated each frame as repeating the old action independently; once the new action "
-                           "has run, the 'previous action' is the new one, so the old one can persist only from the start."),
-    "all frames": (lambda p, skip: p ** skip, "that is the chance that the old action runs on all the frames, not the expected count."),
-    "first frame only": (lambda p, skip: p, "the old action can also persist past the first frame: on frame k it runs with chance p**k."),
+# --- notebook 03: PPO on intrinsic reward ---
+CLIPPED_SURROGATE_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor], str]] = {
+    "the objective, not the loss": (lambda r, a, c: -clipped_surrogate_loss(r, a, c),
+                                    "that is the surrogate PPO maximises; an optimiser minimises, so return its negative."),
+    "max instead of min": (lambda r, a, c: -torch.max(r * a, r.clamp(1 - c, 1 + c) * a).mean(),
+                           "the min makes the objective a pessimistic bound: a step is never paid for pushing the ratio "
+                           "past 1 +- eps in the direction the advantage favours; the max would pay it."),
+    "no clipping": (lambda r, a, c: -(r * a).mean(), "that is the unclipped surrogate, which lets one update move the policy as far as it likes."),
+    "only the clipped term": (lambda r, a, c: -(r.clamp(1 - c, 1 + c) * a).mean(),
+                              "with only the clipped term, a ratio that has moved the wrong way past the clip gets no "
+                              "gradient to come back; the min keeps the unclipped term where it is the smaller."),
+    "the advantage clipped": (lambda r, a, c: -torch.min(r * a, r * a.clamp(1 - c, 1 + c)).mean(),
+                              "eps clips the probability ratio pi / pi_old, not the advantage."),
 }
 
 
-def check_sticky_frames(candidate: Callable[[float, int], float]) -> CheckResult:
-    """Check a learner's expected number of the `skip` raw frames of one agent step that still run the
-    previous action, when each raw frame repeats the previously executed action with chance p."""
-    return _check_formula(
-        candidate, [(0.25, 4), (0.5, 3), (0.1, 8)], lambda p, skip: sum(p ** k for k in range(1, skip + 1)), STICKY_FRAME_MISTAKES,
-        lambda answer, p, skip: (f"Not yet: for p = {p}, skip = {skip} the answer is not {answer:.4f}. The old action runs on "
-                                 "frame k only if it was repeated on frames 1 to k."),
-        "Correct: sum over k of p**k, about 0.33 of a frame per agent step at p = 0.25, skip 4: a small, random delay that "
-        "makes every step's outcome uncertain.")
+def check_clipped_surrogate(candidate: Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]) -> CheckResult:
+    """Check a learner's PPO policy loss `candidate(ratio [B], advantage [B], clip) -> scalar`: minus the mean of
+    min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A): `ppo.clipped_surrogate_loss`, which the trainer minimises."""
+    generator = torch.Generator().manual_seed(0)
+    ratio, advantage = torch.exp(0.4 * torch.randn(64, generator=generator)), torch.randn(64, generator=generator)
+    expected = clipped_surrogate_loss(ratio, advantage, 0.1)
+    answer, failed = _attempt(candidate, ratio.clone(), advantage.clone(), 0.1, what="your loss")
+    if failed is not None:
+        return _report(failed)
+    if not torch.is_tensor(answer) or answer.numel() != 1:
+        return _report(CheckResult(False, "Return one number, the loss averaged over the batch, as a torch tensor."))
+    if torch.allclose(answer.float(), expected, atol=1e-6):
+        return _report(CheckResult(True, "Correct: the clip stops paying a step once the ratio has left [1 - eps, 1 + eps] on "
+                                         "the side the advantage favours, so one rollout cannot pull the policy far."))
+    for name, (mistake, hint) in CLIPPED_SURROGATE_MISTAKES.items():
+        if torch.allclose(answer.float(), mistake(ratio, advantage, 0.1), atol=1e-6):
+            return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+    return _report(CheckResult(False, f"Not yet: the loss is {expected.item():.4f}, not {answer.item():.4f}. Take both terms, "
+                                      "ratio * A and the clipped ratio times A, their min per sample, then minus the mean."))
 
 
 STICKY_ERROR_MISTAKES: dict[str, tuple[Callable[[float], float], str]] = {
@@ -261,52 +278,7 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
                                      "prediction-error agent for changing its mind, and the disagreement agent nothing."))
 
 
-EXPECTED_DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
-    "logits as weights": (lambda d, logits: (logits * d).sum(-1),
-                          "the weights must be the policy's probabilities, softmax(logits), which are positive and sum to 1."),
-    "log-probabilities as weights": (lambda d, logits: (torch.log_softmax(logits, -1) * d).sum(-1),
-                                     "that is REINFORCE's log pi times a reward; eq. 2's objective weighs each action's "
-                                     "disagreement by pi itself."),
-    "mean over actions": (lambda d, logits: d.mean(-1),
-                          "the plain mean over actions does not depend on the policy, so it gives the policy no gradient."),
-}
-
-
-def check_expected_disagreement(candidate: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> CheckResult:
-    """Check a learner's E_{a ~ pi(x)} r(x, a) for disagreements [B, A] and policy logits [B, A]: its values
-    [B] and its gradient in the logits must be minilib's `differentiable.expected_disagreement`'s."""
-    from minilib.differentiable import expected_disagreement
-
-    generator = torch.Generator().manual_seed(0)
-    disagreements = torch.rand(3, 10, generator=generator) ** 3
-    logits = torch.randn(3, 10, generator=generator, requires_grad=True)
-    expected = expected_disagreement(disagreements, logits)
-    expected_grad, = torch.autograd.grad(expected.sum(), logits)
-    try:
-        answer = candidate(disagreements, logits)
-    except NotImplementedError:
-        return _report(CheckResult(False, "Not attempted yet: replace `raise NotImplementedError` with your objective."))
-    except Exception as error:  # a learner's code may fail in any way; say how
-        return _report(CheckResult(False, f"Your function raised {type(error).__name__}: {error}"))
-    if not isinstance(answer, torch.Tensor) or answer.shape != expected.shape:
-        return _report(CheckResult(False, f"Return one number per state, a tensor of shape {tuple(expected.shape)}; got "
-                                          f"{tuple(answer.shape) if isinstance(answer, torch.Tensor) else type(answer).__name__}."))
-    if not torch.allclose(answer.detach(), expected.detach(), atol=1e-6):
-        for name, (mistake, hint) in EXPECTED_DISAGREEMENT_MISTAKES.items():
-            if torch.allclose(answer.detach(), mistake(disagreements, logits.detach()), atol=1e-6):
-                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, "Not yet: the values differ. Weigh each action's disagreement by the policy's "
-                                          "probability of it and sum over actions."))
-    if not answer.requires_grad:
-        return _report(CheckResult(False, "The values are right but carry no gradient to the logits: did you sample an "
-                                          "action, detach, or use NumPy? The policy learns through this gradient."))
-    answer_grad, = torch.autograd.grad(answer.sum(), logits)
-    if not torch.allclose(answer_grad, expected_grad, atol=1e-6):
-        return _report(CheckResult(False, "The values are right but the gradient is not: keep the whole computation in torch."))
-    return _report(CheckResult(True, "Correct: sum_a softmax(logits)_a r(x, a). Its gradient raises the logit of every "
-                                     "action whose disagreement is above the policy's average, all from one state."))
-
-
+# --- notebook 04: differentiable exploration on a tabletop ---
 def check_straight_through(candidate: Callable[[torch.Tensor], torch.Tensor]) -> CheckResult:
     """Check a learner's straight-through sample `candidate(logits [B, A]) -> [B, A]`: forward an exact one-hot sample
     of softmax(logits), backward the gradient of softmax(logits) (as `nets.straight_through`)."""
@@ -344,42 +316,50 @@ def check_straight_through(candidate: Callable[[torch.Tensor], torch.Tensor]) ->
                                      "the objective would change with its probability."))
 
 
-CLIPPED_SURROGATE_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor], str]] = {
-    "the objective, not the loss": (lambda r, a, c: -clipped_surrogate_loss(r, a, c),
-                                    "that is the surrogate PPO maximises; an optimiser minimises, so return its negative."),
-    "max instead of min": (lambda r, a, c: -torch.max(r * a, r.clamp(1 - c, 1 + c) * a).mean(),
-                           "the min makes the objective a pessimistic bound: a step is never paid for pushing the ratio "
-                           "past 1 +- eps in the direction the advantage favours; the max would pay it."),
-    "no clipping": (lambda r, a, c: -(r * a).mean(), "that is the unclipped surrogate, which lets one update move the policy as far as it likes."),
-    "only the clipped term": (lambda r, a, c: -(r.clamp(1 - c, 1 + c) * a).mean(),
-                              "with only the clipped term, a ratio that has moved the wrong way past the clip gets no "
-                              "gradient to come back; the min keeps the unclipped term where it is the smaller."),
-    "the advantage clipped": (lambda r, a, c: -torch.min(r * a, r * a.clamp(1 - c, 1 + c)).mean(),
-                              "eps clips the probability ratio pi / pi_old, not the advantage."),
+EXPECTED_DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
+    "logits as weights": (lambda d, logits: (logits * d).sum(-1),
+                          "the weights must be the policy's probabilities, softmax(logits), which are positive and sum to 1."),
+    "log-probabilities as weights": (lambda d, logits: (torch.log_softmax(logits, -1) * d).sum(-1),
+                                     "that is REINFORCE's log pi times a reward; eq. 2's objective weighs each action's "
+                                     "disagreement by pi itself."),
+    "mean over actions": (lambda d, logits: d.mean(-1),
+                          "the plain mean over actions does not depend on the policy, so it gives the policy no gradient."),
 }
 
 
-def check_clipped_surrogate(candidate: Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]) -> CheckResult:
-    """Check a learner's PPO policy loss `candidate(ratio [B], advantage [B], clip) -> scalar`: minus the mean of
-    min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A): `ppo.clipped_surrogate_loss`, which the trainer minimises."""
+def check_expected_disagreement(candidate: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> CheckResult:
+    """Check a learner's E_{a ~ pi(x)} r(x, a) for disagreements [B, A] and policy logits [B, A]: its values
+    [B] and its gradient in the logits must be minilib's `differentiable.expected_disagreement`'s."""
+    from minilib.differentiable import expected_disagreement
+
     generator = torch.Generator().manual_seed(0)
-    ratio, advantage = torch.exp(0.4 * torch.randn(64, generator=generator)), torch.randn(64, generator=generator)
-    expected = clipped_surrogate_loss(ratio, advantage, 0.1)
-    answer, failed = _attempt(candidate, ratio.clone(), advantage.clone(), 0.1, what="your loss")
+    disagreements = torch.rand(3, 10, generator=generator) ** 3
+    logits = torch.randn(3, 10, generator=generator, requires_grad=True)
+    expected = expected_disagreement(disagreements, logits)
+    expected_grad, = torch.autograd.grad(expected.sum(), logits)
+    answer, failed = _attempt(candidate, disagreements, logits, what="your objective")
     if failed is not None:
         return _report(failed)
-    if not torch.is_tensor(answer) or answer.numel() != 1:
-        return _report(CheckResult(False, "Return one number, the loss averaged over the batch, as a torch tensor."))
-    if torch.allclose(answer.float(), expected, atol=1e-6):
-        return _report(CheckResult(True, "Correct: the clip stops paying a step once the ratio has left [1 - eps, 1 + eps] on "
-                                         "the side the advantage favours, so one rollout cannot pull the policy far."))
-    for name, (mistake, hint) in CLIPPED_SURROGATE_MISTAKES.items():
-        if torch.allclose(answer.float(), mistake(ratio, advantage, 0.1), atol=1e-6):
-            return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-    return _report(CheckResult(False, f"Not yet: the loss is {expected.item():.4f}, not {answer.item():.4f}. Take both terms, "
-                                      "ratio * A and the clipped ratio times A, their min per sample, then minus the mean."))
+    if not isinstance(answer, torch.Tensor) or answer.shape != expected.shape:
+        return _report(CheckResult(False, f"Return one number per state, a tensor of shape {tuple(expected.shape)}; got "
+                                          f"{tuple(answer.shape) if isinstance(answer, torch.Tensor) else type(answer).__name__}."))
+    if not torch.allclose(answer.detach(), expected.detach(), atol=1e-6):
+        for name, (mistake, hint) in EXPECTED_DISAGREEMENT_MISTAKES.items():
+            if torch.allclose(answer.detach(), mistake(disagreements, logits.detach()), atol=1e-6):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(CheckResult(False, "Not yet: the values differ. Weigh each action's disagreement by the policy's "
+                                          "probability of it and sum over actions."))
+    if not answer.requires_grad:
+        return _report(CheckResult(False, "The values are right but carry no gradient to the logits: did you sample an "
+                                          "action, detach, or use NumPy? The policy learns through this gradient."))
+    answer_grad, = torch.autograd.grad(answer.sum(), logits)
+    if not torch.allclose(answer_grad, expected_grad, atol=1e-6):
+        return _report(CheckResult(False, "The values are right but the gradient is not: keep the whole computation in torch."))
+    return _report(CheckResult(True, "Correct: sum_a softmax(logits)_a r(x, a). Its gradient raises the logit of every "
+                                     "action whose disagreement is above the policy's average, all from one state."))
 
 
+# --- notebook 05: straight-through and beyond ---
 def _straight_through_direction(probs: torch.Tensor, cov: torch.Tensor) -> torch.Tensor:
     return 2 * cov @ probs
 

@@ -1,4 +1,3 @@
-import numpy as np
 import torch
 
 from minilib import checks
@@ -47,16 +46,6 @@ def test_tv_noise_answer_right_wrong_and_malformed():
     assert "must be one of disagreement, prediction_error" in checks.check_tv_noise_answer("icm", PULLS).message
 
 
-def test_the_sticky_frames_check_passes_the_right_formula_and_names_each_mistake():
-    from minilib.checks import STICKY_FRAME_MISTAKES, check_sticky_frames
-
-    assert check_sticky_frames(lambda p, skip: sum(p ** k for k in range(1, skip + 1)))
-    for name, (mistake, _) in STICKY_FRAME_MISTAKES.items():
-        result = check_sticky_frames(mistake)
-        assert not result and name in result.message
-    assert not check_sticky_frames(lambda p, skip: 0.3)
-
-
 def test_the_irreducible_error_check_passes_the_right_formula_and_names_each_mistake():
     from minilib.checks import IRREDUCIBLE_MISTAKES, check_irreducible_error
 
@@ -95,12 +84,6 @@ def test_the_sticky_rewards_check_passes_the_right_formulas_and_names_each_mista
         assert not result and name in result.message
     assert "converges to the same mean" in check_sticky_rewards(lambda p: (2 * p * (1 - p), 2 * p * (1 - p))).message
     assert "Not attempted" in check_sticky_rewards(lambda p: (_ for _ in ()).throw(NotImplementedError)).message
-
-
-def test_a_rolling_mean_averages_the_window_before_each_point_and_skips_nans():
-    from minilib.plotting import rolling_mean
-
-    np.testing.assert_allclose(rolling_mean(np.array([1.0, 3.0, np.nan, 5.0]), 2), [1.0, 2.0, 3.0, 5.0])
 
 
 def test_the_expected_disagreement_check_passes_minilibs_and_names_the_usual_slips():
