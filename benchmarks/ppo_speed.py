@@ -15,7 +15,7 @@ one update each in a rotating order, for `rounds` rounds after a warm-up update,
 median over the rounds: a machine whose speed drifts by 20% within minutes (a shared host) slows every setting
 alike, so the ratios between them hold where one timing each would not. Memory: one trainer per setting,
 about 1 GB each on ALE, 5 GB in all (the maze and MinAtar far less): more than a 4 GB laptop has.
-Run: .venv/bin/python benchmarks/ppo_speed.py [rounds]
+Run: .venv/bin/python benchmarks/ppo_speed.py [rounds] (writes benchmarks/results/ppo_speed.json)
 """
 
 import multiprocessing
@@ -30,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from _lib.record import write_results
 from minilib import ppo
 from minilib.envs.atari import AtariVector
 from minilib.envs.minatar import make_minatar
@@ -102,7 +103,8 @@ def build_trainer(config, envs, **ppo_settings) -> ppo.PPOTrainer:
     """PPO + disagreement of the experiment's `config` on `envs`, with `ppo_settings` over its PPO config, warmed up
     by one update."""
     ppo_config = replace(config.ppo_config(), **ppo_settings)
-    trainer = ppo.PPOTrainer(envs, ppo_config, reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n))
+    rewards = reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n)
+    trainer = ppo.PPOTrainer(envs, ppo_config, rewards)
     trainer.run_update()
     return trainer
 
@@ -125,9 +127,11 @@ def setting_worker(experiment: str, label: str, connection) -> None:
 
 def main(rounds: int = 5) -> None:
     labels = [label for label in SETTINGS if label != "bf16 autocast" or has_fast_bf16()]
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}; "
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+          f"CPU capability {torch.backends.cpu.get_cpu_capability()}; "
           f"PPO + disagreement at the course sizes, the median of {rounds} rounds, one update of each setting a round")
     spawn = multiprocessing.get_context("spawn")
+    results = {}
     for name, (make_config, make_envs) in EXPERIMENTS.items():
         n_envs = make_config().ppo_config().n_envs
         ceiling_envs = make_envs(n_envs)
@@ -153,12 +157,22 @@ def main(rounds: int = 5) -> None:
             process.join()
         median = {label: float(np.median(values)) for label, values in speeds.items()}
         ceiling, limit, before = median["ceiling"], median[LIMIT], median[BEFORE]
-        print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; compute-only limit (fp32 channels_last) {limit:,.0f}")
+        print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; "
+              f"compute-only limit (fp32 channels_last) {limit:,.0f}")
+        results[name] = {"n_envs": n_envs, "env_ceiling": ceiling, "compute_only_limit": limit, "settings": {}}
         for label in (label for label in labels if label != LIMIT):
             speed = median[label]
             spread = f"{min(speeds[label]):,.0f}-{max(speeds[label]):,.0f}"
             print(f"  {label:37s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "
                   f"{speed / limit:.2f} of the limit, {speed / before:.2f}x before")
+            results[name]["settings"][label] = {"median": speed, "min": min(speeds[label]), "max": max(speeds[label]),
+                                                "of_ceiling": speed / ceiling, "of_limit": speed / limit,
+                                                "x_before": speed / before}
+    write_results(__file__, results, {
+        "unit": "agent steps/s, the median over the rounds (min, max: the rounds' spread)", "rounds": rounds,
+        "budget": "course",
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(), "fast_bf16": has_fast_bf16(),
+        "compared_settings": {label: SETTINGS[label]._asdict() for label in labels}})
 
 
 if __name__ == "__main__":

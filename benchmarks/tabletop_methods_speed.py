@@ -3,13 +3,14 @@
 For every method of `minilib.experiments.tabletop.METHODS` on the 2D and the 3D table: one run of
 `SAMPLES` actions (4 tables at a time, learning after each round: acting, the tables and learning all
 counted), timed after a warm-up block. Run on an otherwise idle machine:
-.venv/bin/python benchmarks/tabletop_methods_speed.py
+.venv/bin/python benchmarks/tabletop_methods_speed.py (writes benchmarks/results/tabletop_methods_speed.json)
 """
 
 import time
 
 import torch
 
+from _lib.record import write_results
 from minilib.experiments import tabletop
 
 SAMPLES, WARM_UP = 300, 100
@@ -25,11 +26,17 @@ def samples_per_second(table: str, method: str) -> float:
 
 
 def main() -> None:
-    print(f"torch threads: {torch.get_num_threads()}; course sizes: {tabletop.TabletopConfig.for_budget('course').size} px, "
-          f"R = {tabletop.TabletopConfig.for_budget('course').rotations}")
+    course = tabletop.TabletopConfig.for_budget("course")
+    print(f"torch threads: {torch.get_num_threads()}; course sizes: {course.size} px, R = {course.rotations}")
+    results = {}
     for table in tabletop.TABLES:
+        results[table] = {}
         for method in tabletop.METHODS:
-            print(f"{table} {method:32s} {samples_per_second(table, method):7.1f} samples/s", flush=True)
+            results[table][method] = samples_per_second(table, method)
+            print(f"{table} {method:32s} {results[table][method]:7.1f} samples/s", flush=True)
+    write_results(__file__, {"samples_per_s": results},
+                  {"budget": "course", "size": course.size, "rotations": course.rotations, "samples": SAMPLES,
+                   "warm_up": WARM_UP, "policy_steps": tabletop.POLICY_STEPS})
 
 
 if __name__ == "__main__":

@@ -4,17 +4,21 @@ Prints, for Tabletop2D and Tabletop3D at 64 pixels (8 orientations) and 224 pixe
 env steps per second with uniformly random actions (mostly empty table: few are simulated) and with
 actions aimed near an object (most touch one), the share of those that interact, and for Tabletop3D the
 renders per second of one observation (RGB + depth). Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/tabletop_speed.py
+(writes benchmarks/results/tabletop_speed.json)
 """
 
 import time
 
 import numpy as np
 
+from _lib.record import write_results
 from minilib.envs import Tabletop2D, Tabletop3D
 from minilib.envs.tabletop import encode_action, table_to_pixel
 
 SETTINGS = ((64, 8), (224, 16))
 N_OBJECTS = 3
+STEPS = {"Tabletop2D": 2000, "Tabletop3D": 300}
+RENDERS = 200
 
 
 def aimed_action(env, rng: np.random.Generator) -> int:
@@ -38,7 +42,7 @@ def steps_per_second(env, n_steps: int, aimed: bool) -> tuple[float, float]:
     return n_steps / (time.perf_counter() - start), interactions / n_steps
 
 
-def renders_per_second(env, n_renders: int = 200) -> float:
+def renders_per_second(env, n_renders: int = RENDERS) -> float:
     env.reset(seed=0)
     start = time.perf_counter()
     for _ in range(n_renders):
@@ -47,17 +51,23 @@ def renders_per_second(env, n_renders: int = 200) -> float:
 
 
 def main() -> None:
-    for cls, n_steps in ((Tabletop2D, 2000), (Tabletop3D, 300)):
+    results = {}
+    for cls in (Tabletop2D, Tabletop3D):
         for size, rotations in SETTINGS:
             env = cls(size=size, rotations=rotations, n_objects=N_OBJECTS)
-            parts = []
+            parts, result = [], {}
             for kind in ("random", "aimed"):
-                speed, rate = steps_per_second(env, n_steps, aimed=kind == "aimed")
+                speed, rate = steps_per_second(env, STEPS[cls.__name__], aimed=kind == "aimed")
                 parts.append(f"{kind} {speed:5.0f} steps/s ({rate:.0%} interact)")
+                result |= {f"{kind}_steps_per_s": speed, f"{kind}_interaction_share": rate}
             if cls is Tabletop3D:
-                parts.append(f"{renders_per_second(env):.0f} renders/s (RGB + depth)")
+                result["renders_per_s"] = renders_per_second(env)
+                parts.append(f"{result['renders_per_s']:.0f} renders/s (RGB + depth)")
             print(f"{cls.__name__} {size}px R={rotations}: " + ", ".join(parts), flush=True)
+            results[f"{cls.__name__} {size}px R={rotations}"] = result
             env.close()
+    write_results(__file__, results,
+                  {"sizes_and_rotations": SETTINGS, "n_objects": N_OBJECTS, "steps": STEPS, "renders": RENDERS})
 
 
 if __name__ == "__main__":

@@ -1,0 +1,1 @@
+"""Code the benchmarks share; not a benchmark itself (`make benchmark` runs only benchmarks/*.py)."""
