@@ -34,6 +34,7 @@ from _lib.record import write_results
 from minilib import ppo
 from minilib.envs.atari import AtariVector
 from minilib.envs.minatar import make_minatar
+from minilib.envs.vector import make_vector_env
 from minilib.experiments import noisy_tv
 from minilib.experiments.atari import AtariConfig
 from minilib.experiments.minatar import MinAtarConfig
@@ -77,9 +78,9 @@ EXPERIMENTS = {
     "ALE Breakout": (lambda: AtariConfig.for_budget("course", game="Breakout"),
                      lambda n: AtariVector("Breakout", n, sticky=True)),
     "noisy-TV maze": (lambda: noisy_tv.NoisyTVConfig.for_budget("course"),
-                      lambda n: ppo.make_vector_env(partial(noisy_tv.make_maze, True, 200, None), n)),
+                      lambda n: make_vector_env(partial(noisy_tv.make_maze, True, 200, None), n)),
     "MinAtar Breakout": (lambda: MinAtarConfig.for_budget("course", game="breakout"),
-                         lambda n: ppo.make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
+                         lambda n: make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
 }
 
 

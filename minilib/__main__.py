@@ -11,26 +11,21 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import math
 import signal
 import sys
 import threading
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 import torch
 from tqdm.auto import tqdm
 
-from minilib import budget, rewards
-from minilib.envs.atari import FRAME_SKIP
-from minilib.envs.minatar import GAMES as MINATAR_GAMES
-from minilib.experiments.atari import AtariConfig, AtariRun
-from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
-from minilib.experiments.noisy_tv import NoisyTVConfig, NoisyTVRun
+from minilib import budget
+from minilib.experiments import sweep
+from minilib.experiments.command import Experiment, registry
 from minilib.experiments.results import ResultsFile, RunRefused, same_settings
 from minilib.experiments.runs import ResumableRun
-from minilib.experiments.sweep import GRIDS, run_sweep
-from minilib.experiments.tabletop import METHODS, POLICY_STEPS, TABLES, TabletopConfig, TabletopRun
 
 
 class Stopped(Exception):
@@ -120,64 +115,13 @@ def _make_rows(results: ResultsFile, run: ResumableRun) -> None:
                           "resume with the same command") from None
 
 
-def noisy_tv(args: argparse.Namespace) -> ResultsFile:
-    """PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update."""
-    overrides = {"total_steps": args.steps} if args.steps is not None else {}
-    config = _valid(NoisyTVConfig.for_budget, args.budget, reward=args.reward, tv=args.tv, seed=args.seed, **overrides)
-    run_name = f"{config.reward}-{'tv' if config.tv else 'notv'}-seed{config.seed}"
-    return run_resumable("noisy_tv", run_name, config, NoisyTVRun, args)
-
-
-def atari(args: argparse.Namespace) -> ResultsFile:
-    """PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded."""
-    overrides = {"total_steps": args.frames // FRAME_SKIP} if args.frames is not None else {}
-    config = _valid(AtariConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed,
-                    differentiable_coef=args.differentiable_coef, **overrides)
-    return run_resumable("atari", config.run_name, config, AtariRun, args)
-
-
-def minatar(args: argparse.Namespace) -> ResultsFile:
-    """PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded."""
-    overrides = {"total_steps": args.steps} if args.steps is not None else {}
-    config = _valid(MinAtarConfig.for_budget, args.budget, game=args.game, reward=args.reward, sticky=args.sticky, seed=args.seed,
-                    differentiable_coef=args.differentiable_coef, **overrides)
-    return run_resumable("minatar", config.run_name, config, MinAtarRun, args)
-
-
-def tabletop(args: argparse.Namespace) -> ResultsFile:
-    """One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end."""
-    overrides = {name: getattr(args, name) for name in ("samples", "size", "rotations", "policy_steps")
-                 if getattr(args, name) is not None}
-    config = _valid(TabletopConfig.for_budget, args.budget, table=args.table, method=args.method, seed=args.seed, **overrides)
-    sized = TabletopConfig.for_budget(args.budget)
-    resized = f"-{config.size}px-r{config.rotations}" if (config.size, config.rotations) != (sized.size, sized.rotations) else ""
-    run_name = f"{config.table}-{config.method}{resized}-{config.policy_steps}steps-seed{config.seed}"
-    return run_resumable("tabletop", run_name, config, TabletopRun, args)
-
-
-def sweep(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
-    """A named grid of runs as Ray tasks, here or on a cluster; a rerun skips complete runs and resumes the rest."""
-    extra = args.extra[1:] if args.extra[:1] == ["--"] else args.extra
-    if {"-h", "--help"} & set(extra):
-        raise RunRefused(f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help")
-    options = ["--budget", args.budget] + [f"--{name.replace('_', '-')}={getattr(args, name)}"
-                                           for name in ("results_dir", "checkpoints_dir") if getattr(args, name)]
-    runs = [[*argv, *extra] for argv in GRIDS[args.grid]]
-    outcomes = run_sweep(runs, options + (["--restart"] if args.restart else []), args.address, args.gpus_per_run)
-    failed = [command for command, (status, _) in outcomes.items() if status != 0]
-    print(f"python -m minilib sweep {args.grid}: {len(runs) - len(failed)} of {len(runs)} runs complete"
-          + (f"; failed: {'; '.join(failed)}" if failed else ""), file=sys.stderr)
-    if failed:
-        raise RunRefused(f"{len(failed)} of {len(runs)} runs of the sweep failed (each named above); run the sweep again to resume them")
-    return outcomes
-
-
-def _valid(make_config, *args, **kwargs):
-    """The config, or a one-line refusal naming the valid choices (an unknown game, a run shorter than a rollout)."""
+def run_experiment(experiment: Experiment, args: argparse.Namespace) -> ResultsFile:
+    """One run of `experiment`, its config built from the command line's flags."""
     try:
-        return make_config(*args, **kwargs)
-    except ValueError as error:
+        config = experiment.config.from_flags(args, args.budget)
+    except ValueError as error:  # an unknown game, a run shorter than a rollout: one line naming the valid choices
         raise RunRefused(str(error)) from None
+    return run_resumable(experiment.name, config.run_name, config, experiment.run, args)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -187,84 +131,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message}\n")
 
 
-def _at_least(low: int):
-    def whole_number(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = None
-        if value is None or value < low:
-            raise argparse.ArgumentTypeError(f"must be a whole number of at least {low}, got {text!r}")
-        return value
-    return whole_number
-
-
-def _coefficient(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number of at least 0, got {text!r}")
-    return value
-
-
-SEED, LENGTH = _at_least(0), _at_least(1)
-DIFFERENTIABLE_COEF = dict(type=_coefficient, default=0.0, help="weight of the differentiable disagreement term added to "
-                           "PPO's loss (at 1 its gradient on the policy has the surrogate's norm; default 0: PPO alone)")
-
-
 def parser() -> argparse.ArgumentParser:
     top = _Parser(prog="python -m minilib", description=__doc__)
     top.add_argument("--budget", choices=budget.BUDGETS, default=None, help="run sizes (default: $MINILIB_BUDGET or course)")
     top.add_argument("--results-dir", type=Path, default=None, help="where the CSV and JSON go (default data/results)")
     top.add_argument("--checkpoints-dir", type=Path, default=None, help="where checkpoints go (default data/checkpoints)")
     top.add_argument("--restart", action="store_true", help="delete the run's rows, manifest and checkpoint and run it again from its start")
-    experiments = top.add_subparsers(dest="experiment", required=True, metavar="experiment")
-
-    maze = experiments.add_parser("noisy_tv", help=noisy_tv.__doc__)
-    maze.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
-    maze.add_argument("--tv", action=argparse.BooleanOptionalAction, default=True, help="with the TV (--no-tv: without)")
-    maze.add_argument("--seed", type=SEED, default=0)
-    maze.add_argument("--steps", type=LENGTH, default=None, help="agent steps in all (default: the budget's)")
-    maze.set_defaults(run=noisy_tv)
-
-    game = experiments.add_parser("atari", help=atari.__doc__)
-    game.add_argument("--game", required=True, help="an Atari game that ships with ale-py, e.g. Breakout, Pong")
-    game.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
-    game.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions (--no-sticky: off)")
-    game.add_argument("--seed", type=SEED, default=0)
-    game.add_argument("--frames", type=LENGTH, default=None, help="raw frames in all, 4 per agent step (default: the budget's)")
-    game.add_argument("--differentiable-coef", **DIFFERENTIABLE_COEF)
-    game.set_defaults(run=atari)
-
-    mini = experiments.add_parser("minatar", help=minatar.__doc__)
-    mini.add_argument("--game", required=True, help=f"a MinAtar game: {', '.join(MINATAR_GAMES.values())}")
-    mini.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
-    mini.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True, help="sticky actions, 0.25 a step (--no-sticky: off)")
-    mini.add_argument("--seed", type=SEED, default=0)
-    mini.add_argument("--steps", type=LENGTH, default=None, help="agent steps in all (default: the budget's)")
-    mini.add_argument("--differentiable-coef", **DIFFERENTIABLE_COEF)
-    mini.set_defaults(run=minatar)
-
-    table = experiments.add_parser("tabletop", help=tabletop.__doc__)
-    table.add_argument("--table", choices=sorted(TABLES), required=True, help="2d (pymunk) or 3d (MuJoCo)")
-    table.add_argument("--method", choices=METHODS, required=True)
-    table.add_argument("--seed", type=SEED, default=0)
-    table.add_argument("--samples", type=LENGTH, default=None, help="actions on the table in all (default: the budget's)")
-    table.add_argument("--size", type=LENGTH, default=None, help="pixels a side of the image and the action grid (default: the budget's)")
-    table.add_argument("--rotations", type=LENGTH, default=None, help="orientations of each primitive (default: the budget's)")
-    table.add_argument("--policy-steps", type=LENGTH, default=None,
-                       help="the policy's steps after each round of samples (default: the method's tuned ones, "
-                            + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random") + ")")
-    table.set_defaults(run=tabletop)
-
-    grid = experiments.add_parser("sweep", help=sweep.__doc__)
-    grid.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (see minilib/experiments/sweep.py)")
-    grid.add_argument("--address", default=None, help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores")
-    grid.add_argument("--gpus-per-run", type=_coefficient, default=0, help="GPUs each run asks of the cluster (default 0)")
-    grid.add_argument("extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000")
-    grid.set_defaults(run=sweep)
+    commands = top.add_subparsers(dest="experiment", required=True, metavar="experiment")
+    for experiment in registry().values():
+        flags = commands.add_parser(experiment.name, help=experiment.help)
+        experiment.config.add_flags(flags)
+        flags.set_defaults(run=partial(run_experiment, experiment))
+    sweep.add_flags(commands.add_parser("sweep", help=sweep.__doc__.splitlines()[0]))
     return top
 
 
@@ -273,7 +151,7 @@ def main(argv: list[str] | None = None) -> ResultsFile | dict[str, tuple[int, st
     top = parser()
     args = top.parse_args(argv)
     try:
-        args.budget = budget.validate(args.budget) if args.budget else budget.current()
+        args.budget = budget.resolve(args.budget)
     except ValueError as error:
         top.error(str(error))
     if args.budget == "paper" and not torch.cuda.is_available():

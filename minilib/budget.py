@@ -25,6 +25,11 @@ def validate(name: str) -> str:
     return name
 
 
+def resolve(name: str | None = None) -> str:
+    """`name` if given (checked), else the current budget."""
+    return validate(name) if name else current()
+
+
 def pick(*, quick: T, course: T, paper: T, budget: str | None = None) -> T:
     """The value for the current budget (or for `budget` when given)."""
     name = validate(budget) if budget is not None else current()

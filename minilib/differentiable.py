@@ -1,5 +1,5 @@
 """The paper's differentiable objectives (sections 3.3 and 4): eq. 2's policy term, by straight-through samples or
-in exact expectation, and the multi-step objective. The tabletop explorers that use them, with their replay
+in exact expectation, the multi-step objective, and the term that PPO adds to its loss (section 5.3 A). The tabletop explorers that use them, with their replay
 buffer and the REINFORCE baselines, are `minilib.explorers`.
 
 The disagreement r(x, a) = Var_k f_k(x, a) (eq. 1) does not depend on the next state, so it is a
@@ -21,6 +21,7 @@ from typing import Callable
 import torch
 from torch.nn import functional as F
 
+from minilib import rewards
 from minilib.ensemble import ForwardEnsemble
 from minilib.nets import straight_through
 from minilib.rewards import disagreement
@@ -97,3 +98,40 @@ def gradient_cosines(policy: torch.nn.Module, maps: torch.Tensor, obs: torch.Ten
     flat = lambda grads: torch.cat([g.flatten() for g in grads])
     in_logits = F.cosine_similarity(exact_logits, estimate_logits, dim=-1)
     return in_logits, F.cosine_similarity(flat(exact_weights), flat(estimate_weights), dim=0).item()
+
+
+def allows_term(reward) -> bool:
+    """Whether a reward (a class of `rewards.REWARDS` or a module built from one) can give PPO the differentiable
+    term: it must not depend on the next state, and be differentiable in the action (`differentiable_reward`)."""
+    return hasattr(reward, "differentiable_reward") and not reward.uses_next_state
+
+
+TERM_REWARDS = tuple(name for name, reward in rewards.REWARDS.items() if allows_term(reward))  # disagreement
+
+
+def balanced_disagreement_term(reward: rewards.DisagreementReward, feat: torch.Tensor, logits: torch.Tensor,
+                               policy_loss: torch.Tensor, head_weight: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The term PPO adds to its loss (section 5.3 A): the disagreement of the policy's own straight-through actions
+    on the minibatch's states `feat` (mean over states), weighted so that its gradient on the policy has the norm
+    of the surrogate's.
+
+    The raw disagreement's gradient is a small fraction of the surrogate's, so at weight 1 "PPO + differentiable"
+    would be PPO; balanced on every minibatch, PPO's differentiable_coef says how much it counts against the
+    surrogate (1: as much). Both reach the policy's parameters only through the logits, so their gradients on
+    the logits layer's weight `head_weight`, one matrix product each, measure them; the ratio on all the
+    parameters is logged once an update (`gradient_ratio`).
+    """
+    term = reward.differentiable_reward(feat, straight_through(logits)).mean()
+    surrogate_grad, = torch.autograd.grad(policy_loss, head_weight, retain_graph=True)
+    term_grad, = torch.autograd.grad(term, head_weight, retain_graph=True)
+    weight = surrogate_grad.norm() / term_grad.norm().clamp_min(1e-12)
+    return {"differentiable_disagreement": term, "differentiable_weight": weight.detach(),
+            "differentiable_term": weight.detach() * term}
+
+
+def gradient_ratio(loss: torch.Tensor, reference: torch.Tensor, parameters) -> float:
+    """||d loss / d theta|| / ||d reference / d theta|| over the `parameters` theta that require a gradient."""
+    params = [p for p in parameters if p.requires_grad]
+    norms = [torch.sqrt(sum((g ** 2).sum() for g in torch.autograd.grad(x, params, retain_graph=True, allow_unused=True)
+                            if g is not None)) for x in (loss, reference)]
+    return float(norms[0] / norms[1].clamp_min(1e-12))

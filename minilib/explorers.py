@@ -200,12 +200,12 @@ class Reinforce(ModelExplorer):
     tabletop experiment tunes the number of steps for every method alike).
     """
 
-    REWARDS = ("prediction_error", "disagreement")
+    OUTCOME_REWARDS = ("prediction_error", "disagreement")
 
     def __init__(self, *args, reward: str = "prediction_error", **kwargs):
         super().__init__(*args, **kwargs)
-        if reward not in self.REWARDS:
-            raise ValueError(f"unknown REINFORCE reward {reward!r}: choose one of {', '.join(self.REWARDS)}")
+        if reward not in self.OUTCOME_REWARDS:
+            raise ValueError(f"unknown REINFORCE reward {reward!r}: choose one of {', '.join(self.OUTCOME_REWARDS)}")
         needs = ForwardEnsemble if reward == "disagreement" else ForwardModel
         if not isinstance(self.models, needs):
             raise ValueError(f"REINFORCE on {reward} takes its models as a {needs.__name__}, got {type(self.models).__name__}")

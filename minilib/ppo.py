@@ -9,7 +9,15 @@ part discounted over its own horizon. The intrinsic reward is scaled by the runn
 forward-filtered return (`normalize.IntrinsicRewardScaler`), and the reward module is trained on every
 minibatch of every rollout, alongside the policy, as the reference trains it jointly with the PPO loss.
 With `differentiable_coef` > 0 the policy's loss also ascends the disagreement of its own straight-through
-action (paper section 5.3 A, Enduro): the gradient through the ensemble that PPO alone does not use.
+action (paper section 5.3 A, Enduro; `differentiable.balanced_disagreement_term`): the gradient through the
+ensemble that PPO alone does not use.
+
+What CleanRL's `ppo_atari.py` does and this PPO does not, each as the authors' code (openai/large-scale-curiosity's
+`cppo_agent.py`, which the paper's code builds on) does not:
+- no clipping of the gradient's norm (CleanRL: 0.5);
+- no clipping of the value loss (CleanRL clips V's change like the policy's ratio): the value losses are plain MSE;
+- no annealing of the learning rate (CleanRL anneals it linearly to 0): Adam at a constant rate;
+- advantages normalised once over the whole rollout, not per minibatch.
 """
 
 from __future__ import annotations
@@ -27,11 +35,11 @@ from torch import nn
 from torch.distributions import Categorical
 from tqdm.auto import tqdm
 
-from minilib import budget
+from minilib import budget, differentiable
 from minilib.memory import keep_freed_memory
-from minilib.nets import ConvTrunk, Standardize, mlp, straight_through
+from minilib.nets import ConvTrunk, Standardize, mlp
 from minilib.normalize import IntrinsicRewardScaler, observation_mean_std
-from minilib.rewards import IntrinsicReward
+from minilib.rewards import IntrinsicReward, RolloutFeatures, rollout_features, rollout_rewards
 from minilib.seeding import derived_seeds, seed_everything
 from minilib.seeding import device as pick_device
 
@@ -115,44 +123,6 @@ class ActorCritic(nn.Module):
         return self.logits(h), value_ext, self.value_int(h).squeeze(-1)
 
 
-def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tuple[np.ndarray, float]:
-    """The reference's normaliser from about `n_steps` observations of a random agent: the per-pixel mean and
-    one scalar std, the mean of the per-pixel stds (`normalize.observation_mean_std`)."""
-    rng = np.random.default_rng(seed)
-    obs, _ = envs.reset(seed=derived_seeds(seed, envs.num_envs, "observation_stats"))
-    seen = [obs]
-    n_actions = envs.single_action_space.n
-    for _ in range(max(1, n_steps // envs.num_envs)):
-        obs, *_ = envs.step(rng.integers(n_actions, size=envs.num_envs))
-        seen.append(obs)
-    return observation_mean_std(np.concatenate(seen))
-
-
-def clipped_surrogate_loss(ratio: torch.Tensor, advantage: torch.Tensor, clip: float) -> torch.Tensor:
-    """PPO's policy loss (Schulman et al. 2017, eq. 7), to minimise: -mean(min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A))."""
-    return -torch.min(ratio * advantage, ratio.clamp(1 - clip, 1 + clip) * advantage).mean()
-
-
-def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """Generalised advantage estimation over a rollout [T, N]; `dones[t]` cuts the return after step t.
-
-    Returns (advantages, returns). Pass all-False `dones` for a non-episodic return.
-    """
-    advantages = np.zeros_like(rewards, dtype=np.float32)
-    running = np.zeros(rewards.shape[1], dtype=np.float32)
-    for t in reversed(range(len(rewards))):
-        next_value = last_value if t == len(rewards) - 1 else values[t + 1]
-        carry = 1.0 - dones[t].astype(np.float32)
-        delta = rewards[t] + gamma * next_value * carry - values[t]
-        running = delta + gamma * lam * carry * running
-        advantages[t] = running
-    return advantages, advantages + values
-
-
-# transitions encoded and scored at a time: the reference CNN encodes 2,048 Atari frames 1.4x faster in chunks of
-# 512 than in one batch (its activations stay in cache), with the same numbers (at 64-256 they differ in the last bits)
-ROLLOUT_CHUNK = 512
-
 RewardBuilder = Callable[..., IntrinsicReward]  # (obs_mean, obs_std, device=...) -> the reward module, on that device
 
 
@@ -188,29 +158,14 @@ class Targets:
     return_ext: np.ndarray | None
 
 
-class Stopwatch:
-    """Seconds since it started, and seconds spent inside `with stopwatch.part():` blocks."""
-
-    def __init__(self):
-        self.started, self.inside = time.perf_counter(), 0.0
-
-    @contextlib.contextmanager
-    def part(self):
-        start = time.perf_counter()
-        yield
-        self.inside += time.perf_counter() - start
-
-    @property
-    def total(self) -> float:
-        return time.perf_counter() - self.started
-
-
 class PPOTrainer:
     """PPO over a vector env (autoreset in the same step); `run_update()` collects one rollout and learns from it.
 
     `reward_builder(obs_mean, obs_std, device=...)` builds the intrinsic reward on the trainer's device once the
-    observation statistics are known; None trains on the extrinsic reward alone. The trainer pickles whole (torch.save), envs included,
-    which is how the command line checkpoints and resumes.
+    observation statistics are known; None trains on the extrinsic reward alone. The trainer pickles whole
+    (torch.save), envs included, which is how the command line checkpoints and resumes.
+
+    Its methods read in the order one update calls them (`run_update`, then steps 1-5); helpers come last.
     """
 
     def __init__(self, envs: gym.vector.VectorEnv, config: PPOConfig, reward_builder: RewardBuilder | None = None):
@@ -229,10 +184,11 @@ class PPOTrainer:
                                  self.obs_std, config.conv, extrinsic_value=config.ext_coef != 0).to(self.device)
         if config.channels_last and len(self.obs_shape) == 3:
             self.agent.to(memory_format=torch.channels_last)
-        self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr, fused=True)  # one kernel for all tensors: 4.5x faster on the CPU
+        self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr, fused=True)  # one kernel for all tensors
         self.reward = reward_builder(self.obs_mean, self.obs_std, device=self.device) if reward_builder is not None else None
-        if config.differentiable_coef and (self.reward is None or not hasattr(self.reward, "differentiable_reward") or self.reward.uses_next_state):
-            raise ValueError("differentiable_coef needs the disagreement reward, the one that does not depend on the next state")
+        if config.differentiable_coef and not differentiable.allows_term(self.reward):
+            raise ValueError(f"differentiable_coef needs a reward differentiable in the action alone "
+                             f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}")
         self.scaler = IntrinsicRewardScaler(config.gamma_int)
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
@@ -242,6 +198,16 @@ class PPOTrainer:
         """A trainer loaded from a checkpoint (torch.load builds it without __init__) sets the allocator too."""
         keep_freed_memory()
         self.__dict__.update(state)
+
+    def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
+        """Run updates up to `n_updates` in all (default: config.n_updates), with a progress bar; return the history."""
+        target = self.config.n_updates if n_updates is None else n_updates
+        with tqdm(total=target, initial=self.updates_done, desc=desc, unit="update", disable=not progress) as bar:
+            while self.updates_done < target:
+                row = self.run_update()
+                bar.update(1)
+                bar.set_postfix(steps=row["steps"], sps=int(row["steps_per_second"]))
+        return self.history
 
     def run_update(self) -> dict[str, float]:
         """One PPO update, in CleanRL's order; returns the logged row."""
@@ -264,38 +230,8 @@ class PPOTrainer:
         self.steps_done += cfg.batch_size
         return self._log(rollout, r_int, r_int_scaled, logged, clock)
 
-    def _tensor(self, array: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(array, device=self.device)
-
-    def _check_finite(self, what: str, value: np.ndarray | torch.Tensor) -> None:
-        """Stop with the update and the quantity that went NaN or inf."""
-        finite = torch.isfinite(value).all() if isinstance(value, torch.Tensor) else np.isfinite(value).all()
-        if not finite:
-            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {what} holds NaN or inf")
-
-    def _precision(self):
-        """bf16 autocast where config.bf16 asks for it, fp32 otherwise: of the agent's passes and of the reward
-        module's encoder and training steps. The intrinsic reward itself is computed in fp32: eq. 1's variance
-        of bf16 predictions would round small disagreements (bf16 keeps 8 bits of mantissa) to noise."""
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
-
-    @torch.inference_mode()
-    def evaluate(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
-        """The agent's logits, V_ext (None without the head) and V_int on a batch of observations, in fp32."""
-        with self._precision():
-            logits, value_ext, value_int = self.agent(self._tensor(obs))
-        return logits.float(), None if value_ext is None else value_ext.float(), value_int.float()
-
-    @torch.inference_mode()
-    def act(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]:
-        """The sampled action, its log-probability and the values, for a batch of observations."""
-        logits, value_ext, value_int = self.evaluate(obs)
-        dist = Categorical(logits=logits)
-        action = dist.sample()
-        return action, dist.log_prob(action), value_ext, value_int
-
     def collect(self) -> Rollout:
-        """One rollout of n_steps in every env."""
+        """1. One rollout of n_steps in every env."""
         T, N = self.config.n_steps, self.config.n_envs
         arrays = {name: np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype) for name in ("obs", "next_obs")}
         arrays |= {name: np.empty((T, N), dtype=np.float32) for name in ("logp", "value_int", "reward_ext")}
@@ -323,39 +259,21 @@ class PPOTrainer:
             self._check_finite("extrinsic value", arrays["value_ext"])
         return Rollout(**arrays, episode_returns=np.array(finished))
 
-    def rollout_features(self, rollout: Rollout, chunk: int = ROLLOUT_CHUNK) -> dict[str, torch.Tensor]:
-        """phi(s) and phi(s') of every transition of the rollout, [T * N, D], each observation encoded once:
-        s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of ended episodes are new."""
-        T, N = rollout.action.shape
-        obs = rollout.obs.reshape(T * N, *self.obs_shape)
-
-        def encode(batch: np.ndarray) -> torch.Tensor:
-            with self._precision():
-                return torch.cat([self.reward.features(batch[i:i + chunk]) for i in range(0, len(batch), chunk)]).float()
-        feat = encode(obs).reshape(T, N, -1)
-        next_feat = torch.cat([feat[1:], feat[-1:]])
-        fresh = rollout.done.copy()
-        fresh[-1] = True
-        rows = np.nonzero(fresh)
-        next_feat[rows] = encode(rollout.next_obs[rows])
-        return {"obs": feat.reshape(T * N, -1), "next_obs": next_feat.reshape(T * N, -1)}
-
-    def intrinsic_rewards(self, rollout: Rollout, chunk: int = ROLLOUT_CHUNK) -> tuple[np.ndarray, dict[str, torch.Tensor]]:
-        """The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
+    def intrinsic_rewards(self, rollout: Rollout) -> tuple[np.ndarray, RolloutFeatures | None]:
+        """2. The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
         and the rollout's features phi(s), phi(s') [T * N, D], to reuse in every minibatch."""
         T, N = rollout.action.shape
         if self.reward is None:
-            return np.zeros((T, N), dtype=np.float32), {}
-        feats = self.rollout_features(rollout, chunk)
-        actions = rollout.action.reshape(T * N)
-        values = torch.cat([self.reward.reward_from_features(feats["obs"][i:i + chunk], actions[i:i + chunk], feats["next_obs"][i:i + chunk])
-                            for i in range(0, T * N, chunk)]).cpu().numpy().reshape(T, N)
+            return np.zeros((T, N), dtype=np.float32), None
+        with self._precision():
+            features = rollout_features(self.reward, rollout.obs, rollout.next_obs, rollout.done)
+        values = rollout_rewards(self.reward, features, rollout.action.reshape(T * N)).reshape(T, N)
         self._check_finite("intrinsic reward", values)
-        return values, feats
+        return values, features
 
     def advantages_and_returns(self, rollout: Rollout, r_int_scaled: np.ndarray) -> Targets:
-        """GAE of the non-episodic intrinsic return (no episode end cuts it) and, with a V_ext head, of the
-        episodic extrinsic return; the advantage int_coef * A_int + ext_coef * A_ext, normalised."""
+        """3. GAE of the non-episodic intrinsic return (no episode end cuts it) and, with a V_ext head, of the
+        episodic extrinsic return; the advantage int_coef * A_int + ext_coef * A_ext, normalised over the batch."""
         cfg = self.config
         _, last_ext, last_int = self.evaluate(self.obs)
         no_ends = np.zeros_like(rollout.done)
@@ -369,29 +287,27 @@ class PPOTrainer:
         self._check_finite("advantage", advantage)
         return Targets((advantage.reshape(-1) - advantage.mean()) / (advantage.std() + 1e-8), ret_int.reshape(-1), ret_ext)
 
-    def reward_step(self, flat: Rollout, feats: dict[str, torch.Tensor], index: np.ndarray) -> dict[str, float]:
-        """One step of the reward module on a minibatch: on the rollout's features, or on the observations
-        when the module learns its own features (ICM)."""
-        with self._precision():
-            if self.reward.learns_features:
-                return self.reward.update(flat.obs[index], flat.action[index], flat.next_obs[index])
-            rows = torch.as_tensor(index, device=feats["obs"].device)
-            return self.reward.update_from_features(feats["obs"][rows], flat.action[index], feats["next_obs"][rows])
+    def policy_step(self, flat: Rollout, targets: Targets, index: np.ndarray, features: RolloutFeatures | None,
+                    measure: bool = False) -> dict[str, float]:
+        """4. One Adam step of the agent on a minibatch; with `measure`, also the differentiable term's gradient
+        norm on the agent's parameters over the surrogate's (two more backward passes)."""
+        cfg = self.config
+        losses = self.losses(flat, targets, index, features)
+        for name, value in losses.items():
+            self._check_finite(name.replace("_", " "), value)
+        logged = {k: v.item() for k, v in losses.items()}
+        if cfg.differentiable_coef and measure:
+            logged["differentiable_grad_ratio"] = differentiable.gradient_ratio(
+                cfg.differentiable_coef * losses["differentiable_term"], losses["policy_loss"], self.agent.parameters())
+        self.optimiser.zero_grad(set_to_none=True)
+        total = losses["policy_loss"] + cfg.vf_coef * losses["value_loss"] - cfg.ent_coef * losses["entropy"]
+        if cfg.differentiable_coef:
+            total = total - cfg.differentiable_coef * losses["differentiable_term"]
+        total.backward()
+        self.optimiser.step()
+        return logged
 
-    def _log(self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, logged: dict[str, list[float]],
-             clock: Stopwatch) -> dict[str, float]:
-        returns = rollout.episode_returns
-        row = {
-            "update": self.updates_done, "steps": self.steps_done,
-            "episodes": len(returns), "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
-            "intrinsic_reward": float(r_int.mean()), "intrinsic_reward_scaled": float(r_int_scaled.mean()),
-            **{name: float(np.mean(values)) for name, values in logged.items()},
-            "steps_per_second": self.config.batch_size / clock.total, "reward_module_share": clock.inside / clock.total,
-        }
-        self.history.append(row)
-        return row
-
-    def losses(self, flat: Rollout, targets: Targets, index: np.ndarray, feats: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def losses(self, flat: Rollout, targets: Targets, index: np.ndarray, features: RolloutFeatures | None) -> dict[str, torch.Tensor]:
         """PPO's losses on one minibatch: the clipped surrogate, the value losses (V_int's, and V_ext's where it
         exists), the entropy; with differentiable_coef, the differentiable term and its disagreement."""
         cfg = self.config
@@ -408,72 +324,112 @@ class PPOTrainer:
             value_loss = value_loss + ((value_ext.float() - self._tensor(targets.return_ext[index])) ** 2).mean()
         losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": dist.entropy().mean()}
         if cfg.differentiable_coef:
-            losses.update(self._differentiable_term(logits, policy_loss, feats, index))
+            rows = torch.as_tensor(index, device=features.obs.device)
+            losses.update(differentiable.balanced_disagreement_term(self.reward, features.obs[rows], logits, policy_loss,
+                                                                    self.agent.logits.weight))
         with torch.no_grad():
             losses["approx_kl"] = ((ratio - 1) - log_ratio).mean()
         return losses
 
-    def policy_step(self, flat: Rollout, targets: Targets, index: np.ndarray, feats: dict[str, torch.Tensor],
-                    measure: bool = False) -> dict[str, float]:
-        """One Adam step of the agent on a minibatch; with `measure`, also the differentiable term's gradient
-        norm on the agent's parameters over the surrogate's (two more backward passes)."""
-        cfg = self.config
-        losses = self.losses(flat, targets, index, feats)
-        for name, value in losses.items():
-            self._check_finite(name.replace("_", " "), value)
-        logged = {k: v.item() for k, v in losses.items()}
-        if cfg.differentiable_coef and measure:
-            logged["differentiable_grad_ratio"] = self.gradient_ratio(cfg.differentiable_coef * losses["differentiable_term"], losses["policy_loss"])
-        self.optimiser.zero_grad(set_to_none=True)
-        total = losses["policy_loss"] + cfg.vf_coef * losses["value_loss"] - cfg.ent_coef * losses["entropy"]
-        if cfg.differentiable_coef:
-            total = total - cfg.differentiable_coef * losses["differentiable_term"]
-        total.backward()
-        self.optimiser.step()
-        return logged
+    def reward_step(self, flat: Rollout, features: RolloutFeatures, index: np.ndarray) -> dict[str, float]:
+        """5. One step of the reward module on a minibatch: on the rollout's features, or on the observations
+        when the module learns its own features (ICM)."""
+        with self._precision():
+            if self.reward.learns_features:
+                return self.reward.update(flat.obs[index], flat.action[index], flat.next_obs[index])
+            rows = torch.as_tensor(index, device=features.obs.device)
+            return self.reward.update_from_features(features.obs[rows], flat.action[index], features.next_obs[rows])
 
-    def gradient_ratio(self, loss: torch.Tensor, reference: torch.Tensor) -> float:
-        """||d loss / d theta|| / ||d reference / d theta|| over the agent's parameters theta."""
-        params = [p for p in self.agent.parameters() if p.requires_grad]
-        norms = [torch.sqrt(sum((g ** 2).sum() for g in torch.autograd.grad(x, params, retain_graph=True, allow_unused=True)
-                                if g is not None)) for x in (loss, reference)]
-        return float(norms[0] / norms[1].clamp_min(1e-12))
+    def _log(self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, logged: dict[str, list[float]],
+             clock: Stopwatch) -> dict[str, float]:
+        returns = rollout.episode_returns
+        row = {
+            "update": self.updates_done, "steps": self.steps_done,
+            "episodes": len(returns), "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
+            "intrinsic_reward": float(r_int.mean()), "intrinsic_reward_scaled": float(r_int_scaled.mean()),
+            **{name: float(np.mean(values)) for name, values in logged.items()},
+            "steps_per_second": self.config.batch_size / clock.total, "reward_module_share": clock.inside / clock.total,
+        }
+        self.history.append(row)
+        return row
 
-    def _differentiable_term(self, logits: torch.Tensor, policy_loss: torch.Tensor, feats: dict[str, torch.Tensor],
-                             index: np.ndarray) -> dict[str, torch.Tensor]:
-        """The disagreement of the policy's own straight-through actions on the minibatch's states (mean over
-        states), weighted so that its gradient on the policy has the norm of the surrogate's.
+    @torch.inference_mode()
+    def act(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """The sampled action, its log-probability and the values, for a batch of observations."""
+        logits, value_ext, value_int = self.evaluate(obs)
+        dist = Categorical(logits=logits)
+        action = dist.sample()
+        return action, dist.log_prob(action), value_ext, value_int
 
-        The raw disagreement's gradient is 0.003-0.01 of the surrogate's (measured on Enduro at the course sizes,
-        even divided by the reward's running scale as an advantage is), so at weight 1 "PPO + differentiable" was PPO;
-        balanced on every minibatch, differentiable_coef says how much it counts against the surrogate (1: as
-        much). Both reach the parameters only through the logits, so their gradients on the logits layer's
-        weight, one matrix product each, measure them: balanced there, the ratio on all the agent's parameters
-        was 0.97-0.98 on Enduro (balanced on the logits themselves, 2.5-4.8). It is logged once an update.
-        """
-        rows = torch.as_tensor(index, device=feats["obs"].device)
-        disagreement = self.reward.differentiable_reward(feats["obs"][rows], straight_through(logits)).mean()
-        head = self.agent.logits.weight
-        surrogate_grad, = torch.autograd.grad(policy_loss, head, retain_graph=True)
-        disagreement_grad, = torch.autograd.grad(disagreement, head, retain_graph=True)
-        weight = surrogate_grad.norm() / disagreement_grad.norm().clamp_min(1e-12)
-        return {"differentiable_disagreement": disagreement, "differentiable_weight": weight.detach(),
-                "differentiable_term": weight.detach() * disagreement}
+    @torch.inference_mode()
+    def evaluate(self, obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """The agent's logits, V_ext (None without the head) and V_int on a batch of observations, in fp32."""
+        with self._precision():
+            logits, value_ext, value_int = self.agent(self._tensor(obs))
+        return logits.float(), None if value_ext is None else value_ext.float(), value_int.float()
 
-    def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
-        """Run updates up to `n_updates` in all (default: config.n_updates), with a progress bar; return the history."""
-        target = self.config.n_updates if n_updates is None else n_updates
-        with tqdm(total=target, initial=self.updates_done, desc=desc, unit="update", disable=not progress) as bar:
-            while self.updates_done < target:
-                row = self.run_update()
-                bar.update(1)
-                bar.set_postfix(steps=row["steps"], sps=int(row["steps_per_second"]))
-        return self.history
+    def _precision(self):
+        """bf16 autocast where config.bf16 asks for it, fp32 otherwise: of the agent's passes and of the reward
+        module's encoder and training steps. The intrinsic reward itself is computed in fp32: eq. 1's variance
+        of bf16 predictions would round small disagreements (bf16 keeps 8 bits of mantissa) to noise."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(array, device=self.device)
+
+    def _check_finite(self, what: str, value: np.ndarray | torch.Tensor) -> None:
+        """Stop with the update and the quantity that went NaN or inf."""
+        finite = torch.isfinite(value).all() if isinstance(value, torch.Tensor) else np.isfinite(value).all()
+        if not finite:
+            raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {what} holds NaN or inf")
 
 
-def make_vector_env(env_fn: Callable[[], gym.Env], n_envs: int) -> gym.vector.SyncVectorEnv:
-    """A synchronous vector env that resets finished episodes in the same step (what PPOTrainer needs).
+def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tuple[np.ndarray, float]:
+    """The reference's normaliser from about `n_steps` observations of a random agent: the per-pixel mean and
+    one scalar std, the mean of the per-pixel stds (`normalize.observation_mean_std`)."""
+    rng = np.random.default_rng(seed)
+    obs, _ = envs.reset(seed=derived_seeds(seed, envs.num_envs, "observation_stats"))
+    seen = [obs]
+    n_actions = envs.single_action_space.n
+    for _ in range(max(1, n_steps // envs.num_envs)):
+        obs, *_ = envs.step(rng.integers(n_actions, size=envs.num_envs))
+        seen.append(obs)
+    return observation_mean_std(np.concatenate(seen))
 
-    Pass a picklable `env_fn` (a module-level function or functools.partial) so that checkpoints work.
+
+def clipped_surrogate_loss(ratio: torch.Tensor, advantage: torch.Tensor, clip: float) -> torch.Tensor:
+    """PPO's policy loss (Schulman et al. 2017, eq. 7), to minimise: -mean(min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A))."""
+    return -torch.min(ratio * advantage, ratio.clamp(1 - clip, 1 + clip) * advantage).mean()
+
+
+def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised advantage estimation over a rollout [T, N]; `dones[t]` cuts the return after step t.
+
+    Returns (advantages, returns). Pass all-False `dones` for a non-episodic return.
     """
-    return gym.vector.SyncVectorEnv([env_fn] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    advantages = np.zeros_like(rewards, dtype=np.float32)
+    running = np.zeros(rewards.shape[1], dtype=np.float32)
+    for t in reversed(range(len(rewards))):
+        next_value = last_value if t == len(rewards) - 1 else values[t + 1]
+        carry = 1.0 - dones[t].astype(np.float32)
+        delta = rewards[t] + gamma * next_value * carry - values[t]
+        running = delta + gamma * lam * carry * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+class Stopwatch:
+    """Seconds since it started, and seconds spent inside `with stopwatch.part():` blocks."""
+
+    def __init__(self):
+        self.started, self.inside = time.perf_counter(), 0.0
+
+    @contextlib.contextmanager
+    def part(self):
+        start = time.perf_counter()
+        yield
+        self.inside += time.perf_counter() - start
+
+    @property
+    def total(self) -> float:
+        return time.perf_counter() - self.started

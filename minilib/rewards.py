@@ -11,7 +11,7 @@ code does, because the two losses share no parameters.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 import torch
@@ -254,3 +254,38 @@ def make_on_random_features(name: str, obs_shape: tuple[int, int, int], n_action
     if name in ENSEMBLE_REWARDS:
         kwargs["k"] = k
     return make(name, encoder=encoder, feat_dim=feat_dim, n_actions=n_actions, **kwargs)
+
+
+# transitions encoded and scored at a time: a chunk's activations stay in the CPU's cache
+ROLLOUT_CHUNK = 512
+
+
+class RolloutFeatures(NamedTuple):
+    """phi(s) and phi(s') of every transition of a rollout, [T * N, D]."""
+
+    obs: torch.Tensor
+    next_obs: torch.Tensor
+
+
+def rollout_features(reward: IntrinsicReward, obs: np.ndarray, next_obs: np.ndarray, done: np.ndarray,
+                     chunk: int = ROLLOUT_CHUNK) -> RolloutFeatures:
+    """The features of a rollout [T, N, ...] of transitions (obs, next_obs; `done` where an episode ended), each
+    observation encoded once: s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of
+    ended episodes are new. With a fixed encoder they serve every minibatch of the update."""
+    T, N = done.shape
+
+    def encode(batch: np.ndarray) -> torch.Tensor:
+        return torch.cat([reward.features(batch[i:i + chunk]) for i in range(0, len(batch), chunk)]).float()
+    feat = encode(obs.reshape(T * N, *obs.shape[2:])).reshape(T, N, -1)
+    next_feat = torch.cat([feat[1:], feat[-1:]])
+    fresh = done.copy()
+    fresh[-1] = True
+    rows = np.nonzero(fresh)
+    next_feat[rows] = encode(next_obs[rows])
+    return RolloutFeatures(feat.reshape(T * N, -1), next_feat.reshape(T * N, -1))
+
+
+def rollout_rewards(reward: IntrinsicReward, features: RolloutFeatures, actions: np.ndarray, chunk: int = ROLLOUT_CHUNK) -> np.ndarray:
+    """`reward`'s r_int of every transition from its features [T * N, D] and actions [T * N], in fp32: [T * N]."""
+    return torch.cat([reward.reward_from_features(features.obs[i:i + chunk], actions[i:i + chunk], features.next_obs[i:i + chunk])
+                      for i in range(0, len(actions), chunk)]).cpu().numpy()

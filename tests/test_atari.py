@@ -60,11 +60,20 @@ def test_the_measured_stickiness_rate_is_a_quarter_of_raw_frames_and_zero_when_o
     assert _measured_stickiness(False) == 0.0
 
 
-def test_without_sticky_actions_the_same_actions_replay_the_same_game_and_with_them_they_do_not():
-    from minilib.experiments.atari import replay_difference
+def _replay_difference(game, sticky, n_steps=150, seeds=(0, 1)):
+    # two plays of one random action sequence from two reset seeds: the mean absolute difference of their newest frames
+    actions = np.random.default_rng(0).integers(make_atari(game).action_space.n, size=n_steps)
+    plays = []
+    for seed in seeds:
+        env = make_atari(game, sticky=sticky, episode_cap=n_steps + 1)
+        env.reset(seed=seed)
+        plays.append(np.stack([env.step(int(a))[0][-1] for a in actions]).astype(np.int16))
+    return np.abs(plays[0] - plays[1]).mean(axis=(1, 2))
 
-    assert (replay_difference("Breakout", sticky=False, n_steps=150) == 0).all()
-    assert replay_difference("Breakout", sticky=True, n_steps=150).max() > 0
+
+def test_without_sticky_actions_the_same_actions_replay_the_same_game_and_with_them_they_do_not():
+    assert (_replay_difference("Breakout", sticky=False) == 0).all()
+    assert _replay_difference("Breakout", sticky=True).max() > 0
 
 
 def test_a_random_agent_scores_one_whole_episode_in_every_env():
@@ -199,17 +208,17 @@ def test_running_a_finished_run_again_changes_nothing(tmp_path):
 
 def test_cli_results_are_told_apart_by_game_and_by_the_differentiable_term(tmp_path):
     from minilib.__main__ import main
-    from minilib.experiments.atari import load_cli_results
+    from minilib.experiments.results import load_runs
 
     dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
     for extra in ([], ["--differentiable-coef", "1"]):
         main([*dirs, "atari", "--game", "Pong", "--reward", "disagreement", "--frames", "2048", *extra])
-    plain = load_cli_results(tmp_path / "r", budget="quick")
-    differentiable = load_cli_results(tmp_path / "r", differentiable_coef=1.0, budget="quick")
-    assert list(plain) == list(differentiable) == [("Pong", "disagreement", True, 0)]
-    assert "differentiable_disagreement" in differentiable["Pong", "disagreement", True, 0][0][0]
-    assert "differentiable_disagreement" not in plain["Pong", "disagreement", True, 0][0][0]
-    assert load_cli_results(tmp_path / "r", games=("Breakout",), budget="quick") == {}
+    (plain,), (differentiable,) = (load_runs("atari", "quick", tmp_path / "r", differentiable_coef=coef) for coef in (0.0, 1.0))
+    assert (plain.config.game, plain.config.reward, plain.config.sticky, plain.config.seed) == ("Pong", "disagreement", True, 0)
+    assert plain.name != differentiable.name and differentiable.config.differentiable_coef == 1.0
+    assert "differentiable_disagreement" in differentiable.rows[0] and "differentiable_disagreement" not in plain.rows[0]
+    assert isinstance(plain.rows[-1]["frames"], int) and isinstance(plain.rows[-1]["policy_loss"], float)  # typed rows
+    assert load_runs("atari", "quick", tmp_path / "r", game=("Breakout",)) == []
 
 
 def test_ppo_settings_given_to_an_atari_budget_keep_its_policy_cnn():

@@ -11,6 +11,7 @@ from minilib import statistics
 from minilib.envs.minatar import make_minatar
 from minilib.experiments import minatar
 from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
+from minilib.experiments.results import Run, load_runs
 from minilib.seeding import has_fast_bf16
 
 
@@ -99,15 +100,20 @@ def test_ppo_settings_given_to_a_budget_are_added_to_its_own_not_put_in_their_pl
 
 
 def _rows(scores_per_update, episodes=4):
-    return [{"steps": str(1000 * (i + 1)), "episodes": str(episodes if np.isfinite(s) else 0), "extrinsic_return": str(s)}
+    return [{"steps": 1000 * (i + 1), "episodes": episodes if np.isfinite(s) else 0, "extrinsic_return": s}
             for i, s in enumerate(scores_per_update)]
+
+
+def _run(rows, game="breakout", reward="disagreement", sticky=True, seed=0, differentiable_coef=0.0):
+    config = MinAtarConfig.for_budget("quick", game=game, reward=reward, sticky=sticky, seed=seed, differentiable_coef=differentiable_coef)
+    return Run(config.run_name, config, rows, {})
 
 
 def test_the_final_score_is_the_episode_weighted_mean_of_the_last_fifth_and_ignores_updates_without_an_end():
     rows = _rows([100.0] * 8 + [float("nan"), 3.0])
-    rows[-1]["episodes"] = "2"
+    rows[-1]["episodes"] = 2
     assert minatar.final_score(rows) == 3.0
-    rows[-2] = {"steps": "9000", "episodes": "6", "extrinsic_return": "1.0"}
+    rows[-2] = {"steps": 9000, "episodes": 6, "extrinsic_return": 1.0}
     assert minatar.final_score(rows) == pytest.approx((6 * 1.0 + 2 * 3.0) / 8)
     with pytest.raises(ValueError, match="no episode ended"):
         minatar.final_score(_rows([1.0] * 8 + [float("nan")] * 2))
@@ -117,8 +123,8 @@ def test_the_claims_are_differences_of_final_scores_whose_intervals_give_the_ver
     # disagreement keeps its score with sticky actions (4, 5, 6); prediction error loses it (from 5, 6, 7 to 1, 2, 3)
     final = {("disagreement", True): [4, 5, 6], ("prediction_error", True): [1, 2, 3],
              ("disagreement", False): [4, 5, 6], ("prediction_error", False): [5, 6, 7]}
-    runs = {("breakout", reward, sticky, seed): (_rows([score] * 5), {})
-            for (reward, sticky), scores in final.items() for seed, score in enumerate(scores)}
+    runs = [_run(_rows([score] * 5), reward=reward, sticky=sticky, seed=seed)
+            for (reward, sticky), scores in final.items() for seed, score in enumerate(scores)]
     found = minatar.claims(runs, games=("breakout",))
     assert found["breakout sticky: D - PE, sticky on"].estimate == pytest.approx(3.0)
     assert found["breakout sticky: D - PE, sticky on"].above() == "supported"
@@ -134,13 +140,11 @@ def test_the_differentiable_term_runs_on_minatar_beside_disagreement_only_and_it
     run = ["minatar", "--game", "breakout", "--reward", "disagreement", "--steps", "1024"]
     for extra in ([], ["--differentiable-coef", "1"]):
         main([*dirs, *run, *extra])
-    plain = minatar.load_cli_results(tmp_path / "r", budget="quick")
-    differentiable = minatar.load_cli_results(tmp_path / "r", budget="quick", differentiable_coef=1.0)
-    assert list(plain) == list(differentiable) == [("breakout", "disagreement", True, 0)]
-    row = differentiable["breakout", "disagreement", True, 0][0][-1]
-    assert float(row["differentiable_disagreement"]) > 0 and "differentiable_disagreement" not in plain["breakout", "disagreement", True, 0][0][-1]
-    assert minatar.load_cli_results(tmp_path / "r", budget="quick", seeds=(1,)) == {}
-    with pytest.raises(ValueError, match="needs reward 'disagreement'"):
+    (plain,), (differentiable,) = (load_runs("minatar", "quick", tmp_path / "r", differentiable_coef=coef) for coef in (0.0, 1.0))
+    assert plain.name == "breakout-disagreement-sticky-seed0" and differentiable.name == "breakout-disagreement-differentiable1-sticky-seed0"
+    assert differentiable.rows[-1]["differentiable_disagreement"] > 0 and "differentiable_disagreement" not in plain.rows[-1]
+    assert load_runs("minatar", "quick", tmp_path / "r", seed=(1,)) == []
+    with pytest.raises(ValueError, match=r"needs a reward differentiable in the action alone \(disagreement\)"):
         MinAtarConfig.for_budget("quick", reward="prediction_error", differentiable_coef=1.0)
 
 
@@ -148,8 +152,7 @@ def test_the_differentiable_claims_compare_the_whole_run_and_its_end():
     # with the term: 1 early, 5 late; alone: 0 early, 5 late (each seed 0.1 above or not). Faster (the whole run's mean
     # score), the same at the end
     def runs(early, late, seeds):
-        return {("breakout", "disagreement", True, seed): (_rows([early + 0.1 * (seed % 2)] * 5 + [late + 0.1 * (seed % 2)] * 5), {})
-                for seed in seeds}
+        return [_run(_rows([early + 0.1 * (seed % 2)] * 5 + [late + 0.1 * (seed % 2)] * 5), seed=seed) for seed in seeds]
 
     found = minatar.differentiable_claims(runs(0.0, 5.0, range(5)), runs(1.0, 5.0, range(5, 10)), games=("breakout",))
     faster, final = found["breakout: PPO + term - PPO, learns faster"], found["breakout: PPO + term - PPO, final"]
@@ -158,12 +161,13 @@ def test_the_differentiable_claims_compare_the_whole_run_and_its_end():
 
 
 def test_the_tuned_weight_is_the_one_with_the_highest_whole_run_score_over_both_games_and_every_weight_must_have_run():
-    def runs(breakout, space_invaders):
-        return {(game, "disagreement", True, 0): (_rows([score] * 10), {})
-                for game, score in (("breakout", breakout), ("space_invaders", space_invaders))}
+    def runs(coef, breakout, space_invaders):
+        return [_run(_rows([score] * 10), game=game, differentiable_coef=coef)
+                for game, score in (("breakout", breakout), ("space_invaders", space_invaders))]
 
-    by_coef = {0.01: runs(4.0, 8.0), 0.1: runs(3.0, 10.0), 1.0: runs(0.5, 2.0)}
-    assert minatar.best_differentiable_coef(by_coef) == 0.1
-    assert minatar.best_differentiable_coef({**by_coef, 0.1: runs(4.0, 8.0)}) == 0.01  # a tie: the smaller weight
+    by_coef = {0.01: runs(0.01, 4.0, 8.0), 0.1: runs(0.1, 3.0, 10.0), 1.0: runs(1.0, 0.5, 2.0)}
+    assert minatar.best_differentiable_coef([run for found in by_coef.values() for run in found]) == 0.1
+    tie = {**by_coef, 0.1: runs(0.1, 4.0, 8.0)}
+    assert minatar.best_differentiable_coef([run for found in tie.values() for run in found]) == 0.01  # a tie: the smaller weight
     with pytest.raises(ValueError, match="make minatar-differentiable-tuning"):
-        minatar.best_differentiable_coef({0.01: by_coef[0.01], 1.0: by_coef[1.0]})
+        minatar.best_differentiable_coef(by_coef[0.01] + by_coef[1.0])

@@ -1,4 +1,5 @@
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -142,15 +143,24 @@ def test_final_averages_the_last_updates_and_skips_nan():
     assert noisy_tv.final(rows, "m") == pytest.approx(2.0)
 
 
-def test_load_cli_results_reads_complete_runs_only(tmp_path):
+def test_load_runs_reads_complete_runs_only_with_their_configs_and_typed_rows(tmp_path):
+    from minilib.experiments.results import RunRefused, load_runs
+
     folder = tmp_path / "noisy_tv" / "quick"
     folder.mkdir(parents=True)
-    for name, status in (("icm-tv-seed1", "complete"), ("icm-notv-seed0", "running")):
-        (folder / f"{name}.csv").write_text("update,success_rate\n1,0.5\n")
-        (folder / f"{name}.json").write_text(f'{{"status": "{status}"}}')
-    runs = noisy_tv.load_cli_results(tmp_path, budget="quick")
-    assert list(runs) == [("icm", True, 1)] and runs["icm", True, 1][0]["success_rate"] == "0.5"
-    assert noisy_tv.load_cli_results(tmp_path) == {}  # the course budget's folder: none
+    for name, status, seed in (("icm-tv-seed1", "complete", 1), ("icm-notv-seed0", "running", 0)):
+        (folder / f"{name}.csv").write_text("update,success_rate,note\n1,0.5,\n")
+        config = {"reward": "icm", "seed": seed, "tv": name.split("-")[1] == "tv", "budget": "quick"}
+        (folder / f"{name}.json").write_text(json.dumps({"status": status, "config": config}))
+    (run,) = load_runs("noisy_tv", "quick", tmp_path)
+    assert run.name == "icm-tv-seed1" == run.config.run_name and run.config.total_steps == noisy_tv.NoisyTVConfig.total_steps
+    assert run.rows == [{"update": 1, "success_rate": 0.5, "note": None}]
+    assert load_runs("noisy_tv", "quick", tmp_path, seed=(0, 2)) == [] and load_runs("noisy_tv", results_dir=tmp_path) == []
+    with pytest.raises(ValueError, match="noisy_tv configs have no field game"):
+        load_runs("noisy_tv", "quick", tmp_path, game="breakout")
+    (folder / "icm-tv-seed1.json").write_text(json.dumps({"status": "complete", "config": {"reward": "novelty"}}))
+    with pytest.raises(RunRefused, match="icm-tv-seed1.json: its config is not one of NoisyTVConfig's"):
+        load_runs("noisy_tv", "quick", tmp_path)
 
 
 def test_policy_frames_follow_the_trained_policy():

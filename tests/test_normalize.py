@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from minilib import ppo
+from minilib.envs.vector import make_vector_env
 from minilib.normalize import IntrinsicRewardScaler, RewardForwardFilter, RunningMeanStd, observation_mean_std
 
 
@@ -78,6 +79,6 @@ class _AlternatingFrames(gym.Env):
 
 
 def test_the_ppo_trainer_standardises_by_the_references_statistics_of_a_random_agent():
-    envs = ppo.make_vector_env(_AlternatingFrames, 2)
+    envs = make_vector_env(_AlternatingFrames, 2)
     mean, std = ppo.observation_stats(envs, n_steps=6, seed=0)  # 4 observations per env: 0, 1, 0, 1
     assert np.allclose(mean, [[1.0, 102.0]]) and std == pytest.approx(1.5)

@@ -8,7 +8,8 @@ import pytest
 import torch
 from torch import nn
 
-from minilib import ppo, rewards
+from minilib import differentiable, ppo, rewards
+from minilib.envs.vector import make_vector_env
 
 
 def test_defaults_are_the_reference_codes():
@@ -49,7 +50,7 @@ def test_gae_on_a_hand_computed_rollout():
 
 
 def _cartpole(n_envs):
-    return ppo.make_vector_env(partial(gym.make, "CartPole-v1"), n_envs)
+    return make_vector_env(partial(gym.make, "CartPole-v1"), n_envs)
 
 
 def _random_return(n_episodes=40, seed=0):
@@ -116,11 +117,11 @@ def test_rollout_features_encode_each_observation_once_and_equal_encoding_every_
     trainer = ppo.PPOTrainer(_cartpole(4), config, build)
     rollout = trainer.collect()
     assert rollout.done.any(), "the rollout must hold episode ends for the test to mean anything"
-    feats = trainer.rollout_features(rollout)
+    feats = rewards.rollout_features(trainer.reward, rollout.obs, rollout.next_obs, rollout.done)
     T, N = rollout.action.shape
     assert encoder.rows == T * N + N + rollout.done[:-1].sum()
-    torch.testing.assert_close(feats["next_obs"], torch.as_tensor(rollout.next_obs.reshape(T * N, -1)))
-    torch.testing.assert_close(feats["obs"], torch.as_tensor(rollout.obs.reshape(T * N, -1)))
+    torch.testing.assert_close(feats.next_obs, torch.as_tensor(rollout.next_obs.reshape(T * N, -1)))
+    torch.testing.assert_close(feats.obs, torch.as_tensor(rollout.obs.reshape(T * N, -1)))
 
 
 class NaNRewardEnv(gym.Env):
@@ -138,7 +139,7 @@ class NaNRewardEnv(gym.Env):
 def test_a_nan_in_training_stops_the_run_and_names_the_quantity_and_update():
     config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2,
                                       ext_coef=1.0, clip_ext_reward=False)
-    trainer = ppo.PPOTrainer(ppo.make_vector_env(NaNRewardEnv, 2), config)
+    trainer = ppo.PPOTrainer(make_vector_env(NaNRewardEnv, 2), config)
     with pytest.raises(FloatingPointError, match="PPO update 1: the extrinsic reward from the environment holds NaN"):
         trainer.run_update()
 
@@ -168,7 +169,7 @@ class ScoreChanged(gym.Wrapper):
 def _agent_after_one_update(ext_coef, change_score):
     make = (lambda: ScoreChanged(gym.make("CartPole-v1"))) if change_score else partial(gym.make, "CartPole-v1")
     config = ppo.PPOConfig.for_budget("quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4, ext_coef=ext_coef, seed=3)
-    trainer = ppo.PPOTrainer(ppo.make_vector_env(make, 4), config, _disagreement_builder)
+    trainer = ppo.PPOTrainer(make_vector_env(make, 4), config, _disagreement_builder)
     trainer.run_update()
     return trainer.agent
 
@@ -227,8 +228,9 @@ def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient
     trainer = _differentiable_trainer(coef)
     row = trainer.run_update()
     losses = _minibatch_losses(trainer)
-    raw = trainer.gradient_ratio(losses["differentiable_disagreement"], losses["policy_loss"])
-    weighted = trainer.gradient_ratio(coef * losses["differentiable_term"], losses["policy_loss"])
+    params = list(trainer.agent.parameters())
+    raw = differentiable.gradient_ratio(losses["differentiable_disagreement"], losses["policy_loss"], params)
+    weighted = differentiable.gradient_ratio(coef * losses["differentiable_term"], losses["policy_loss"], params)
     assert raw < 0.1 and 0.2 * coef < weighted < 5 * coef, (raw, weighted)
     assert 0.2 * coef < row["differentiable_grad_ratio"] < 5 * coef  # logged in every row
 
@@ -236,7 +238,7 @@ def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient
 def test_the_differentiable_term_refuses_a_reward_that_needs_the_next_state():
     config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, differentiable_coef=1.0)
     build = lambda m, s, device: rewards.make("prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
-    with pytest.raises(ValueError, match="differentiable_coef needs the disagreement reward"):
+    with pytest.raises(ValueError, match="differentiable_coef needs a reward differentiable in the action alone .disagreement."):
         ppo.PPOTrainer(_cartpole(4), config, build)
 
 
@@ -271,7 +273,7 @@ def test_under_bf16_features_and_rewards_stay_fp32_and_every_network_still_takes
     trainer = minatar.MinAtarRun(config).trainer
     r_int, features = trainer.intrinsic_rewards(trainer.collect())
     assert r_int.dtype == np.float32 and np.isfinite(r_int).all() and (r_int > 0).any()
-    assert {f.dtype for f in features.values()} == {torch.float32}
+    assert {f.dtype for f in features} == {torch.float32}
     trained = [p for module in (trainer.agent, trainer.reward) for p in module.parameters() if p.requires_grad]
     before = [p.detach().clone() for p in trained]
     row = trainer.run_update()

@@ -176,20 +176,6 @@ def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
     assert [s["from_row"] for s in manifest["sessions"]] == [0, stopped_at] and "new tables" in manifest["sessions"][1]["resumed"]
 
 
-def test_a_checkpoint_that_pickled_an_explorer_before_it_moved_module_still_loads(tmp_path, monkeypatch):
-    # a tabletop run's checkpoint written when the explorers lived in minilib.differentiable
-    from minilib import differentiable, explorers
-    results = ResultsFile("tabletop", "2d-differentiable-16steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
-    with monkeypatch.context() as old_layout:
-        old_layout.setattr(explorers.RandomExplorer, "__module__", "minilib.differentiable")
-        old_layout.setattr(differentiable, "RandomExplorer", explorers.RandomExplorer, raising=False)
-        results.save_checkpoint({"explorer": explorers.RandomExplorer(7, seed=3)})
-    assert b"minilib.differentiable" in results.checkpoint.read_bytes()  # the old module path is what it names
-    assert not hasattr(differentiable, "RandomExplorer")
-    loaded = results.load_checkpoint()["explorer"]
-    assert type(loaded) is explorers.RandomExplorer and loaded.n_actions == 7
-
-
 def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_stays_at_its_default(cli):
     # a fresh clone's `make minatar-results` after MinAtarConfig gained differentiable_coef: its runs are not redone
     from dataclasses import dataclass

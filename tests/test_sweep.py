@@ -39,32 +39,33 @@ PRE_FIX_COMMITS = ("21e52fe", "339e55a", "3c76065", "9c95c6c", "b917f38", "b92f4
 
 def test_the_ale_grids_take_other_seeds_than_the_runs_made_before_the_fidelity_fixes():
     # a rerun of a grid skips a complete run of the same name and settings: a pre-fix run must not pass for a new one
-    from minilib.experiments.atari import load_cli_results
+    from minilib.experiments.results import load_runs
 
-    committed = {**load_cli_results(), **load_cli_results(differentiable_coef=1.0)}
-    made_before = {(game, seed) for (game, _, _, seed), (_, m) in committed.items() if m["git_commit"][:7] in PRE_FIX_COMMITS}
+    committed = load_runs("atari")
+    made_before = {(run.config.game, run.config.seed) for run in committed if run.manifest["git_commit"][:7] in PRE_FIX_COMMITS}
     assert made_before, "the pre-fix ALE runs are committed in data/results/atari/course/"
     grid_runs = {(argv[argv.index("--game") + 1], int(argv[argv.index("--seed") + 1])) for argv in GRIDS["atari"] + GRIDS["enduro"]}
     assert not grid_runs & made_before
-    made_after = {(game, seed) for (game, _, _, seed), (_, m) in committed.items() if m["git_commit"][:7] not in PRE_FIX_COMMITS}
+    made_after = {(run.config.game, run.config.seed) for run in committed if run.manifest["git_commit"][:7] not in PRE_FIX_COMMITS}
     assert made_after <= grid_runs, "every other committed ALE run is one of the grids'"
 
 
 def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and_the_committed_runs_stay_complete():
     # its PPO-alone arm has the grid's file names: on the grid's seeds it would pass the grid's runs (another commit) for its own
     from minilib.experiments import minatar
-    from minilib.experiments.results import same_settings
+    from minilib.experiments.results import load_runs, same_settings
 
     def seeds(grid):
         return {int(argv[argv.index("--seed") + 1]) for argv in GRIDS[grid]}
 
     assert seeds("minatar-differentiable") == set(minatar.DIFFERENTIABLE_SEEDS) and not seeds("minatar") & seeds("minatar-differentiable")
-    tuning = {coef: minatar.load_cli_results(differentiable_coef=coef, seeds=minatar.DIFFERENTIABLE_TUNING_SEEDS) for coef in minatar.DIFFERENTIABLE_WEIGHTS}
+    tuning = load_runs("minatar", seed=minatar.DIFFERENTIABLE_TUNING_SEEDS)
     assert minatar.best_differentiable_coef(tuning) == minatar.TUNED_DIFFERENTIABLE_COEF  # the committed tuning runs chose it
-    committed = minatar.load_cli_results(seeds=minatar.REPORTED_SEEDS)
+    committed = load_runs("minatar", seed=minatar.REPORTED_SEEDS)
     assert committed, "the MinAtar grid's runs are committed in data/results/minatar/course/"
-    for (_, _, _, seed), (_, manifest) in committed.items():  # made before MinAtarConfig had differentiable_coef
-        assert seed in minatar.REPORTED_SEEDS and same_settings(manifest["config"], minatar.MinAtarConfig(**manifest["config"]))
+    for run in committed:  # made before MinAtarConfig had differentiable_coef
+        assert "differentiable_coef" not in run.manifest["config"] and run.config.differentiable_coef == 0.0
+        assert same_settings(run.manifest["config"], run.config)
 
 
 def test_a_sweep_refuses_help_meant_for_its_runs(capsys):

@@ -7,6 +7,7 @@ import torch
 from minilib import explorers
 from minilib.__main__ import main
 from minilib.experiments import tabletop
+from minilib.experiments.results import Run, load_runs
 
 
 def test_bad_tabletop_configs_name_the_valid_choices():
@@ -95,9 +96,10 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
     other = next(n for n in tabletop.POLICY_STEPS_GRID if n != tuned)
     reused = main([*dirs, *run, "--samples", "40", "--policy-steps", str(other)])  # other steps: a run of its own
     assert reused.csv.name == f"2d-reinforce_curiosity-{other}steps-seed0.csv" and len(reused.rows()) == 1
-    loaded = tabletop.load_cli_results(tmp_path / "r", size=32, rotations=4, budget="quick")  # the quick budget's sizes
-    assert sorted(loaded) == sorted([("2d", "reinforce_curiosity", tuned, 0), ("2d", "reinforce_curiosity", other, 0)])
-    assert len(loaded["2d", "reinforce_curiosity", tuned, 0][0]) == 4 and tabletop.load_cli_results(tmp_path / "r", budget="quick") == {}
+    loaded = load_runs("tabletop", "quick", tmp_path / "r", size=32, rotations=4)  # the quick budget's sizes
+    assert sorted(run.config.policy_steps for run in loaded) == sorted([tuned, other])
+    assert [len(run.rows) for run in loaded if run.config.policy_steps == tuned] == [4]
+    assert load_runs("tabletop", "quick", tmp_path / "r", rotations=8) == []
     with pytest.raises(SystemExit):
         main([*dirs, *run, "--policy-steps", "0"])
     assert "--policy-steps: must be a whole number of at least 1, got '0'" in capsys.readouterr().err
@@ -117,10 +119,11 @@ def test_the_tuned_steps_are_those_of_the_highest_mean_rate_so_a_collapse_after_
     fast_then_collapsed, steady, slow = _rows([0.9, 0.0, 0.0, 0.0]), _rows([0.3, 0.6, 0.6, 0.6]), _rows([0.0, 0.1, 0.2, 0.3])
     assert tabletop.mean_interaction_rate(steady) == pytest.approx(0.525)
     curves = {1: slow, 4: steady, 16: fast_then_collapsed}
-    runs = {("2d", m, steps, seed): (rows, {}) for m in tabletop.METHODS[:-1] for steps, rows in curves.items() for seed in (0, 1, 2)}
+    runs = [Run("", tabletop.TabletopConfig.for_budget("quick", method=m, policy_steps=steps, seed=seed), rows, {})
+            for m in tabletop.METHODS[:-1] for steps, rows in curves.items() for seed in (0, 1, 2)]
     assert tabletop.best_policy_steps(runs) == dict.fromkeys(tabletop.METHODS[:-1], 4)
-    del runs["2d", "differentiable", 4, 2]  # a method without a full sweep is not tuned
-    assert "differentiable" not in tabletop.best_policy_steps(runs)
+    missing = [run for run in runs if not run.matches(method="differentiable", policy_steps=4, seed=2)]  # a method without a full sweep
+    assert "differentiable" not in tabletop.best_policy_steps(missing)
 
 
 def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_disagree():

@@ -9,6 +9,7 @@ from minilib.envs.noisy_mnist import NoisyMNIST
 from minilib.envs.noisy_tv_maze import NoisyTVMaze
 from minilib.envs.tabletop2d import Tabletop2D
 from minilib.envs.tabletop3d import Tabletop3D
+from minilib.envs.vector import make_vector_env
 
 ENVIRONMENTS = {
     "minilib/NoisyMNIST-v0": "minilib.envs.noisy_mnist:NoisyMNIST",
@@ -25,4 +26,4 @@ for _env_id, _game in MINATAR_IDS.items():
     if _env_id not in registry:
         register(id=_env_id, entry_point="minilib.envs.minatar:MinAtar", kwargs={"game": _game})
 
-__all__ = ["NoisyMNIST", "NoisyTVMaze", "Tabletop2D", "Tabletop3D", "make_atari", "AtariVector", "MinAtar", "make_minatar", "ENVIRONMENTS", "MINATAR_IDS"]
+__all__ = ["NoisyMNIST", "NoisyTVMaze", "Tabletop2D", "Tabletop3D", "make_atari", "AtariVector", "MinAtar", "make_minatar", "ENVIRONMENTS", "MINATAR_IDS", "make_vector_env"]

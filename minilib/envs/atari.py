@@ -1,10 +1,11 @@
-"""Atari with the reference pipeline (REFERENCE.md): sticky actions, skip 4 with a max-pool, 84x84 grey, 4 frames.
+"""Atari with the authors' pipeline (their wrappers of openai/large-scale-curiosity): sticky actions, skip 4 with
+a max-pool, 84x84 grey, 4 frames.
 
 Sticky actions (Machado et al. 2018) repeat the previous action with probability 0.25 on every raw
 emulator frame; with them there are no no-op resets. Episodes are capped at 4,500 agent steps.
 
 `make_atari` builds one env from gymnasium's wrappers; `AtariVector` is ale-py's threaded vector env with
-the same settings, about 2.8x faster for 16 envs (benchmarks/atari_speed.py), which PPO uses. The two give
+the same settings, which PPO uses because its threads step the emulators in parallel. The two give
 the same pixels except the first three steps of an episode: gymnasium fills the first stack with the
 reset frame (as the reference's FrameStack does), ale-py with black frames.
 """

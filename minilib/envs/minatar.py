@@ -23,8 +23,9 @@ import numpy as np
 from gymnasium import spaces
 from minatar import Environment
 
-from minilib.envs.atari import EPISODE_CAP, STICKY_PROBABILITY
 
+STICKY_PROBABILITY = 0.25  # the default of MinAtar and of ALE (Machado et al. 2018), here once per agent step
+EPISODE_CAP = 4500  # agent steps, as ALE's
 GAMES = {"breakout": "Breakout", "asterix": "Asterix", "freeway": "Freeway", "seaquest": "Seaquest", "space_invaders": "SpaceInvaders"}
 
 

@@ -10,13 +10,16 @@ the policy is the largest cost of a CPU run).
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from minilib import budget, ppo
-from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id, make_atari
-from minilib.experiments.runs import GameExplorationConfig, PPORun, check_ppo_experiment, load_game_runs, random_agent_scores, reward_builder
+from minilib import ppo
+from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id
+from minilib.experiments import command
+from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
 from minilib.nets import DQN_2013_CONV
 from minilib.seeding import derived_seeds
 
@@ -26,10 +29,17 @@ class AtariConfig(GameExplorationConfig):
     """One exploring agent on one game (sticky: 0.25 per raw frame; an agent step is 4 frames);
     `for_budget` gives the quick, course and paper sizes."""
 
+    SIZES: ClassVar[dict[str, dict]] = {
+        "quick": dict(total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4, ppo=dict(conv=DQN_2013_CONV)),
+        "course": dict(total_steps=65_536, forward_hidden=256, forward_blocks=2, reward_lr=3e-4, ppo=dict(conv=DQN_2013_CONV)),
+        "paper": {},
+    }
+    GAME_HELP: ClassVar[str] = "an Atari game that ships with ale-py, e.g. Breakout, Pong"
+
     game: str = "Breakout"  # any game that ships with ale-py
 
     def __post_init__(self):
-        check_ppo_experiment(self)
+        super().__post_init__()
         atari_id(self.game)
 
     @property
@@ -37,19 +47,13 @@ class AtariConfig(GameExplorationConfig):
         return self.total_steps * FRAME_SKIP
 
     @classmethod
-    def for_budget(cls, name: str | None = None, **overrides) -> "AtariConfig":
-        name = budget.validate(name) if name else budget.current()
-        sized = budget.pick(
-            quick=dict(total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4, ppo=dict(conv=DQN_2013_CONV)),
-            course=dict(total_steps=65_536, forward_hidden=256, forward_blocks=2, reward_lr=3e-4, ppo=dict(conv=DQN_2013_CONV)),
-            paper=dict(),
-            budget=name,
-        )
-        return cls.from_sizes(name, sized, overrides)
+    def add_length_flag(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--frames", type=command.LENGTH, default=None,
+                            help="raw frames in all, 4 per agent step (default: the budget's)")
 
-    def ppo_config(self) -> ppo.PPOConfig:
-        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed,
-                                        differentiable_coef=self.differentiable_coef, **self.ppo)
+    @classmethod
+    def length_from_flags(cls, flags: argparse.Namespace) -> dict:
+        return {"total_steps": flags.frames // FRAME_SKIP} if flags.frames is not None else {}
 
 
 class AtariRun(PPORun):
@@ -82,19 +86,5 @@ def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, s
     return random_agent_scores(AtariVector(game, n_episodes, sticky), seed)
 
 
-def replay_difference(game: str, sticky: bool, n_steps: int = 200, seeds: tuple[int, int] = (0, 1)) -> np.ndarray:
-    """Two plays of one random action sequence from two reset seeds: the mean absolute difference of their
-    newest frames at each agent step, [n_steps]. Zero throughout means the actions alone decide the game."""
-    actions = np.random.default_rng(0).integers(make_atari(game).action_space.n, size=n_steps)
-    plays = []
-    for seed in seeds:
-        env = make_atari(game, sticky=sticky, episode_cap=n_steps + 1)
-        env.reset(seed=seed)
-        plays.append(np.stack([env.step(int(a))[0][-1] for a in actions]).astype(np.int16))
-    return np.abs(plays[0] - plays[1]).mean(axis=(1, 2))
-
-
-def load_cli_results(results_dir=None, games: tuple[str, ...] | None = None, differentiable_coef: float = 0.0,
-                     budget: str = "course", seeds: tuple[int, ...] | None = None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib --budget <budget> atari` (`runs.load_game_runs`)."""
-    return load_game_runs("atari", results_dir, budget, differentiable_coef, games, seeds)
+EXPERIMENT = command.Experiment("atari", AtariConfig, AtariRun,
+                                help="PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded")

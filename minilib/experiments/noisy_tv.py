@@ -7,18 +7,21 @@ far, and the PPO history; and it keeps a heat map of where the agent spent its t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import argparse
+from dataclasses import dataclass
 from functools import partial
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from minilib import budget, ppo, rewards
+from minilib import ppo, rewards
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
-from minilib.experiments.results import complete_runs
-from minilib.experiments.runs import PPORun, check_ppo_experiment, reward_builder
+from minilib.envs.vector import make_vector_env
+from minilib.experiments import command
+from minilib.experiments.runs import PPOExperimentConfig, PPORun, reward_builder
 from minilib.normalize import observation_mean_std
 from minilib.seeding import seed_everything
 
@@ -53,37 +56,39 @@ def make_maze(tv: bool, max_steps: int, n_channels: int | None) -> MazeStats:
 
 
 @dataclass
-class NoisyTVConfig:
+class NoisyTVConfig(PPOExperimentConfig):
     """One agent in the maze: which reward, TV or not, seed, and the sizes of the budget."""
 
-    reward: str = "disagreement"  # one of rewards.REWARDS
-    tv: bool = True  # False: the same maze with the remote doing nothing
-    seed: int = 0
+    SIZES: ClassVar[dict[str, dict]] = {"quick": dict(total_steps=8_192), "course": dict(total_steps=65_536),
+                                        "paper": dict(total_steps=2_000_000)}
+
     total_steps: int = 100_000  # agent steps summed over the envs
-    max_steps: int = 200  # episode cap (truncation)
-    n_channels: int | None = None  # images the TV can show (None: all 5,000); fewer means less noise
     feat_dim: int = 64  # width of the fixed random features phi
-    k: int = 5  # ensemble members (disagreement, pred_error_variance)
     forward_hidden: int = 128  # width of each forward model
     forward_blocks: int = 1  # residual blocks of each forward model
     reward_lr: float = 1e-3  # Adam learning rate of the reward module
+    budget: str = "course"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
+    tv: bool = True  # False: the same maze with the remote doing nothing
+    max_steps: int = 200  # episode cap (truncation)
+    n_channels: int | None = None  # images the TV can show (None: all 5,000); fewer means less noise
     ext_coef: float = 1.0  # weight of the sparse +1 at the goal
     int_coef: float = 1.0  # weight of the intrinsic reward
-    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
-    budget: str = "course"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
-    def __post_init__(self):
-        check_ppo_experiment(self)
+    def ppo_settings(self) -> dict:
+        return {"ext_coef": self.ext_coef, "int_coef": self.int_coef}
+
+    @property
+    def run_name(self) -> str:
+        return f"{self.reward}-{'tv' if self.tv else 'notv'}-seed{self.seed}"
 
     @classmethod
-    def for_budget(cls, name: str | None = None, **overrides) -> "NoisyTVConfig":
-        name = budget.validate(name) if name else budget.current()
-        sized = budget.pick(quick=dict(total_steps=8_192), course=dict(total_steps=65_536), paper=dict(total_steps=2_000_000), budget=name)
-        return cls(**{**sized, "budget": name, **overrides})
+    def add_flags(cls, parser: argparse.ArgumentParser) -> None:
+        super().add_flags(parser)
+        parser.add_argument("--tv", action=argparse.BooleanOptionalAction, default=True, help="with the TV (--no-tv: without)")
 
-    def ppo_config(self) -> ppo.PPOConfig:
-        return ppo.PPOConfig.for_budget(self.budget, total_steps=self.total_steps, seed=self.seed, ext_coef=self.ext_coef,
-                                        int_coef=self.int_coef, **self.ppo)
+    @classmethod
+    def settings_from_flags(cls, flags: argparse.Namespace) -> dict:
+        return {**super().settings_from_flags(flags), "tv": flags.tv}
 
 
 def probe_transitions(tv: bool = True, n: int = 256, seed: int = 1234, n_channels: int | None = None) -> dict[str, tuple]:
@@ -116,7 +121,7 @@ class NoisyTVRun(PPORun):
 
     def __init__(self, config: NoisyTVConfig):
         ppo_config = config.ppo_config()
-        envs = ppo.make_vector_env(partial(make_maze, config.tv, config.max_steps, config.n_channels), ppo_config.n_envs)
+        envs = make_vector_env(partial(make_maze, config.tv, config.max_steps, config.n_channels), ppo_config.n_envs)
         space = envs.single_observation_space
         super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, space.shape, envs.single_action_space.n)))
         self.wrappers: list[MazeStats] = list(envs.envs)
@@ -147,6 +152,10 @@ class NoisyTVRun(PPORun):
 
     def summary(self) -> dict:
         return {"visits": self.visits().tolist()}
+
+
+EXPERIMENT = command.Experiment("noisy_tv", NoisyTVConfig, NoisyTVRun,
+                                help="PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update")
 
 
 def random_agent_probe(config: NoisyTVConfig, n_updates: int = 150, batch_size: int = 256, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -221,14 +230,5 @@ def run_grid(reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[
 
 def final(rows: list[dict], metric: str) -> float:
     """A metric at the end of a run: its mean over the last FINAL_UPDATES updates (NaN-free ones)."""
-    values = np.array([float(r[metric]) for r in rows[-FINAL_UPDATES:]], dtype=float)
+    values = np.array([r[metric] for r in rows[-FINAL_UPDATES:]], dtype=float)
     return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
-
-
-def load_cli_results(results_dir=None, budget: str = "course") -> dict[tuple[str, bool, int], list[dict]]:
-    """Every complete run that `python -m minilib --budget <budget> noisy_tv` has written: (reward, tv, seed) -> its CSV rows."""
-    runs = {}
-    for name, (rows, _) in complete_runs("noisy_tv", results_dir, budget).items():
-        reward, tv, seed = name.rsplit("-", 2)
-        runs[(reward, tv == "tv", int(seed.removeprefix("seed")))] = rows
-    return runs

@@ -8,6 +8,9 @@ mismatch; no row is deleted or overwritten except by an explicit `restart()`.
 
 Checkpoints pickle whole runs (trainer, reward module, envs), so they are loaded with
 `torch.load(weights_only=False)`, which can run code: load only checkpoints you made.
+
+`load_runs` reads the finished runs back for the notebooks: each a `Run`, its config rebuilt as the
+experiment's config dataclass and its rows typed (numbers as numbers, as they were logged).
 """
 
 from __future__ import annotations
@@ -18,7 +21,6 @@ import dataclasses
 import fcntl
 import json
 import os
-import pickle
 import platform
 import random
 import subprocess
@@ -32,21 +34,6 @@ import torch
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "data" / "results"
 CHECKPOINTS_DIR = ROOT / "data" / "checkpoints"
-# classes that moved to another module since a checkpoint may have pickled them: (old module, name) -> new module
-MOVED_CLASSES = {("minilib.differentiable", name): "minilib.explorers" for name in (
-    "ForwardModel", "ReplayBuffer", "Explorer", "RandomExplorer", "ModelExplorer", "DifferentiableDisagreement", "Reinforce")}
-
-
-class _CheckpointUnpickler(pickle.Unpickler):
-    """The unpickler of checkpoints: finds a moved class where it lives now (`MOVED_CLASSES`)."""
-
-    def find_class(self, module: str, name: str):
-        return super().find_class(MOVED_CLASSES.get((module, name), module), name)
-
-
-class _CheckpointPickle:
-    """`pickle` for `torch.load`, with the checkpoints' unpickler."""
-    Unpickler, load, __name__ = _CheckpointUnpickler, pickle.load, "pickle"
 
 
 class RunRefused(Exception):
@@ -73,24 +60,73 @@ def plain(config) -> dict:
 
 
 def same_settings(made: dict, config) -> bool:
-    """Whether a manifest's config `made` is `config`: a field added to the config since the run was made is
-    absent from its manifest, and counts as the same where `config` leaves it at its default (what the run used)."""
-    added = [f for f in dataclasses.fields(config) if f.name not in made]
-    if any(f.default is dataclasses.MISSING or getattr(config, f.name) != f.default for f in added):
-        return False
-    now = plain(config)
-    return {name: value for name, value in now.items() if name in made} == made
+    """Whether a manifest's config `made` is `config`: rebuilt as `config`'s dataclass, so that a field added to
+    the config since the run was made, absent from its manifest, counts as its default (what the run used)."""
+    rebuilt = _rebuilt(type(config), made)
+    return rebuilt is not None and plain(rebuilt) == plain(config)
 
 
-def complete_runs(experiment: str, results_dir: Path | None = None, budget: str = "course") -> dict[str, tuple[list[dict[str, str]], dict]]:
-    """Every finished run of `python -m minilib --budget <budget> <experiment>`: run name -> (CSV rows, manifest)."""
-    runs = {}
+def _rebuilt(config_class, made: dict):
+    """`config_class(**made)`, or None where the manifest's settings are not of this dataclass (a field that it
+    no longer has, a value that it refuses)."""
+    try:
+        return config_class(**made)
+    except (TypeError, ValueError):
+        return None
+
+
+def _typed(text: str):
+    """A CSV cell as the value that was logged: None, a bool, an int, a float or, failing those, the text."""
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    for number in (int, float):
+        try:
+            return number(text)
+        except ValueError:
+            pass
+    return text
+
+
+@dataclasses.dataclass
+class Run:
+    """One finished run of the command line: its name, its config (the experiment's dataclass), its typed rows and
+    its manifest (the command, commit, versions and summary)."""
+
+    name: str
+    config: object
+    rows: list[dict]
+    manifest: dict
+
+    def matches(self, **where) -> bool:
+        """Whether the config has each field=value of `where` (a tuple, list or set: one of its values)."""
+        return all(getattr(self.config, name) in value if isinstance(value, (tuple, list, set, frozenset))
+                   else getattr(self.config, name) == value for name, value in where.items())
+
+
+def load_runs(experiment: str, budget: str = "course", results_dir: Path | None = None, **where) -> list[Run]:
+    """Every complete run of `python -m minilib --budget <budget> <experiment>` whose config matches `where`
+    (`Run.matches`: seed=(1, 2, 3), game="breakout", ...), in the order of their seeds, then names."""
+    from minilib.experiments.command import experiment as named  # the experiments import this module
+
+    config_class = named(experiment).config
+    fields = {f.name for f in dataclasses.fields(config_class)}
+    if set(where) - fields:
+        raise ValueError(f"{experiment} configs have no field {', '.join(sorted(set(where) - fields))}: choose of {', '.join(sorted(fields))}")
+    runs = []
     for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.csv")):
         results = ResultsFile(experiment, path.stem, budget, results_dir)
         manifest = results.read_manifest()
-        if manifest.get("status") == "complete":
-            runs[path.stem] = (results.rows(), manifest)
-    return runs
+        if manifest.get("status") != "complete":
+            continue
+        config = _rebuilt(config_class, manifest.get("config", {}))
+        if config is None:
+            raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
+        run = Run(path.stem, config, [{name: _typed(value) for name, value in row.items()} for row in results.rows()], manifest)
+        if run.matches(**where):
+            runs.append(run)
+    return sorted(runs, key=lambda run: (run.config.seed, run.name))
 
 
 def _format(value) -> str:
@@ -212,7 +248,7 @@ class ResultsFile:
         if not self.checkpoint.exists():
             return None
         try:
-            saved = torch.load(self.checkpoint, weights_only=False, pickle_module=_CheckpointPickle)
+            saved = torch.load(self.checkpoint, weights_only=False)
             random.setstate(saved["rngs"]["python"])
             np.random.set_state(saved["rngs"]["numpy"])
             torch.set_rng_state(saved["rngs"]["torch"])

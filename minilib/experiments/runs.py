@@ -7,77 +7,132 @@ experiment's own metrics); it pickles whole (trainer, envs, reward module).
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import time
 from dataclasses import dataclass, field
 from functools import partial
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from minilib import budget, rewards
-from minilib.experiments.results import complete_runs
+from minilib import budget, differentiable, ppo, rewards
+from minilib.experiments import command
 from minilib.ppo import PPOTrainer
 from minilib.seeding import derived_seeds
 
 
 @dataclass
-class GameExplorationConfig:
+class PPOExperimentConfig:
+    """What every PPO experiment of the command line is set by (the noisy-TV maze, ALE Atari, MinAtar): the
+    intrinsic reward, on fixed random features of the standardised observation, and PPO's settings of the
+    budget. The defaults are the authors' sizes; `SIZES` holds each budget's departures from them.
+
+    A field added here or in a subclass must default to what the committed runs did: their manifests lack
+    it, and they stay complete only while it is at its default (`results.same_settings`)."""
+
+    SIZES: ClassVar[dict[str, dict]] = {"quick": {}, "course": {}, "paper": {}}
+
+    reward: str = "disagreement"  # one of rewards.REWARDS
+    seed: int = 0
+    total_steps: int = 100_000_000  # agent steps summed over the envs; the authors' 1e8
+    feat_dim: int = 512  # width of the fixed random features phi (the authors' 512)
+    k: int = 5  # ensemble members
+    forward_hidden: int = 512  # width of each residual forward model (the authors' 512)
+    forward_blocks: int = 4  # residual blocks of each forward model (the authors' 4)
+    reward_lr: float = 1e-4  # Adam learning rate of the reward module (the authors', shared with PPO)
+    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
+    budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
+
+    def __post_init__(self):
+        if self.reward not in rewards.REWARDS:
+            raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+        budget.validate(self.budget)
+        self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
+
+    @classmethod
+    def for_budget(cls, name: str | None = None, **overrides) -> "PPOExperimentConfig":
+        """The config of budget `name` (default: the current one): its `SIZES`, then the overrides. Overrides of
+        `ppo` are merged into the budget's PPO settings, not put in their place: ppo=dict(bf16=True) keeps the
+        budget's policy and rollouts."""
+        name = budget.resolve(name)
+        sized = cls.SIZES[name]
+        ppo_settings = {**sized.get("ppo", {}), **(overrides.get("ppo") or {})}
+        return cls(**{**sized, "budget": name, **overrides, "ppo": ppo_settings})
+
+    def ppo_settings(self) -> dict:
+        """The PPOConfig fields that this experiment sets itself, beyond the length, seed and `ppo`."""
+        return {}
+
+    def ppo_config(self) -> ppo.PPOConfig:
+        return ppo.PPOConfig.for_budget(self.budget, **{"total_steps": self.total_steps, "seed": self.seed,
+                                                        **self.ppo_settings(), **self.ppo})
+
+    @classmethod
+    def add_flags(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--reward", choices=sorted(rewards.REWARDS), required=True)
+        parser.add_argument("--seed", type=command.SEED, default=0)
+        cls.add_length_flag(parser)
+
+    @classmethod
+    def add_length_flag(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--steps", type=command.LENGTH, default=None, help="agent steps in all (default: the budget's)")
+
+    @classmethod
+    def length_from_flags(cls, flags: argparse.Namespace) -> dict:
+        return command.given(flags, total_steps="steps")
+
+    @classmethod
+    def from_flags(cls, flags: argparse.Namespace, budget_name: str) -> "PPOExperimentConfig":
+        return cls.for_budget(budget_name, **cls.settings_from_flags(flags))
+
+    @classmethod
+    def settings_from_flags(cls, flags: argparse.Namespace) -> dict:
+        return {"reward": flags.reward, "seed": flags.seed, **cls.length_from_flags(flags)}
+
+
+@dataclass
+class GameExplorationConfig(PPOExperimentConfig):
     """What every "explore a game on intrinsic reward alone" experiment (ALE Atari, MinAtar) is set by; the
     game's score is never shown to the agent (ext_coef 0: no extrinsic value head), only logged."""
 
-    reward: str = "disagreement"  # one of rewards.REWARDS
+    GAME_HELP: ClassVar[str] = "the game"
+
+    game: str = ""  # set by each suite
     sticky: bool = True  # sticky actions (probability 0.25); False: the nearly deterministic game
-    seed: int = 0
-    total_steps: int = 100_000_000  # agent steps summed over the envs; the reference's 1e8
-    feat_dim: int = 512  # width of the fixed random features phi (the reference's 512)
-    k: int = 5  # ensemble members
-    forward_hidden: int = 512  # width of each residual forward model (the reference's 512)
-    forward_blocks: int = 4  # residual blocks of each forward model (the reference's 4)
-    reward_lr: float = 1e-4  # Adam learning rate of the reward module (the reference's, shared with PPO)
-    ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
-    budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
     differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (paper section 5.3 A)
 
-    @classmethod
-    def from_sizes(cls, name: str, sized: dict, overrides: dict) -> "GameExplorationConfig":
-        """The config of budget `name`: its sizes, then the overrides. Overrides of `ppo` are merged into the
-        budget's PPO settings, not put in their place: ppo=dict(bf16=True) keeps the budget's policy and rollouts."""
-        ppo_settings = {**sized.get("ppo", {}), **(overrides.get("ppo") or {})}
-        return cls(**{**sized, "budget": name, **overrides, "ppo": ppo_settings})
+    def __post_init__(self):
+        if self.differentiable_coef and not differentiable.allows_term(rewards.REWARDS[self.reward]):
+            raise ValueError(f"differentiable_coef needs a reward differentiable in the action alone "
+                             f"({', '.join(differentiable.TERM_REWARDS)}), got {self.reward!r}")
+        super().__post_init__()
+
+    def ppo_settings(self) -> dict:
+        return {"differentiable_coef": self.differentiable_coef}
 
     @property
     def run_name(self) -> str:
         """The run's file name: game, reward, the differentiable term's weight where it is on, sticky, seed."""
-        differentiable = f"-differentiable{self.differentiable_coef:g}" if self.differentiable_coef else ""
-        return f"{self.game.lower()}-{self.reward}{differentiable}-{'sticky' if self.sticky else 'nosticky'}-seed{self.seed}"
+        differentiable_part = f"-differentiable{self.differentiable_coef:g}" if self.differentiable_coef else ""
+        return f"{self.game.lower()}-{self.reward}{differentiable_part}-{'sticky' if self.sticky else 'nosticky'}-seed{self.seed}"
 
+    @classmethod
+    def add_flags(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--game", required=True, help=cls.GAME_HELP)
+        super().add_flags(parser)
+        parser.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True,
+                            help="sticky actions, 0.25 a step (--no-sticky: off)")
+        parser.add_argument("--differentiable-coef", type=command.coefficient, default=0.0,
+                            help="weight of the differentiable disagreement term added to PPO's loss (at 1 its gradient on "
+                                 "the policy has the surrogate's norm; default 0: PPO alone)")
 
-def check_ppo_experiment(config) -> None:
-    """What every PPO experiment's config must hold: a known reward and budget, and at least one rollout; on a
-    game, the differentiable term only beside the disagreement reward (the one that does not need the next state)."""
-    if config.reward not in rewards.REWARDS:
-        raise ValueError(f"unknown reward {config.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
-    if getattr(config, "differentiable_coef", 0.0) and config.reward != "disagreement":
-        raise ValueError(f"differentiable_coef needs reward 'disagreement' (it does not depend on the next state), got {config.reward!r}")
-    budget.validate(config.budget)
-    config.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
-
-
-def load_game_runs(experiment: str, results_dir=None, budget: str = "course", differentiable_coef: float = 0.0,
-                   games: tuple[str, ...] | None = None, seeds: tuple[int, ...] | None = None) -> dict[tuple[str, str, bool, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib --budget <budget> <experiment>` (atari or minatar) made with this
-    weight of the differentiable term (0: PPO alone), of `games` and `seeds` (all by default):
-    (game, reward, sticky, seed) -> (CSV rows, manifest)."""
-    runs = {}
-    for rows, manifest in complete_runs(experiment, results_dir, budget).values():
-        config = manifest["config"]
-        if (config.get("differentiable_coef", 0.0) != differentiable_coef or (games and config["game"] not in games)
-                or (seeds and config["seed"] not in seeds)):
-            continue
-        runs[(config["game"], config["reward"], config["sticky"], config["seed"])] = (rows, manifest)
-    return runs
+    @classmethod
+    def settings_from_flags(cls, flags: argparse.Namespace) -> dict:
+        return {**super().settings_from_flags(flags), "game": flags.game, "sticky": flags.sticky,
+                "differentiable_coef": flags.differentiable_coef}
 
 
 def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):

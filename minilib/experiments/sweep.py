@@ -13,6 +13,7 @@ each run on a node with a free GPU (what the `paper` budget's runs want).
 
 from __future__ import annotations
 
+import argparse
 import ctypes
 import os
 import signal
@@ -24,6 +25,8 @@ from tqdm.auto import tqdm
 
 from minilib import rewards
 from minilib.experiments import minatar
+from minilib.experiments.command import coefficient
+from minilib.experiments.results import RunRefused
 from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SEEDS, TUNING_SEEDS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -114,4 +117,31 @@ def run_sweep(runs: list[list[str]], options: list[str], address: str | None = N
                 bar.update(1)
     finally:
         ray.shutdown()
+    return outcomes
+
+
+def add_flags(parser: argparse.ArgumentParser) -> None:
+    """The command line of `python -m minilib sweep`."""
+    parser.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (see minilib/experiments/sweep.py)")
+    parser.add_argument("--address", default=None,
+                        help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores")
+    parser.add_argument("--gpus-per-run", type=coefficient, default=0, help="GPUs each run asks of the cluster (default 0)")
+    parser.add_argument("extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000")
+    parser.set_defaults(run=run_grid)
+
+
+def run_grid(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
+    """A named grid of runs as Ray tasks, here or on a cluster; a rerun skips complete runs and resumes the rest."""
+    extra = args.extra[1:] if args.extra[:1] == ["--"] else args.extra
+    if {"-h", "--help"} & set(extra):
+        raise RunRefused(f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help")
+    options = ["--budget", args.budget] + [f"--{name.replace('_', '-')}={getattr(args, name)}"
+                                           for name in ("results_dir", "checkpoints_dir") if getattr(args, name)]
+    runs = [[*argv, *extra] for argv in GRIDS[args.grid]]
+    outcomes = run_sweep(runs, options + (["--restart"] if args.restart else []), args.address, args.gpus_per_run)
+    failed = [command for command, (status, _) in outcomes.items() if status != 0]
+    print(f"python -m minilib sweep {args.grid}: {len(runs) - len(failed)} of {len(runs)} runs complete"
+          + (f"; failed: {'; '.join(failed)}" if failed else ""), file=sys.stderr)
+    if failed:
+        raise RunRefused(f"{len(failed)} of {len(runs)} runs of the sweep failed (each named above); run the sweep again to resume them")
     return outcomes

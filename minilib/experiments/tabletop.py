@@ -15,9 +15,11 @@ bonus; the policy's steps a round were tuned for each alike (`POLICY_STEPS`).
 
 from __future__ import annotations
 
+import argparse
 import copy
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -26,7 +28,9 @@ import torch
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
 from minilib import budget, explorers
 from minilib.ensemble import ForwardEnsemble
-from minilib.experiments.results import complete_runs
+from minilib.envs.vector import make_vector_env
+from minilib.experiments import command
+from minilib.experiments.results import Run
 from minilib.experiments.runs import ResumableRun
 from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import derived_seeds, seed_everything
@@ -42,6 +46,13 @@ POLICY_STEPS_GRID = (1, 4, 16)  # the policy's steps a round that each method wa
 # reinforce_curiosity 0.57 / 0.60 / 0.16, reinforce_disagreement 0.52 / 0.51 / 0.02 (random actions 0.04).
 # The differentiable policy's gradient needs no new sample; REINFORCE's steps after the first reuse the round's.
 POLICY_STEPS = {"differentiable": 16, "differentiable_exact": 16, "reinforce_curiosity": 4, "reinforce_disagreement": 1, "random": 1}
+# each budget's departures from TabletopConfig's defaults (the paper's sizes)
+SIZES = {
+    "quick": dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, model_steps=1, policy_batch=4, log_every=40,
+                  evaluate_after=120),
+    "course": dict(samples=1000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4, log_every=40),
+    "paper": {},
+}
 
 
 @dataclass
@@ -71,8 +82,12 @@ class TabletopConfig:
     entropy_coef: float = 0.1  # weight of every learning policy's entropy bonus (in units of its maximum)
     log_every: int = 100  # samples per logged row
     evaluate_after: int = 700  # samples after which the policy is kept for the held-out test (the paper's 700)
+    # the budget whose sizes the run was given (its name says where they differ); default course, as the committed
+    # runs, made before the field, were
+    budget: str = "course"
 
     def __post_init__(self):
+        budget.validate(self.budget)
         if self.table not in TABLES:
             raise ValueError(f"unknown table {self.table!r}: choose one of {', '.join(TABLES)}")
         if self.method not in METHODS:
@@ -87,15 +102,33 @@ class TabletopConfig:
 
     @classmethod
     def for_budget(cls, name: str | None = None, **overrides) -> "TabletopConfig":
-        name = budget.validate(name) if name else budget.current()
-        sized = budget.pick(
-            quick=dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, model_steps=1, policy_batch=4, log_every=40,
-                       evaluate_after=120),
-            course=dict(samples=1000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4, log_every=40),
-            paper=dict(),
-            budget=name,
-        )
-        return cls(**{**sized, **overrides})
+        name = budget.resolve(name)
+        return cls(**{**SIZES[name], "budget": name, **overrides})
+
+    @property
+    def run_name(self) -> str:
+        """Table, method, the image's size and orientations where they are not the budget's, policy steps, seed."""
+        sized = SIZES[self.budget]
+        resized = "" if (self.size, self.rotations) == (sized.get("size", 224), sized.get("rotations", 16)) else f"-{self.size}px-r{self.rotations}"
+        return f"{self.table}-{self.method}{resized}-{self.policy_steps}steps-seed{self.seed}"
+
+    @classmethod
+    def add_flags(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--table", choices=sorted(TABLES), required=True, help="2d (pymunk) or 3d (MuJoCo)")
+        parser.add_argument("--method", choices=METHODS, required=True)
+        parser.add_argument("--seed", type=command.SEED, default=0)
+        parser.add_argument("--samples", type=command.LENGTH, default=None, help="actions on the table in all (default: the budget's)")
+        parser.add_argument("--size", type=command.LENGTH, default=None,
+                            help="pixels a side of the image and the action grid (default: the budget's)")
+        parser.add_argument("--rotations", type=command.LENGTH, default=None, help="orientations of each primitive (default: the budget's)")
+        parser.add_argument("--policy-steps", type=command.LENGTH, default=None,
+                            help="the policy's steps after each round of samples (default: the method's tuned ones, "
+                                 + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random") + ")")
+
+    @classmethod
+    def from_flags(cls, flags: argparse.Namespace, budget_name: str) -> "TabletopConfig":
+        return cls.for_budget(budget_name, table=flags.table, method=flags.method, seed=flags.seed,
+                              **command.given(flags, samples="samples", size="size", rotations="rotations", policy_steps="policy_steps"))
 
     def env_kwargs(self, **overrides) -> dict:
         return {"size": self.size, "rotations": self.rotations, "n_objects": self.n_objects,
@@ -126,9 +159,7 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
 
 def make_tables(config: TabletopConfig, **env_overrides) -> gym.vector.SyncVectorEnv:
     """`n_envs` tables, each reset in the same step when its episode ends."""
-    env_id, kwargs = TABLES[config.table], config.env_kwargs(**env_overrides)
-    return gym.vector.SyncVectorEnv([lambda: gym.make(env_id, **kwargs)] * config.n_envs,
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    return make_vector_env(partial(gym.make, TABLES[config.table], **config.env_kwargs(**env_overrides)), config.n_envs)
 
 
 def _step(tables: gym.vector.SyncVectorEnv, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -234,42 +265,33 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     return touched / (episodes * reset_every)
 
 
-def load_cli_results(results_dir=None, size: int = 32, rotations: int = 8,
-                     budget: str = "course") -> dict[tuple[str, str, int, int], tuple[list[dict], dict]]:
-    """The complete runs of `python -m minilib --budget <budget> tabletop` on tables of this size and number of
-    orientations (by default the course budget's): (table, method, policy steps, seed) -> (CSV rows, manifest)."""
-    runs = {}
-    for rows, manifest in complete_runs("tabletop", results_dir, budget).values():
-        config = manifest["config"]
-        if (config["size"], config["rotations"]) == (size, rotations):
-            runs[config["table"], config["method"], config["policy_steps"], config["seed"]] = (rows, manifest)
-    return runs
-
-
 def samples_to_reach(rows: list[dict], rate: float) -> float:
     """The number of samples after which a run's logged interaction rate first reaches `rate` (inf if never)."""
     for row in rows:
-        if float(row["interaction_rate"]) >= rate:
+        if row["interaction_rate"] >= rate:
             return float(row["samples"])
     return float("inf")
 
 
 def mean_interaction_rate(rows: list[dict]) -> float:
     """The share of all a run's actions that touched an object: how fast it came to touch, and whether it kept on."""
-    return float(rows[-1]["interactions"]) / float(rows[-1]["samples"])
+    return rows[-1]["interactions"] / rows[-1]["samples"]
 
 
-def best_policy_steps(runs: dict[tuple[str, str, int, int], tuple[list[dict], dict]], table: str = "2d",
-                      seeds: tuple[int, ...] = TUNING_SEEDS) -> dict[str, int]:
+def best_policy_steps(runs: list[Run], table: str = "2d", seeds: tuple[int, ...] = TUNING_SEEDS) -> dict[str, int]:
     """Each learning method's policy steps a round, of POLICY_STEPS_GRID, with the highest mean interaction rate
-    over `seeds` on `table` (ties to the fewer steps), from `load_cli_results`; how POLICY_STEPS was chosen."""
+    over `seeds` on `table` (ties to the fewer steps), from `results.load_runs("tabletop")`; how POLICY_STEPS was chosen."""
     best = {}
     for method in METHODS[:-1]:  # all but random
         scores = {}
         for steps in POLICY_STEPS_GRID:
-            found = [runs[table, method, steps, seed][0] for seed in seeds if (table, method, steps, seed) in runs]
+            found = [run.rows for run in runs if run.matches(table=table, method=method, policy_steps=steps, seed=seeds)]
             if len(found) == len(seeds):
                 scores[steps] = np.mean([mean_interaction_rate(rows) for rows in found])
         if len(scores) == len(POLICY_STEPS_GRID):
             best[method] = max(scores, key=lambda steps: (scores[steps], -steps))
     return best
+
+
+EXPERIMENT = command.Experiment("tabletop", TabletopConfig, TabletopRun,
+                                help="One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end")

@@ -1,0 +1,84 @@
+"""What an experiment declares to be run from the command line: its flags, its config from them, its run.
+
+An experiment module of this package that defines `EXPERIMENT = Experiment(...)` is a command of
+`python -m minilib` (found by `registry()`), with its results in data/results/<name>/<budget>/. Its config
+dataclass declares the flags (`add_flags`), builds itself from them (`from_flags`) and names the run
+(`run_name`); the run class makes the rows. The driver, `minilib.__main__`, knows none of them by name.
+
+The flags are declared by hand with argparse rather than derived from the config dataclass (as `tyro` does):
+a config has some twenty fields, most of which a run must not change if it is to stay comparable with the
+grid's other runs; the command line offers the few that a grid varies, each with the budget's default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import pkgutil
+from dataclasses import dataclass
+from typing import Any, Callable
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A command of `python -m minilib`: `config` has `add_flags(parser)`, `from_flags(flags, budget)` and
+    `run_name`; `run(config)` builds the run (`runs.ResumableRun`) that makes its rows."""
+
+    name: str  # the command and the results folder
+    config: Any  # the config dataclass
+    run: Callable[[Any], Any]  # config -> ResumableRun
+    help: str
+
+
+def registry() -> dict[str, Experiment]:
+    """Every experiment of this package's modules, by name."""
+    import minilib.experiments as package
+
+    found = {}
+    for module in pkgutil.iter_modules(package.__path__):
+        experiment = getattr(importlib.import_module(f"{package.__name__}.{module.name}"), "EXPERIMENT", None)
+        if isinstance(experiment, Experiment):
+            found[experiment.name] = experiment
+    return dict(sorted(found.items()))
+
+
+def experiment(name: str) -> Experiment:
+    """The experiment called `name`; an unknown name is a ValueError naming the known ones."""
+    known = registry()
+    if name not in known:
+        raise ValueError(f"unknown experiment {name!r}: choose one of {', '.join(known)}")
+    return known[name]
+
+
+def at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: a whole number of at least `low`."""
+    def whole_number(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < low:
+            raise argparse.ArgumentTypeError(f"must be a whole number of at least {low}, got {text!r}")
+        return value
+    return whole_number
+
+
+def coefficient(text: str) -> float:
+    """An argparse type: a finite number of at least 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number of at least 0, got {text!r}")
+    return value
+
+
+SEED, LENGTH = at_least(0), at_least(1)
+
+
+def given(flags: argparse.Namespace, **fields: str) -> dict:
+    """The config fields of the flags that were given: {field: flags.<flag>} for each field=flag not None
+    (a flag left out keeps the budget's value)."""
+    return {field: getattr(flags, flag) for field, flag in fields.items() if getattr(flags, flag) is not None}
