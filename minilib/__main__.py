@@ -47,6 +47,7 @@ def run_resumable(experiment: str, run_name: str, config, build: Callable[[objec
             results.restart()  # at most a manifest, of a run stopped before its first row: nothing to lose
             run = build(config)
         else:
+            results.agree_with_settings(run.config, run.LENGTH)
             _go_on_as_asked(results, run, config)
         results.agree_with(run.rows[:run.rows_done])
         if run.done and results.status() == "complete":  # finished already at this length: nothing to run or record
@@ -54,8 +55,8 @@ def run_resumable(experiment: str, run_name: str, config, build: Callable[[objec
         results.write_manifest(start_row=run.rows_done, resumed=run.RESUMED, experiment=experiment, run=run_name, seed=config.seed,
                                budget=args.budget, config=dataclasses.asdict(config), status="running")
         _make_rows(results, run)
-        results.write_manifest(status="complete", rows=run.rows_done, **run.length(), wall_seconds=round(run.wall_seconds, 1),
-                               **run.summary())
+        results.write_manifest(status="complete", rows=run.rows_done, csv_sha256=results.checksum(), **run.length(),
+                               wall_seconds=round(run.wall_seconds, 1), **run.summary())
     return results
 
 
@@ -64,6 +65,7 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     with these arguments, else refused, since going on would mean deleting its rows."""
     manifest = results.read_manifest()
     if manifest.get("status") == "complete" and same_settings(manifest.get("config", {}), config):
+        results.verify_complete()
         print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
         return results
     state = "complete with other settings" if manifest.get("status") == "complete" else "unfinished"

@@ -2,9 +2,8 @@
 
 Diversity comes from different initialisations and, as in the reference code, a fresh Bernoulli(keep)
 mask on every member's per-sample loss at every minibatch (kept samples scaled by 1/keep). The K losses
-are summed, not averaged. Members are looped over in Python: on a 2-core CPU the loop is about 1.2x
-faster than `torch.func.vmap` over stacked members at the reference Atari sizes, and about 1.4x slower
-at the tiny Noisy MNIST sizes, where a whole run takes seconds anyway (benchmarks/ensemble_layout.py).
+are summed, not averaged. Members are looped over in Python, which on a 2-core CPU beats `torch.func.vmap`
+over stacked members at the Atari sizes, where the time goes (`benchmarks/ensemble_layout.py` measures both).
 """
 
 from __future__ import annotations

@@ -1,11 +1,10 @@
 """The C allocator told to keep and reuse the memory PyTorch frees, where it is glibc's (Linux).
 
 As glibc comes, it maps blocks as large as a PPO minibatch of 256 Atari stacks (29 MB in float32) afresh and unmaps
-or trims them when they are freed, so each such tensor arrives as pages the kernel faults in and zeroes:
-620,000-720,000 pages (2.5-2.8 GB) in one ALE update at the course sizes, against 12-127,000 with freed memory
-kept. `benchmarks/ppo_speed.py` measures what it gives (fp32 NCHW against its "before"). The price: the process
-keeps its peak memory until it ends (+7% for one ALE trainer). PyTorch's CPU tuning guide gets the same by
-preloading jemalloc or tcmalloc.
+or trims them when they are freed, so each such tensor arrives as fresh pages that the kernel faults in and zeroes,
+on every minibatch. `benchmarks/ppo_speed.py` measures what keeping them gives (its "before" runs glibc as it comes).
+The price: the process keeps its peak memory until it ends. PyTorch's CPU tuning guide gets the same by preloading
+jemalloc or tcmalloc.
 """
 
 from __future__ import annotations

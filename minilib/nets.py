@@ -126,8 +126,8 @@ class Standardize(nn.Module):
         self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32).clone().clamp_min(1e-6))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        # x / std - mean / std in one fused pass: half the time of (x.float() - mean) / std. The cast comes first:
-        # addcmul on uint8 pixels takes a slow mixed-dtype path (10x slower on a batch of 16 Atari frames), same numbers
+        # x / std - mean / std in one fused pass over the batch; the cast comes first, since addcmul on uint8 pixels
+        # takes a slow mixed-dtype path (the same numbers either way)
         return torch.addcmul(-self.mean / self.std, x.float(), 1 / self.std)
 
 
@@ -165,8 +165,8 @@ class ConvTrunk(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         weight = self.convs[0].weight
         if weight.is_contiguous(memory_format=torch.channels_last) and not weight.is_contiguous():
-            # after .to(memory_format=torch.channels_last): given an NCHW batch, mkldnn converts it for the forward
-            # pass and again for the backward pass (about 10 ms each for 256 Atari stacks); here once, same values
+            # after .to(memory_format=torch.channels_last): given an NCHW batch, mkldnn would convert it for the forward
+            # pass and again for the backward pass; here once, the same values
             x = x.contiguous(memory_format=torch.channels_last)
         return self.linear(self.convs(x))
 

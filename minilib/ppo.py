@@ -46,7 +46,11 @@ from minilib.seeding import device as pick_device
 
 @dataclass
 class PPOConfig:
-    """PPO's settings; the defaults are the reference code's (`paper` budget)."""
+    """PPO's settings; the defaults are the authors' (`paper` budget).
+
+    A field added here must default to what every committed run did: a run's manifest records only the PPO
+    settings its experiment overrode (its config's `ppo`), so a new default would change what a resumed or
+    repeated run does while its manifest still reads as the same settings."""
 
     total_steps: int = 100_000_000  # agent steps summed over all envs (the paper runs 1e8)
     n_envs: int = 128  # parallel environments

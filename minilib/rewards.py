@@ -30,8 +30,7 @@ def disagreement(preds: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"preds must have shape [K, B, D] (members, batch, features), got {tuple(preds.shape)}")
     if preds.shape[0] < 2:
         raise ValueError(f"disagreement needs at least 2 members, got K={preds.shape[0]}")
-    # written out, as deviations from the first member: exactly 0 when all agree, and faster on a CPU than
-    # torch.var over the members' dim (README, Speed)
+    # written out, as deviations from the first member: exactly 0 when all agree (torch.var's rounding is not)
     deviations = preds - preds[0]
     return ((deviations - deviations.mean(dim=0)) ** 2).mean(dim=0).mean(dim=-1)
 

@@ -13,9 +13,6 @@ from typing import Callable
 
 import numpy as np
 
-VERDICTS = ("supported", "reversed", "undecided")
-
-
 @dataclass(frozen=True)
 class Interval:
     """A statistic's value on the runs and its bootstrap interval at `level`."""

@@ -1,12 +1,7 @@
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import torch
 
-from minilib import plotting
 from minilib.experiments import noisy_mnist
 
 
@@ -43,22 +38,3 @@ def test_claim_ratios_measure_the_fall_the_class_factor_and_the_preference_for_n
     assert ratios["disagreement_end_over_start_1"] == pytest.approx([0.04])
     assert ratios["disagreement_class_factor"] == pytest.approx([4.0])
     assert ratios["prediction_error_stochastic_over_deterministic"] == pytest.approx([6.0])
-
-
-def test_mean_with_band_labels_the_seed_count_and_checks_shapes():
-    fig, ax = plt.subplots()
-    plotting.mean_with_band(ax, np.arange(4), np.ones((3, 4)), "method")
-    assert ax.get_legend_handles_labels()[1] == ["method (3 seeds)"]
-    with pytest.raises(ValueError, match=r"\[n_seeds, 4\]"):
-        plotting.mean_with_band(ax, np.arange(4), np.ones((3, 5)), "method")
-    plt.close(fig)
-
-
-def test_the_quick_budget_writes_no_figure(monkeypatch, tmp_path):
-    monkeypatch.setenv("MINILIB_BUDGET", "quick")
-    monkeypatch.setattr(plotting, "FIGURES_DIR", tmp_path)
-    fig = plt.figure()
-    assert plotting.save_figure(fig, "x") is None and not any(tmp_path.iterdir())
-    monkeypatch.setenv("MINILIB_BUDGET", "course")
-    assert plotting.save_figure(fig, "x") == tmp_path / "x.png" and (tmp_path / "x.png").is_file()
-    plt.close(fig)

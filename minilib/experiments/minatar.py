@@ -34,7 +34,7 @@ DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6,
 # its weight, tuned after the runs at weight 1 (the surrogate's gradient norm) collapsed the policy: the best of
 # DIFFERENTIABLE_WEIGHTS on seed 0 of both games (`best_differentiable_coef`), then reported on seeds 6-10 like weight 1
 DIFFERENTIABLE_WEIGHTS, DIFFERENTIABLE_TUNING_SEEDS = (0.01, 0.1, 1.0), (0,)
-TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose (whole-run means summed: 0.01 8.31, 0.1 8.61, 1 2.30)
+TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose on the committed tuning runs (notebook 05 prints them)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
 
 

@@ -19,6 +19,7 @@ import contextlib
 import csv
 import dataclasses
 import fcntl
+import hashlib
 import json
 import os
 import platform
@@ -120,6 +121,7 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
         manifest = results.read_manifest()
         if manifest.get("status") != "complete":
             continue
+        results.verify_complete()
         config = _rebuilt(config_class, manifest.get("config", {}))
         if config is None:
             raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
@@ -127,6 +129,19 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
         if run.matches(**where):
             runs.append(run)
     return sorted(runs, key=lambda run: (run.config.seed, run.name))
+
+
+@contextlib.contextmanager
+def _reading(path: Path):
+    """Turn what can go wrong reading a run's file (a folder in its place, no permission, bytes that are not UTF-8,
+    a field over the csv module's limit) into one line naming the file."""
+    try:
+        yield
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise RunRefused(f"{path} cannot be read ({type(error).__name__}: {error}); restore it from git or pass --restart") from None
+
+
+_JSON_KINDS = {dict: "an object", list: "an array", str: "a string", bool: "true or false", type(None): "null"}
 
 
 def _format(value) -> str:
@@ -145,27 +160,34 @@ class ResultsFile:
 
     @contextlib.contextmanager
     def lock(self):
-        """Hold the run's exclusive lock while the block runs: a second process on the same run is refused."""
-        self.lock_file.parent.mkdir(parents=True, exist_ok=True)
-        with self.lock_file.open("w") as handle:
+        """Hold the run's exclusive lock while the block runs: a second process on the same run is refused. Once
+        it is held, the temporary files of this run that a killed process left behind are deleted: only the
+        process holding the lock writes them, so none of them is being written."""
+        with _reading(self.lock_file):
+            self.lock_file.parent.mkdir(parents=True, exist_ok=True)
+            handle = self.lock_file.open("w")
+        with handle:
             try:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 raise RunRefused(f"{self.csv.stem} is being run by another process (it holds {self.lock_file}); "
                                  "wait for it, or stop it and run this command again") from None
+            for path in (self.csv, self.manifest, self.checkpoint):
+                for left_behind in path.parent.glob(f"{path.name}.*.tmp"):
+                    left_behind.unlink()
             yield
 
     def header(self) -> list[str]:
         if not self.csv.exists():
             return []
-        with self.csv.open(newline="") as handle:
+        with _reading(self.csv), self.csv.open(newline="") as handle:
             return next(csv.reader(handle), [])
 
     def rows(self) -> list[dict[str, str]]:
         """The CSV's rows; a row with more or fewer cells than the header is refused."""
         if not self.csv.exists():
             return []
-        with self.csv.open(newline="") as handle:
+        with _reading(self.csv), self.csv.open(newline="") as handle:
             rows = list(csv.DictReader(handle, restkey="\0extra", restval="\0missing"))
         for number, row in enumerate(rows, start=1):
             if "\0extra" in row or "\0missing" in row.values():
@@ -174,12 +196,55 @@ class ResultsFile:
         return rows
 
     def read_manifest(self) -> dict:
+        """The manifest: a JSON object whose `config` (where present) is an object and `sessions` a list."""
         if not self.manifest.exists():
             return {}
+        with _reading(self.manifest):
+            text = self.manifest.read_text()
         try:
-            return json.loads(self.manifest.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            manifest = json.loads(text)
+        except json.JSONDecodeError as error:
             raise RunRefused(f"{self.manifest} is not valid JSON ({error}); restore it from git or pass --restart") from None
+        expected = {"the manifest": (manifest, dict)}
+        if isinstance(manifest, dict):
+            expected |= {f'its "{name}"': (manifest[name], kind) for name, kind in (("config", dict), ("sessions", list)) if name in manifest}
+        for what, (value, kind) in expected.items():
+            if not isinstance(value, kind):
+                raise RunRefused(f"{self.manifest}: {what} is {_JSON_KINDS.get(type(value), 'a number')} where {_JSON_KINDS[kind]} "
+                                 "belongs; restore it from git or pass --restart")
+        return manifest
+
+    def checksum(self) -> str:
+        """The SHA-256 of the CSV's bytes, which the manifest of a complete run records."""
+        with _reading(self.csv):
+            return hashlib.sha256(self.csv.read_bytes()).hexdigest()
+
+    def verify_complete(self) -> None:
+        """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
+        its manifest records, or other bytes than its checksum (recorded since the checksum was added)."""
+        manifest, written = self.read_manifest(), len(self.rows())
+        if "rows" in manifest and written != manifest["rows"]:
+            raise RunRefused(f"{self.csv} holds {written} rows, but its run ended with {manifest['rows']} ({self.manifest}): "
+                             "restore it from git or pass --restart")
+        if "csv_sha256" in manifest and self.checksum() != manifest["csv_sha256"]:
+            raise RunRefused(f"{self.csv} is not the file its run ended with (its checksum differs from {self.manifest}'s): "
+                             "restore it from git or pass --restart")
+
+    def agree_with_settings(self, config, length_field: str) -> None:
+        """Refuse a manifest whose settings are not those of the checkpoint's run `config` (its length aside, which
+        a resume may extend): an edited seed must not be resumed as if it were the checkpoint's."""
+        manifest = self.read_manifest()
+        if "config" not in manifest:
+            return
+        made = _rebuilt(type(config), manifest["config"])
+        made_plain, config_plain = (plain(made) if made is not None else manifest["config"]), plain(config)
+        differing = sorted(name for name in set(made_plain) | set(config_plain)
+                           if name != length_field and made_plain.get(name) != config_plain.get(name))
+        if manifest.get("seed", config.seed) != config.seed:
+            differing = sorted({*differing, "seed"})
+        if differing:
+            raise RunRefused(f"{self.manifest}: its {', '.join(differing)} differ from the checkpoint {self.checkpoint}'s; "
+                             "restore the manifest from git, or pass --restart to run it again")
 
     def status(self) -> str | None:
         """The manifest's status ("running" or "complete"), or None before the first write."""

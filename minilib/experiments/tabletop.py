@@ -41,10 +41,9 @@ TUNING_SEEDS = (0, 1, 2)  # the seeds settings are chosen on
 REPORTED_SEEDS = (3, 4, 5, 6, 7)  # the fresh seeds every reported number comes from
 POLICY_STEPS_GRID = (1, 4, 16)  # the policy's steps a round that each method was tuned over
 # Each method's policy steps a round: the best of POLICY_STEPS_GRID on the tuning seeds of the 2D table, by the
-# mean interaction rate over 1,000 samples (`make tabletop-tuning`; `best_policy_steps` reads it off the runs).
-# The means for 1 / 4 / 16 steps: differentiable 0.69 / 0.58 / 0.74, differentiable_exact 0.75 / 0.78 / 0.81,
-# reinforce_curiosity 0.57 / 0.60 / 0.16, reinforce_disagreement 0.52 / 0.51 / 0.02 (random actions 0.04).
-# The differentiable policy's gradient needs no new sample; REINFORCE's steps after the first reuse the round's.
+# mean interaction rate over 1,000 samples (`make tabletop-tuning`; `best_policy_steps` reads it off the runs, and
+# notebook 04 prints each method's rates). The differentiable policy's gradient needs no new sample; REINFORCE's
+# steps after the first reuse the round's samples.
 POLICY_STEPS = {"differentiable": 16, "differentiable_exact": 16, "reinforce_curiosity": 4, "reinforce_disagreement": 1, "random": 1}
 # each budget's departures from TabletopConfig's defaults (the paper's sizes)
 SIZES = {
@@ -72,7 +71,7 @@ class TabletopConfig:
     k: int = 5  # ensemble members (disagreement)
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
-    lr_policy: float = 3e-3  # every policy's Adam learning rate, chosen on the tuning seeds (README, Sweeps)
+    lr_policy: float = 3e-3  # every policy's Adam learning rate, chosen alike for every method on the tuning seeds
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     model_steps: int = 4  # the models' minibatch steps after each round of n_envs samples, for every method

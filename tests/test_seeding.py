@@ -1,12 +1,35 @@
-"""Runs of different seeds share no environment stream: every vector env of the project, and the held-out test."""
+"""Seeds: seed_everything repeats a run, devices by name, and runs of different seeds share no environment stream
+(every vector env of the project, and the held-out test)."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 from minilib import seeding
 from minilib.envs import AtariVector, Tabletop2D
 from minilib.experiments import atari, noisy_tv, tabletop
+
+
+def test_seed_everything_repeats_torch_and_numpy():
+    seeding.seed_everything(3)
+    first = (torch.rand(4), np.random.rand(4))
+    generator = seeding.seed_everything(3)
+    second = (torch.rand(4), np.random.rand(4))
+    assert torch.equal(first[0], second[0]) and np.array_equal(first[1], second[1])
+    assert isinstance(generator, np.random.Generator)
+
+
+def test_seed_must_be_a_non_negative_integer():
+    with pytest.raises(ValueError, match="non-negative integer"):
+        seeding.seed_everything(-1)
+
+
+def test_device_auto_is_the_cpu_without_cuda_and_unknown_names_fail():
+    expected = "cuda" if torch.cuda.is_available() else "cpu"
+    assert seeding.device("auto").type == expected
+    with pytest.raises(ValueError, match="auto, cpu, cuda"):
+        seeding.device("tpu")
 
 
 def test_derived_seeds_are_repeatable_and_disjoint_across_runs_and_streams():

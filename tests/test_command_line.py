@@ -1,5 +1,5 @@
-"""The command line as a hostile user meets it: reruns without checkpoints, cut and garbled files, two
-processes on one run, shorter lengths, bad arguments, Ctrl-C. No result is lost, mixed or overwritten."""
+"""The command line's resume rules, as a hostile user meets them: reruns without checkpoints, cut, garbled or edited
+files, two processes on one run, shorter lengths, bad arguments, Ctrl-C, kill -9. No result is lost, mixed or overwritten."""
 
 import json
 import os
@@ -7,13 +7,16 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 import torch
 
 from minilib.__main__ import main
+from minilib.experiments import command
 from minilib.experiments.results import ResultsFile
+from minilib.experiments.runs import ResumableRun
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOM_RUN = ["tabletop", "--table", "2d", "--method", "random"]
@@ -199,3 +202,131 @@ def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_
     assert same_settings({"seed": 1}, Settings(seed=1)) and same_settings({"seed": 1, "coef": 0.0}, Settings(seed=1))
     assert not same_settings({"seed": 1}, Settings(seed=1, coef=1.0))  # the added field away from its default
     assert not same_settings({"seed": 2}, Settings(seed=1)) and not same_settings({"seed": 1, "gone": 3}, Settings(seed=1))
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda m: [m], "the manifest is an array where an object belongs"),
+    (lambda m: None, "the manifest is null where an object belongs"),
+    (lambda m: "complete", "the manifest is a string where an object belongs"),
+    (lambda m: {**m, "config": None}, 'its "config" is null where an object belongs'),
+    (lambda m: {**m, "sessions": "one"}, 'its "sessions" is a string where an array belongs'),
+])
+def test_a_manifest_of_the_wrong_shape_is_one_line_naming_it(cli, damage, message):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    results.manifest.write_text(json.dumps(damage(json.loads(results.manifest.read_text()))))
+    for extra in ([], ["--samples", "160"]):  # with its checkpoint, and with it gone (as on a fresh clone)
+        status, _, err = cli(*RANDOM_RUN, *extra)
+        assert status == 2 and message in err and str(results.manifest) in err and len(err.strip().splitlines()) == 1
+        results.checkpoint.unlink(missing_ok=True)
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda csv: csv.write_bytes(csv.read_bytes() + b"\xff\xfe,1\n"), "UnicodeDecodeError"),
+    (lambda csv: csv.write_text(csv.read_text() + "1" * 200_000 + "\n"), "field larger than field limit"),
+    (lambda csv: (csv.unlink(), csv.mkdir()), "IsADirectoryError"),
+])
+def test_a_csv_that_cannot_be_read_is_one_line_naming_it(cli, damage, message):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    damage(results.csv)
+    status, _, err = cli(*RANDOM_RUN, "--samples", "160")
+    assert status == 2 and message in err and str(results.csv) in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_folder_where_the_manifest_belongs_is_one_line_naming_it(cli):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    results.manifest.unlink()
+    results.manifest.mkdir()
+    status, _, err = cli(*RANDOM_RUN, "--samples", "160")
+    assert status == 2 and "IsADirectoryError" in err and str(results.manifest) in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda text: "\n".join(text.splitlines()[:-1]) + "\n", "holds 4 rows, but its run ended with 5"),
+    (lambda text: text.replace("\n80,", "\n81,", 1), "is not the file its run ended with"),
+])
+def test_a_complete_run_whose_csv_lost_a_row_or_a_value_is_refused_not_complete(cli, damage, message):
+    from minilib.experiments.results import RunRefused, load_runs
+
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()  # a fresh clone: no checkpoint to compare the rows with
+    results.csv.write_text(damage(results.csv.read_text()))
+    status, _, err = cli(*RANDOM_RUN)
+    assert status == 2 and message in err and str(results.csv) in err and "nothing to do" not in err
+    with pytest.raises(RunRefused, match=message):  # nor does a notebook read it
+        load_runs("tabletop", "quick", results.csv.parents[2])
+
+
+def test_a_manifest_whose_seed_was_edited_is_not_resumed_from_the_checkpoint_of_another(cli):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    manifest = json.loads(results.manifest.read_text())
+    results.manifest.write_text(json.dumps({**manifest, "seed": 7, "config": {**manifest["config"], "seed": 7}}))
+    before = snapshot(results)
+    status, _, err = cli(*RANDOM_RUN, "--samples", "160")
+    assert status == 2 and "its seed differ from the checkpoint" in err and str(results.manifest) in err
+    assert snapshot(results) == before
+
+
+def test_the_temporary_files_of_a_killed_checkpoint_write_are_cleaned_up_on_the_next_start(cli):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    left = [path.with_name(f"{path.name}.{pid}.tmp") for path in (results.checkpoint, results.manifest) for pid in (4_000_001, 4_000_002)]
+    for path in left:  # what kill -9 during each write leaves behind, one per killed process
+        path.write_bytes(b"half a file")
+    status, _, _ = cli(*RANDOM_RUN, "--samples", "160")
+    assert status is None and not any(path.exists() for path in left) and len(results.rows()) == 4
+
+
+@dataclass
+class CountConfig:
+    """A new suite's config, as the driver meets it: flags, a config built from them, a run name."""
+
+    seed: int = 0
+    rows: int = 3
+
+    @property
+    def run_name(self):
+        return f"count-seed{self.seed}"
+
+    @classmethod
+    def add_flags(cls, parser):
+        parser.add_argument("--seed", type=command.SEED, default=0)
+        parser.add_argument("--rows", type=command.LENGTH, default=None)
+
+    @classmethod
+    def from_flags(cls, flags, budget_name):
+        return cls(seed=flags.seed, **command.given(flags, rows="rows"))
+
+
+class CountRun(ResumableRun):
+    """Its run: one row a step, checkpointed by the driver like any other."""
+
+    LENGTH = "rows"
+
+    def __init__(self, config):
+        self.config, self.rows, self.wall_seconds = config, [], 0.0
+
+    @property
+    def rows_total(self):
+        return self.config.rows
+
+    def next_row(self):
+        self.rows.append({"row": len(self.rows) + 1, "value": 0.5 * (len(self.rows) + 1) + self.config.seed})
+        return self.rows[-1]
+
+    def length(self):
+        return {"rows_made": len(self.rows)}
+
+
+def test_an_experiment_the_driver_has_never_heard_of_runs_resumes_and_is_read_back(tmp_path, monkeypatch):
+    # a new suite is one module declaring EXPERIMENT: its config's flags and run name, and its run; no driver code
+    import minilib.__main__ as driver
+    from minilib.experiments.results import load_runs
+
+    count = command.Experiment("count", CountConfig, CountRun, help="counts")
+    monkeypatch.setattr(command, "registry", lambda: {"count": count})
+    monkeypatch.setattr(driver, "registry", lambda: {"count": count})
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    driver.main([*dirs, "count", "--seed", "2"])
+    driver.main([*dirs, "count", "--seed", "2", "--rows", "5"])  # extended from its checkpoint
+    (run,) = load_runs("count", "quick", tmp_path / "r")
+    assert run.config == CountConfig(seed=2, rows=5) and [r["value"] for r in run.rows] == [2.5, 3.0, 3.5, 4.0, 4.5]
+    assert [s["from_row"] for s in run.manifest["sessions"]] == [0, 3] and run.manifest["rows_made"] == 5

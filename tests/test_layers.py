@@ -1,0 +1,32 @@
+"""The library's layers (minilib/__init__.py): a module imports only from the layers below it, or from its own package."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+MINILIB = Path(__file__).resolve().parents[1] / "minilib"
+LAYERS = {"budget": 0, "seeding": 0, "memory": 0, "data": 0, "statistics": 0, "envs": 1, "nets": 1, "normalize": 1, "ensemble": 2,
+          "rewards": 3, "differentiable": 4, "ppo": 5, "explorers": 5, "experiments": 6, "plotting": 6, "checks": 6, "__main__": 7}
+
+
+def _imported(path: Path) -> set[str]:
+    """The top-level minilib modules that `path` imports."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "minilib":
+            parts = node.module.split(".")
+            found |= {parts[1]} if len(parts) > 1 else {alias.name for alias in node.names}
+        elif isinstance(node, ast.Import):
+            found |= {alias.name.split(".")[1] for alias in node.names if alias.name.startswith("minilib.")}
+    return found
+
+
+@pytest.mark.parametrize("path", sorted(p for p in MINILIB.rglob("*.py") if p.name != "__init__.py" or p.parent != MINILIB),
+                         ids=lambda p: str(p.relative_to(MINILIB)))
+def test_every_module_imports_only_from_the_layers_below_it(path):
+    relative = path.relative_to(MINILIB)
+    own = relative.parts[0] if len(relative.parts) > 1 else relative.stem
+    assert own in LAYERS, f"{relative} is in no layer: add it to minilib/__init__.py's table and to LAYERS"
+    upward = {name: LAYERS.get(name) for name in _imported(path) - {own} if LAYERS.get(name, 99) >= LAYERS[own]}
+    assert not upward, f"{relative} (layer {LAYERS[own]}) imports from its own layer or above: {upward}"
