@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results clean
+.PHONY: setup run test lint unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -23,8 +23,14 @@ run: $(STAMP)
 	    --ExecutePreprocessor.timeout=-1 "$$nb" || exit 1; \
 	done
 
-# Unit, property and "it learns" tests, then every notebook under nbval at the quick budget, then the course site.
-test: unit notebooks site
+# The formatter and linter, then unit, property and "it learns" tests, then every notebook under nbval at the quick
+# budget, then the course site.
+test: lint unit notebooks site
+
+# ruff (pyproject.toml): the tree as the formatter writes it, and no lint error
+lint: $(STAMP)
+	$(PYTHON) -m ruff format --check .
+	$(PYTHON) -m ruff check .
 
 unit: $(STAMP)
 	MINILIB_BUDGET=quick $(PYTHON) -m pytest -n 2 tests
