@@ -9,15 +9,16 @@ import copy
 import time
 
 import torch
+from _lib.record import write_results
 from torch.func import functional_call, stack_module_state, vmap
 
-from _lib.record import write_results
 from minilib.ensemble import ForwardEnsemble
 
 SIZES = {
     "Noisy MNIST (D=10, hidden 128, 1 block, B=64)": dict(feat_dim=10, hidden=128, n_blocks=1, batch=64, n_actions=1),
-    "Atari reference (D=512, hidden 512, 4 blocks, B=256)": dict(feat_dim=512, hidden=512, n_blocks=4, batch=256,
-                                                                 n_actions=18),
+    "Atari reference (D=512, hidden 512, 4 blocks, B=256)": dict(
+        feat_dim=512, hidden=512, n_blocks=4, batch=256, n_actions=18
+    ),
 }
 
 
@@ -59,13 +60,27 @@ def main() -> None:
 
         repeats = 200 if size["hidden"] < 512 else 20
         loop, vmapped = time_it(loop_step, repeats), time_it(vmapped_step, repeats)
-        print(f"{name}: loop {loop * 1e3:.2f} ms/update, vmap {vmapped * 1e3:.2f} ms/update, "
-              f"vmap / loop = {vmapped / loop:.2f} (above 1: the loop is faster)")
-        results[name] = {"loop_ms_per_update": loop * 1e3, "vmap_ms_per_update": vmapped * 1e3,
-                         "vmap_over_loop": vmapped / loop}
+        print(
+            f"{name}: loop {loop * 1e3:.2f} ms/update, vmap {vmapped * 1e3:.2f} ms/update, "
+            f"vmap / loop = {vmapped / loop:.2f} (above 1: the loop is faster)"
+        )
+        results[name] = {
+            "loop_ms_per_update": loop * 1e3,
+            "vmap_ms_per_update": vmapped * 1e3,
+            "vmap_over_loop": vmapped / loop,
+        }
         repeats_of[name] = repeats
-    write_results(__file__, results, {"members": 5, "sizes": SIZES, "repeats": repeats_of, "warm_up": 3,
-                                      "timed": "forward + backward + Adam step, the mean over the repeats"})
+    write_results(
+        __file__,
+        results,
+        {
+            "members": 5,
+            "sizes": SIZES,
+            "repeats": repeats_of,
+            "warm_up": 3,
+            "timed": "forward + backward + Adam step, the mean over the repeats",
+        },
+    )
 
 
 if __name__ == "__main__":

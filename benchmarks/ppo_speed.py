@@ -29,8 +29,8 @@ from typing import NamedTuple
 import gymnasium as gym
 import numpy as np
 import torch
-
 from _lib.record import write_results
+
 from minilib import ppo
 from minilib.envs.atari import AtariVector
 from minilib.envs.minatar import make_minatar
@@ -52,8 +52,9 @@ class ReplayedObservations(gym.vector.VectorEnv):
         self.single_observation_space, self.single_action_space = envs.single_observation_space, envs.single_action_space
         self.observation_space, self.action_space = envs.observation_space, envs.action_space
         rng = np.random.default_rng(0)
-        self.recorded = [envs.reset(seed=0)[0]] + [envs.step(rng.integers(self.single_action_space.n, size=self.num_envs))[0]
-                                                   for _ in range(n_recorded - 1)]
+        self.recorded = [envs.reset(seed=0)[0]] + [
+            envs.step(rng.integers(self.single_action_space.n, size=self.num_envs))[0] for _ in range(n_recorded - 1)
+        ]
         self.t = 0
         self.nothing = np.zeros(self.num_envs, dtype=bool)
 
@@ -75,12 +76,18 @@ def env_ceiling(envs: gym.vector.VectorEnv, n_steps: int = 200) -> float:
 
 
 EXPERIMENTS = {
-    "ALE Breakout": (lambda: AtariConfig.for_budget("course", game="Breakout"),
-                     lambda n: AtariVector("Breakout", n, sticky=True)),
-    "noisy-TV maze": (lambda: noisy_tv.NoisyTVConfig.for_budget("course"),
-                      lambda n: make_vector_env(partial(noisy_tv.make_maze, True, 200, None), n)),
-    "MinAtar Breakout": (lambda: MinAtarConfig.for_budget("course", game="breakout"),
-                         lambda n: make_vector_env(partial(make_minatar, "breakout", 0.25), n)),
+    "ALE Breakout": (
+        lambda: AtariConfig.for_budget("course", game="Breakout"),
+        lambda n: AtariVector("Breakout", n, sticky=True),
+    ),
+    "noisy-TV maze": (
+        lambda: noisy_tv.NoisyTVConfig.for_budget("course"),
+        lambda n: make_vector_env(partial(noisy_tv.make_maze, True, 200, None), n),
+    ),
+    "MinAtar Breakout": (
+        lambda: MinAtarConfig.for_budget("course", game="breakout"),
+        lambda n: make_vector_env(partial(make_minatar, "breakout", 0.25), n),
+    ),
 }
 
 
@@ -128,9 +135,11 @@ def setting_worker(experiment: str, label: str, connection) -> None:
 
 def main(rounds: int = 5) -> None:
     labels = [label for label in SETTINGS if label != "bf16 autocast" or has_fast_bf16()]
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
-          f"CPU capability {torch.backends.cpu.get_cpu_capability()}; "
-          f"PPO + disagreement at the course sizes, the median of {rounds} rounds, one update of each setting a round")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+        f"CPU capability {torch.backends.cpu.get_cpu_capability()}; "
+        f"PPO + disagreement at the course sizes, the median of {rounds} rounds, one update of each setting a round"
+    )
     spawn = multiprocessing.get_context("spawn")
     results = {}
     for name, (make_config, make_envs) in EXPERIMENTS.items():
@@ -158,22 +167,38 @@ def main(rounds: int = 5) -> None:
             process.join()
         median = {label: float(np.median(values)) for label, values in speeds.items()}
         ceiling, limit, before = median["ceiling"], median[LIMIT], median[BEFORE]
-        print(f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; "
-              f"compute-only limit (fp32 channels_last) {limit:,.0f}")
+        print(
+            f"\n{name}: {n_envs} envs; env ceiling {ceiling:,.0f} agent steps/s; "
+            f"compute-only limit (fp32 channels_last) {limit:,.0f}"
+        )
         results[name] = {"n_envs": n_envs, "env_ceiling": ceiling, "compute_only_limit": limit, "settings": {}}
         for label in (label for label in labels if label != LIMIT):
             speed = median[label]
             spread = f"{min(speeds[label]):,.0f}-{max(speeds[label]):,.0f}"
-            print(f"  {label:37s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "
-                  f"{speed / limit:.2f} of the limit, {speed / before:.2f}x before")
-            results[name]["settings"][label] = {"median": speed, "min": min(speeds[label]), "max": max(speeds[label]),
-                                                "of_ceiling": speed / ceiling, "of_limit": speed / limit,
-                                                "x_before": speed / before}
-    write_results(__file__, results, {
-        "unit": "agent steps/s, the median over the rounds (min, max: the rounds' spread)", "rounds": rounds,
-        "budget": "course",
-        "cpu_capability": torch.backends.cpu.get_cpu_capability(), "fast_bf16": has_fast_bf16(),
-        "compared_settings": {label: SETTINGS[label]._asdict() for label in labels}})
+            print(
+                f"  {label:37s} {speed:7,.0f} agent steps/s (rounds {spread:>13s}) = {speed / ceiling:.3f} of the ceiling, "
+                f"{speed / limit:.2f} of the limit, {speed / before:.2f}x before"
+            )
+            results[name]["settings"][label] = {
+                "median": speed,
+                "min": min(speeds[label]),
+                "max": max(speeds[label]),
+                "of_ceiling": speed / ceiling,
+                "of_limit": speed / limit,
+                "x_before": speed / before,
+            }
+    write_results(
+        __file__,
+        results,
+        {
+            "unit": "agent steps/s, the median over the rounds (min, max: the rounds' spread)",
+            "rounds": rounds,
+            "budget": "course",
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "fast_bf16": has_fast_bf16(),
+            "compared_settings": {label: SETTINGS[label]._asdict() for label in labels},
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -9,8 +9,8 @@ counted), timed after a warm-up block. Run on an otherwise idle machine:
 import time
 
 import torch
-
 from _lib.record import write_results
+
 from minilib.experiments import tabletop
 
 SAMPLES, WARM_UP = 300, 100
@@ -34,9 +34,18 @@ def main() -> None:
         for method in tabletop.METHODS:
             results[table][method] = samples_per_second(table, method)
             print(f"{table} {method:32s} {results[table][method]:7.1f} samples/s", flush=True)
-    write_results(__file__, {"samples_per_s": results},
-                  {"budget": "course", "size": course.size, "rotations": course.rotations, "samples": SAMPLES,
-                   "warm_up": WARM_UP, "policy_steps": tabletop.POLICY_STEPS})
+    write_results(
+        __file__,
+        {"samples_per_s": results},
+        {
+            "budget": "course",
+            "size": course.size,
+            "rotations": course.rotations,
+            "samples": SAMPLES,
+            "warm_up": WARM_UP,
+            "policy_steps": tabletop.POLICY_STEPS,
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -10,8 +10,8 @@ renders per second of one observation (RGB + depth). Run: OMP_NUM_THREADS=1 .ven
 import time
 
 import numpy as np
-
 from _lib.record import write_results
+
 from minilib.envs import Tabletop2D, Tabletop3D
 from minilib.envs.tabletop import encode_action, table_to_pixel
 
@@ -66,8 +66,9 @@ def main() -> None:
             print(f"{cls.__name__} {size}px R={rotations}: " + ", ".join(parts), flush=True)
             results[f"{cls.__name__} {size}px R={rotations}"] = result
             env.close()
-    write_results(__file__, results,
-                  {"sizes_and_rotations": SETTINGS, "n_objects": N_OBJECTS, "steps": STEPS, "renders": RENDERS})
+    write_results(
+        __file__, results, {"sizes_and_rotations": SETTINGS, "n_objects": N_OBJECTS, "steps": STEPS, "renders": RENDERS}
+    )
 
 
 if __name__ == "__main__":

@@ -5,8 +5,19 @@ project = "Exploration by disagreement: a course"
 author = "the disagreement-exploration developers"
 extensions = ["myst_nb", "sphinx-mathjax-offline"]  # MathJax from the site itself, not a CDN
 root_doc = "docs/index"
-exclude_patterns = [".venv", "build", "data", "tests", "minilib", "benchmarks", ".ci", "**/.ipynb_checkpoints", ".pytest_cache",
-                    "*.egg-info", "MUJOCO_LOG.TXT"]
+exclude_patterns = [
+    ".venv",
+    "build",
+    "data",
+    "tests",
+    "minilib",
+    "benchmarks",
+    ".ci",
+    "**/.ipynb_checkpoints",
+    ".pytest_cache",
+    "*.egg-info",
+    "MUJOCO_LOG.TXT",
+]
 include_patterns = ["docs/*.md", "notebooks/*.ipynb"]
 nb_execution_mode = "off"  # the notebooks are committed executed at the course budget
 myst_enable_extensions = ["dollarmath", "amsmath", "html_image"]

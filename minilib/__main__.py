@@ -32,7 +32,9 @@ class Stopped(Exception):
     """Ctrl-C: the run stopped at a row boundary, its checkpoint holding every row written."""
 
 
-def run_resumable(experiment: str, run_name: str, config, build: Callable[[object], ResumableRun], args: argparse.Namespace) -> ResultsFile:
+def run_resumable(
+    experiment: str, run_name: str, config, build: Callable[[object], ResumableRun], args: argparse.Namespace
+) -> ResultsFile:
     """Start `build(config)`, or resume its checkpoint, and append its rows to the CSV until done,
     checkpointing after each (one per PPO update, or per logged block of tabletop samples), holding the
     run's lock throughout."""
@@ -49,14 +51,28 @@ def run_resumable(experiment: str, run_name: str, config, build: Callable[[objec
         else:
             results.agree_with_settings(run.config, run.LENGTH)
             _go_on_as_asked(results, run, config)
-        results.agree_with(run.rows[:run.rows_done])
+        results.agree_with(run.rows[: run.rows_done])
         if run.done and results.status() == "complete":  # finished already at this length: nothing to run or record
             return results
-        results.write_manifest(start_row=run.rows_done, resumed=run.RESUMED, experiment=experiment, run=run_name, seed=config.seed,
-                               budget=args.budget, config=dataclasses.asdict(config), status="running")
+        results.write_manifest(
+            start_row=run.rows_done,
+            resumed=run.RESUMED,
+            experiment=experiment,
+            run=run_name,
+            seed=config.seed,
+            budget=args.budget,
+            config=dataclasses.asdict(config),
+            status="running",
+        )
         _make_rows(results, run)
-        results.write_manifest(status="complete", rows=run.rows_done, csv_sha256=results.checksum(), **run.length(),
-                               wall_seconds=round(run.wall_seconds, 1), **run.summary())
+        results.write_manifest(
+            status="complete",
+            rows=run.rows_done,
+            csv_sha256=results.checksum(),
+            **run.length(),
+            wall_seconds=round(run.wall_seconds, 1),
+            **run.summary(),
+        )
     return results
 
 
@@ -69,21 +85,27 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
         print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
         return results
     state = "complete with other settings" if manifest.get("status") == "complete" else "unfinished"
-    raise RunRefused(f"{results.csv} holds {len(results.rows())} rows of a run {state}, and there is no checkpoint "
-                     f"{results.checkpoint} to go on from; pass --restart to delete them and run it again from its start")
+    raise RunRefused(
+        f"{results.csv} holds {len(results.rows())} rows of a run {state}, and there is no checkpoint "
+        f"{results.checkpoint} to go on from; pass --restart to delete them and run it again from its start"
+    )
 
 
 def _go_on_as_asked(results: ResultsFile, run: ResumableRun, config) -> None:
     """Extend the checkpoint's run to the asked length, refusing other settings or a length its rows exceed."""
     length = getattr(config, run.LENGTH)
     if dataclasses.replace(run.config, **{run.LENGTH: length}) != config:
-        raise RunRefused(f"the checkpoint {results.checkpoint} was made with other settings ({run.config}); pass the same "
-                         "arguments to resume it, or --restart to run it again with these")
+        raise RunRefused(
+            f"the checkpoint {results.checkpoint} was made with other settings ({run.config}); pass the same "
+            "arguments to resume it, or --restart to run it again with these"
+        )
     made = getattr(run.config, run.LENGTH)
     run.extend(length)
     if run.rows_done > run.rows_total:
-        raise RunRefused(f"{results.csv} holds {run.rows_done} rows already (of a run of {run.LENGTH} {made}), more than "
-                         f"{run.LENGTH} {length} makes; ask for at least as many, or pass --restart")
+        raise RunRefused(
+            f"{results.csv} holds {run.rows_done} rows already (of a run of {run.LENGTH} {made}), more than "
+            f"{run.LENGTH} {length} makes; ask for at least as many, or pass --restart"
+        )
 
 
 @contextlib.contextmanager
@@ -113,8 +135,9 @@ def _make_rows(results: ResultsFile, run: ResumableRun) -> None:
                     results.save_checkpoint(run)
                 bar.update(1)
         except KeyboardInterrupt:
-            raise Stopped(f"stopped after row {len(results.rows())} of {run.rows_total} of {results.csv}; "
-                          "resume with the same command") from None
+            raise Stopped(
+                f"stopped after row {len(results.rows())} of {run.rows_total} of {results.csv}; resume with the same command"
+            ) from None
 
 
 def run_experiment(experiment: Experiment, args: argparse.Namespace) -> ResultsFile:
@@ -138,7 +161,9 @@ def parser() -> argparse.ArgumentParser:
     top.add_argument("--budget", choices=budget.BUDGETS, default=None, help="run sizes (default: $MINILIB_BUDGET or course)")
     top.add_argument("--results-dir", type=Path, default=None, help="where the CSV and JSON go (default data/results)")
     top.add_argument("--checkpoints-dir", type=Path, default=None, help="where checkpoints go (default data/checkpoints)")
-    top.add_argument("--restart", action="store_true", help="delete the run's rows, manifest and checkpoint and run it again from its start")
+    top.add_argument(
+        "--restart", action="store_true", help="delete the run's rows, manifest and checkpoint and run it again from its start"
+    )
     commands = top.add_subparsers(dest="experiment", required=True, metavar="experiment")
     for experiment in registry().values():
         flags = commands.add_parser(experiment.name, help=experiment.help)

@@ -43,8 +43,14 @@ def _attempt(candidate: Callable, *args, what: str = "your formula"):
         return None, CheckResult(False, f"Your function raised {type(error).__name__}: {error}")
 
 
-def _check_formula(candidate: Callable[..., float], cases: list[tuple], expected: Callable[..., float],
-                   mistakes: dict[str, tuple[Callable[..., float], str]], not_yet: Callable[..., str], correct: str) -> CheckResult:
+def _check_formula(
+    candidate: Callable[..., float],
+    cases: list[tuple],
+    expected: Callable[..., float],
+    mistakes: dict[str, tuple[Callable[..., float], str]],
+    not_yet: Callable[..., str],
+    correct: str,
+) -> CheckResult:
     """A learner's scalar formula against `expected` on every case; a known mistake is named with its hint."""
     for case in cases:
         answer, failed = _attempt(candidate, *case)
@@ -62,14 +68,24 @@ def _check_formula(candidate: Callable[..., float], cases: list[tuple], expected
 
 # --- notebook 01: noisy MNIST ---
 IRREDUCIBLE_MISTAKES: dict[str, tuple[Callable[[int, int], float], str]] = {
-    "summed over dims": (lambda n, d: 1 - 1 / n, "that is the variance summed over the dims; minilib (and the authors' code) "
-                                                 "average the squared error over the D dims: divide by D."),
-    "one dim's variance": (lambda n, d: (1 / n) * (1 - 1 / n), "that is the variance of one of the n dims that can light up; "
-                                                               "there are n of them, each with the same variance."),
-    "a standard deviation": (lambda n, d: float((n * (1 / n) * (1 - 1 / n)) ** 0.5 / d),
-                             "squared error is a variance, not a standard deviation: no square root."),
-    "zero": (lambda n, d: 0.0, "the best model predicts the mean next feature, (1/n, ..., 1/n) on the n outcomes' dims, "
-                               "and every actual outcome is a one-hot vector some distance from it."),
+    "summed over dims": (
+        lambda n, d: 1 - 1 / n,
+        "that is the variance summed over the dims; minilib (and the authors' code) "
+        "average the squared error over the D dims: divide by D.",
+    ),
+    "one dim's variance": (
+        lambda n, d: (1 / n) * (1 - 1 / n),
+        "that is the variance of one of the n dims that can light up; there are n of them, each with the same variance.",
+    ),
+    "a standard deviation": (
+        lambda n, d: float((n * (1 / n) * (1 - 1 / n)) ** 0.5 / d),
+        "squared error is a variance, not a standard deviation: no square root.",
+    ),
+    "zero": (
+        lambda n, d: 0.0,
+        "the best model predicts the mean next feature, (1/n, ..., 1/n) on the n outcomes' dims, "
+        "and every actual outcome is a one-hot vector some distance from it.",
+    ),
 }
 
 
@@ -77,11 +93,17 @@ def check_irreducible_error(candidate: Callable[[int, int], float]) -> CheckResu
     """Check a learner's `candidate(n, d)`: the least mean squared error (averaged over the d dims) of any
     prediction of a one-hot d-dim feature that is uniform over n of its dims."""
     return _check_formula(
-        candidate, [(8, 10), (2, 2), (5, 7)], lambda n, d: (1 - 1 / n) / d, IRREDUCIBLE_MISTAKES,
-        lambda answer, n, d: (f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims is 1 "
-                              "with chance 1/n; add up their variances and average over all d dims."),
+        candidate,
+        [(8, 10), (2, 2), (5, 7)],
+        lambda n, d: (1 - 1 / n) / d,
+        IRREDUCIBLE_MISTAKES,
+        lambda answer, n, d: (
+            f"Not yet: for n = {n}, d = {d} the answer is not {answer:.4f}. Hint: each of the n dims is 1 "
+            "with chance 1/n; add up their variances and average over all d dims."
+        ),
         "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, one outcome, it is 0. "
-        "No amount of training takes a forward model below it.")
+        "No amount of training takes a forward model below it.",
+    )
 
 
 def _disagreement_cases() -> list[torch.Tensor]:
@@ -121,25 +143,37 @@ def check_disagreement(candidate: Callable[[torch.Tensor], torch.Tensor]) -> Che
         if not torch.is_tensor(answer):
             return _report(CheckResult(False, f"Return a torch tensor of shape [B]; you returned a {type(answer).__name__}."))
         if answer.shape != expected.shape:
-            return _report(CheckResult(False, f"For preds of shape {list(preds.shape)} [K, B, D] the reward has shape "
-                                              f"{list(expected.shape)} [B]; yours has shape {list(answer.shape)}."))
+            return _report(
+                CheckResult(
+                    False,
+                    f"For preds of shape {list(preds.shape)} [K, B, D] the reward has shape "
+                    f"{list(expected.shape)} [B]; yours has shape {list(answer.shape)}.",
+                )
+            )
         if torch.allclose(answer.float(), expected, atol=1e-6, rtol=1e-5):
             continue
         for name, (mistakes, hint) in DISAGREEMENT_MISTAKES.items():
             if any(torch.allclose(answer.float(), mistake(preds), atol=1e-6, rtol=1e-5) for mistake in mistakes):
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, "Not yet: the shape is right but the values differ from eq. 1. Take the mean "
-                                          "of the K predictions, the squared distance of each to it, average over K, "
-                                          "then over D."))
-    return _report(CheckResult(True, "Correct: your function matches eq. 1 (population variance over members, mean over dims)."))
+        return _report(
+            CheckResult(
+                False,
+                "Not yet: the shape is right but the values differ from eq. 1. Take the mean "
+                "of the K predictions, the squared distance of each to it, average over K, "
+                "then over D.",
+            )
+        )
+    return _report(
+        CheckResult(True, "Correct: your function matches eq. 1 (population variance over members, mean over dims).")
+    )
 
 
 # --- notebook 02: rewards under noise ---
 TV_NOISE_HINTS = {
     "prediction_error": "prediction error's reward for pressing is the part of the next TV image it cannot predict: "
-                        "the noisier the TV, the larger that part, and it never goes away.",
+    "the noisier the TV, the larger that part, and it never goes away.",
     "disagreement": "disagreement's reward for pressing is the spread of the members' predictions, and trained with "
-                    "squared error every member converges to the same mean image however noisy the TV is.",
+    "squared error every member converges to the same mean image however noisy the TV is.",
 }
 
 
@@ -155,7 +189,11 @@ def check_tv_noise_answer(answer: str | None, pulls: dict[str, float]) -> CheckR
     grows_most = max(pulls, key=pulls.get)
     measured = ", ".join(f"{name} x{value:.1f}" for name, value in pulls.items())
     if answer != grows_most:
-        return _report(CheckResult(False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"))
+        return _report(
+            CheckResult(
+                False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"
+            )
+        )
     return _report(CheckResult(True, f"Correct ({measured}): {TV_NOISE_HINTS.get(answer, '')}"))
 
 
@@ -167,24 +205,34 @@ def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float, episodic: boo
 
 
 RETURN_MISTAKES: dict[str, tuple[Callable[..., np.ndarray], str]] = {
-    "the same for both": (lambda r, d, g, episodic: _returns(r, d, g, True),
-                          "the intrinsic return is non-episodic: an episode's end does not end what the agent has yet to "
-                          "learn, so the return runs on into the next episode (no cut at dones)."),
-    "never cut": (lambda r, d, g, episodic: _returns(r, d, g, False),
-                  "the game's (extrinsic) return is episodic: after the step where an episode ends, nothing of the next "
-                  "episode is owed to it (cut at dones)."),
-    "cut one step early": (lambda r, d, g, episodic: _returns(r, np.roll(d, -1) if episodic else d, g, episodic),
-                           "dones[t] says the episode ended *after* step t: step t keeps its own reward, only what comes "
-                           "after it is cut."),
-    "undiscounted": (lambda r, d, g, episodic: _returns(r, d, 1.0, episodic), "each step further away counts gamma times less."),
+    "the same for both": (
+        lambda r, d, g, episodic: _returns(r, d, g, True),
+        "the intrinsic return is non-episodic: an episode's end does not end what the agent has yet to "
+        "learn, so the return runs on into the next episode (no cut at dones).",
+    ),
+    "never cut": (
+        lambda r, d, g, episodic: _returns(r, d, g, False),
+        "the game's (extrinsic) return is episodic: after the step where an episode ends, nothing of the next "
+        "episode is owed to it (cut at dones).",
+    ),
+    "cut one step early": (
+        lambda r, d, g, episodic: _returns(r, np.roll(d, -1) if episodic else d, g, episodic),
+        "dones[t] says the episode ended *after* step t: step t keeps its own reward, only what comes after it is cut.",
+    ),
+    "undiscounted": (
+        lambda r, d, g, episodic: _returns(r, d, 1.0, episodic),
+        "each step further away counts gamma times less.",
+    ),
 }
 
 
 def check_returns(candidate: Callable[[np.ndarray, np.ndarray, float, bool], np.ndarray]) -> CheckResult:
     """Check a learner's `candidate(rewards [T], dones [T], gamma, episodic) -> returns [T]`: the discounted sum
     of the rewards from each step to the rollout's end, cut after each done where `episodic`."""
-    cases = [(np.array([0, 0, 1, 0, 0, 5], np.float32), np.array([0, 0, 1, 0, 0, 0], bool), 0.9),
-             (np.array([1, 2, 3, 4], np.float32), np.array([0, 1, 0, 1], bool), 0.5)]
+    cases = [
+        (np.array([0, 0, 1, 0, 0, 5], np.float32), np.array([0, 0, 1, 0, 0, 0], bool), 0.9),
+        (np.array([1, 2, 3, 4], np.float32), np.array([0, 1, 0, 1], bool), 0.5),
+    ]
     for rewards, dones, gamma in cases:
         for episodic in (True, False):
             expected = _returns(rewards, dones, gamma, episodic)
@@ -198,26 +246,47 @@ def check_returns(candidate: Callable[[np.ndarray, np.ndarray, float, bool], np.
                 wrong = mistake(rewards, dones, gamma, episodic)
                 if answer.shape == wrong.shape and np.allclose(answer, wrong, atol=1e-5) and not np.allclose(wrong, expected):
                     return _report(CheckResult(False, f"Not yet ({name}, episodic={episodic}): {hint}"))
-            return _report(CheckResult(False, f"Not yet: for rewards {rewards.tolist()}, dones {dones.astype(int).tolist()}, "
-                                              f"gamma {gamma}, episodic={episodic} the returns are {np.round(expected, 4).tolist()}, "
-                                              f"not {np.round(answer, 4).tolist()}. Hint: run backwards, G = r + gamma * G."))
-    return _report(CheckResult(True, "Correct: the episodic return forgets the next episode's rewards, the non-episodic one "
-                                     "does not; PPO (notebook 03) computes both with GAE, V_ext on the first, V_int on the second."))
+            return _report(
+                CheckResult(
+                    False,
+                    f"Not yet: for rewards {rewards.tolist()}, dones {dones.astype(int).tolist()}, "
+                    f"gamma {gamma}, episodic={episodic} the returns are {np.round(expected, 4).tolist()}, "
+                    f"not {np.round(answer, 4).tolist()}. Hint: run backwards, G = r + gamma * G.",
+                )
+            )
+    return _report(
+        CheckResult(
+            True,
+            "Correct: the episodic return forgets the next episode's rewards, the non-episodic one "
+            "does not; PPO (notebook 03) computes both with GAE, V_ext on the first, V_int on the second.",
+        )
+    )
 
 
 # --- notebook 03: PPO on intrinsic reward ---
 CLIPPED_SURROGATE_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor], str]] = {
-    "the objective, not the loss": (lambda r, a, c: -clipped_surrogate_loss(r, a, c),
-                                    "that is the surrogate PPO maximises; an optimiser minimises, so return its negative."),
-    "max instead of min": (lambda r, a, c: -torch.max(r * a, r.clamp(1 - c, 1 + c) * a).mean(),
-                           "the min makes the objective a pessimistic bound: a step is never paid for pushing the ratio "
-                           "past 1 +- eps in the direction the advantage favours; the max would pay it."),
-    "no clipping": (lambda r, a, c: -(r * a).mean(), "that is the unclipped surrogate, which lets one update move the policy as far as it likes."),
-    "only the clipped term": (lambda r, a, c: -(r.clamp(1 - c, 1 + c) * a).mean(),
-                              "with only the clipped term, a ratio that has moved the wrong way past the clip gets no "
-                              "gradient to come back; the min keeps the unclipped term where it is the smaller."),
-    "the advantage clipped": (lambda r, a, c: -torch.min(r * a, r * a.clamp(1 - c, 1 + c)).mean(),
-                              "eps clips the probability ratio pi / pi_old, not the advantage."),
+    "the objective, not the loss": (
+        lambda r, a, c: -clipped_surrogate_loss(r, a, c),
+        "that is the surrogate PPO maximises; an optimiser minimises, so return its negative.",
+    ),
+    "max instead of min": (
+        lambda r, a, c: -torch.max(r * a, r.clamp(1 - c, 1 + c) * a).mean(),
+        "the min makes the objective a pessimistic bound: a step is never paid for pushing the ratio "
+        "past 1 +- eps in the direction the advantage favours; the max would pay it.",
+    ),
+    "no clipping": (
+        lambda r, a, c: -(r * a).mean(),
+        "that is the unclipped surrogate, which lets one update move the policy as far as it likes.",
+    ),
+    "only the clipped term": (
+        lambda r, a, c: -(r.clamp(1 - c, 1 + c) * a).mean(),
+        "with only the clipped term, a ratio that has moved the wrong way past the clip gets no "
+        "gradient to come back; the min keeps the unclipped term where it is the smaller.",
+    ),
+    "the advantage clipped": (
+        lambda r, a, c: -torch.min(r * a, r * a.clamp(1 - c, 1 + c)).mean(),
+        "eps clips the probability ratio pi / pi_old, not the advantage.",
+    ),
 }
 
 
@@ -233,23 +302,41 @@ def check_clipped_surrogate(candidate: Callable[[torch.Tensor, torch.Tensor, flo
     if not torch.is_tensor(answer) or answer.numel() != 1:
         return _report(CheckResult(False, "Return one number, the loss averaged over the batch, as a torch tensor."))
     if torch.allclose(answer.float(), expected, atol=1e-6):
-        return _report(CheckResult(True, "Correct: the clip stops paying a step once the ratio has left [1 - eps, 1 + eps] on "
-                                         "the side the advantage favours, so one rollout cannot pull the policy far."))
+        return _report(
+            CheckResult(
+                True,
+                "Correct: the clip stops paying a step once the ratio has left [1 - eps, 1 + eps] on "
+                "the side the advantage favours, so one rollout cannot pull the policy far.",
+            )
+        )
     for name, (mistake, hint) in CLIPPED_SURROGATE_MISTAKES.items():
         if torch.allclose(answer.float(), mistake(ratio, advantage, 0.1), atol=1e-6):
             return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-    return _report(CheckResult(False, f"Not yet: the loss is {expected.item():.4f}, not {answer.item():.4f}. Take both terms, "
-                                      "ratio * A and the clipped ratio times A, their min per sample, then minus the mean."))
+    return _report(
+        CheckResult(
+            False,
+            f"Not yet: the loss is {expected.item():.4f}, not {answer.item():.4f}. Take both terms, "
+            "ratio * A and the clipped ratio times A, their min per sample, then minus the mean.",
+        )
+    )
 
 
 STICKY_ERROR_MISTAKES: dict[str, tuple[Callable[[float], float], str]] = {
-    "one coordinate": (lambda p: p * (1 - p),
-                       "that is the error on one of the two cells; the one-hot outcome errs on both, the cell it left "
-                       "and the cell it went to: sum over the cells of p_i (1 - p_i)."),
-    "the probability": (lambda p: p, "the chance of a repeat is not the error: the best prediction is the mean "
-                                     "(1 - p) * new + p * old, and both outcomes are some distance from it."),
-    "a perfect model errs not": (lambda p: 0.0, "a model can learn the mean outcome but not which outcome the coin gives: "
-                                                "the squared error of the mean is the outcome's variance, and it stays."),
+    "one coordinate": (
+        lambda p: p * (1 - p),
+        "that is the error on one of the two cells; the one-hot outcome errs on both, the cell it left "
+        "and the cell it went to: sum over the cells of p_i (1 - p_i).",
+    ),
+    "the probability": (
+        lambda p: p,
+        "the chance of a repeat is not the error: the best prediction is the mean "
+        "(1 - p) * new + p * old, and both outcomes are some distance from it.",
+    ),
+    "a perfect model errs not": (
+        lambda p: 0.0,
+        "a model can learn the mean outcome but not which outcome the coin gives: "
+        "the squared error of the mean is the outcome's variance, and it stays.",
+    ),
 }
 
 
@@ -263,19 +350,34 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
             return _report(failed)
         prediction_error, disagreement_value = map(float, answer)
         if abs(disagreement_value) > 1e-9:
-            return _report(CheckResult(False, f"Not yet (disagreement {disagreement_value:.4g} at p = {p}): every member, trained "
-                                              "with squared error on the same kind of outcomes, converges to the same mean "
-                                              "prediction; what is left between members is their spread, and it goes to 0."))
+            return _report(
+                CheckResult(
+                    False,
+                    f"Not yet (disagreement {disagreement_value:.4g} at p = {p}): every member, trained "
+                    "with squared error on the same kind of outcomes, converges to the same mean "
+                    "prediction; what is left between members is their spread, and it goes to 0.",
+                )
+            )
         if abs(prediction_error - 2 * p * (1 - p)) < 1e-9:
             continue
         for name, (mistake, hint) in STICKY_ERROR_MISTAKES.items():
             if abs(prediction_error - mistake(p)) < 1e-9:
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, f"Not yet: at p = {p} the prediction error is not {prediction_error:.4f}. Hint: the best "
-                                          "prediction is the mean outcome; its error is the expected squared distance to it."))
-    return _report(CheckResult(True, "Correct: prediction error 2p(1 - p) (0.375 at p = 0.25), for ever, wherever a new action "
-                                     "is taken; disagreement 0 once the members have seen enough. Sticky actions pay the "
-                                     "prediction-error agent for changing its mind, and the disagreement agent nothing."))
+        return _report(
+            CheckResult(
+                False,
+                f"Not yet: at p = {p} the prediction error is not {prediction_error:.4f}. Hint: the best "
+                "prediction is the mean outcome; its error is the expected squared distance to it.",
+            )
+        )
+    return _report(
+        CheckResult(
+            True,
+            "Correct: prediction error 2p(1 - p) (0.375 at p = 0.25), for ever, wherever a new action "
+            "is taken; disagreement 0 once the members have seen enough. Sticky actions pay the "
+            "prediction-error agent for changing its mind, and the disagreement agent nothing.",
+        )
+    )
 
 
 # --- notebook 04: differentiable exploration on a tabletop ---
@@ -291,39 +393,71 @@ def check_straight_through(candidate: Callable[[torch.Tensor], torch.Tensor]) ->
     if failed is not None:
         return _report(failed)
     if not isinstance(sample, torch.Tensor) or sample.shape != logits.shape:
-        return _report(CheckResult(False, f"Return a tensor of the logits' shape {tuple(logits.shape)}, one one-hot row per state."))
+        return _report(
+            CheckResult(False, f"Return a tensor of the logits' shape {tuple(logits.shape)}, one one-hot row per state.")
+        )
     values = sample.detach()
     if not (torch.all((values == 0) | (values == 1)) and torch.all(values.sum(-1) == 1)):
         if torch.allclose(values, torch.softmax(logits, -1).detach(), atol=1e-6):
-            return _report(CheckResult(False, "Not yet (the probabilities): forward, the sample must be an exact one-hot action, "
-                                              "the one the agent takes; only its gradient is the softmax's."))
+            return _report(
+                CheckResult(
+                    False,
+                    "Not yet (the probabilities): forward, the sample must be an exact one-hot action, "
+                    "the one the agent takes; only its gradient is the softmax's.",
+                )
+            )
         return _report(CheckResult(False, "Not yet: forward, every row must be one-hot (one 1, the rest 0)."))
     if len(torch.unique(flat.detach().argmax(-1))) == 1:
-        return _report(CheckResult(False, "Not yet (argmax): with equal logits every action is as likely, yet your rows all pick "
-                                          "the same one; draw the action from the softmax (torch.multinomial)."))
+        return _report(
+            CheckResult(
+                False,
+                "Not yet (argmax): with equal logits every action is as likely, yet your rows all pick "
+                "the same one; draw the action from the softmax (torch.multinomial).",
+            )
+        )
     if not sample.requires_grad:
-        return _report(CheckResult(False, "Not yet (no gradient): a one-hot has no gradient of its own; add "
-                                          "probs - probs.detach(), which is zero forward and the softmax's gradient backward."))
-    grad, = torch.autograd.grad((sample * weights).sum(), logits)
-    softmax_grad, = torch.autograd.grad((torch.softmax(logits, -1) * weights).sum(), logits)
-    log_softmax_grad, = torch.autograd.grad((torch.log_softmax(logits, -1) * weights).sum(), logits)
+        return _report(
+            CheckResult(
+                False,
+                "Not yet (no gradient): a one-hot has no gradient of its own; add "
+                "probs - probs.detach(), which is zero forward and the softmax's gradient backward.",
+            )
+        )
+    (grad,) = torch.autograd.grad((sample * weights).sum(), logits)
+    (softmax_grad,) = torch.autograd.grad((torch.softmax(logits, -1) * weights).sum(), logits)
+    (log_softmax_grad,) = torch.autograd.grad((torch.log_softmax(logits, -1) * weights).sum(), logits)
     if torch.allclose(grad, log_softmax_grad, atol=1e-5):
-        return _report(CheckResult(False, "Not yet (log-probabilities): that is REINFORCE's gradient; straight-through passes "
-                                          "the gradient of the probabilities themselves, softmax(logits)."))
+        return _report(
+            CheckResult(
+                False,
+                "Not yet (log-probabilities): that is REINFORCE's gradient; straight-through passes "
+                "the gradient of the probabilities themselves, softmax(logits).",
+            )
+        )
     if not torch.allclose(grad, softmax_grad, atol=1e-5):
         return _report(CheckResult(False, "Not yet: the forward pass is right, the gradient is not that of softmax(logits)."))
-    return _report(CheckResult(True, "Correct: the agent takes a real action, and the gradient tells every action's logit how "
-                                     "the objective would change with its probability."))
+    return _report(
+        CheckResult(
+            True,
+            "Correct: the agent takes a real action, and the gradient tells every action's logit how "
+            "the objective would change with its probability.",
+        )
+    )
 
 
 EXPECTED_DISAGREEMENT_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
-    "logits as weights": (lambda d, logits: (logits * d).sum(-1),
-                          "the weights must be the policy's probabilities, softmax(logits), which are positive and sum to 1."),
-    "log-probabilities as weights": (lambda d, logits: (torch.log_softmax(logits, -1) * d).sum(-1),
-                                     "that is REINFORCE's log pi times a reward; eq. 2's objective weighs each action's "
-                                     "disagreement by pi itself."),
-    "mean over actions": (lambda d, logits: d.mean(-1),
-                          "the plain mean over actions does not depend on the policy, so it gives the policy no gradient."),
+    "logits as weights": (
+        lambda d, logits: (logits * d).sum(-1),
+        "the weights must be the policy's probabilities, softmax(logits), which are positive and sum to 1.",
+    ),
+    "log-probabilities as weights": (
+        lambda d, logits: (torch.log_softmax(logits, -1) * d).sum(-1),
+        "that is REINFORCE's log pi times a reward; eq. 2's objective weighs each action's disagreement by pi itself.",
+    ),
+    "mean over actions": (
+        lambda d, logits: d.mean(-1),
+        "the plain mean over actions does not depend on the policy, so it gives the policy no gradient.",
+    ),
 }
 
 
@@ -336,27 +470,49 @@ def check_expected_disagreement(candidate: Callable[[torch.Tensor, torch.Tensor]
     disagreements = torch.rand(3, 10, generator=generator) ** 3
     logits = torch.randn(3, 10, generator=generator, requires_grad=True)
     expected = expected_disagreement(disagreements, logits)
-    expected_grad, = torch.autograd.grad(expected.sum(), logits)
+    (expected_grad,) = torch.autograd.grad(expected.sum(), logits)
     answer, failed = _attempt(candidate, disagreements, logits, what="your objective")
     if failed is not None:
         return _report(failed)
     if not isinstance(answer, torch.Tensor) or answer.shape != expected.shape:
-        return _report(CheckResult(False, f"Return one number per state, a tensor of shape {tuple(expected.shape)}; got "
-                                          f"{tuple(answer.shape) if isinstance(answer, torch.Tensor) else type(answer).__name__}."))
+        return _report(
+            CheckResult(
+                False,
+                f"Return one number per state, a tensor of shape {tuple(expected.shape)}; got "
+                f"{tuple(answer.shape) if isinstance(answer, torch.Tensor) else type(answer).__name__}.",
+            )
+        )
     if not torch.allclose(answer.detach(), expected.detach(), atol=1e-6):
         for name, (mistake, hint) in EXPECTED_DISAGREEMENT_MISTAKES.items():
             if torch.allclose(answer.detach(), mistake(disagreements, logits.detach()), atol=1e-6):
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, "Not yet: the values differ. Weigh each action's disagreement by the policy's "
-                                          "probability of it and sum over actions."))
+        return _report(
+            CheckResult(
+                False,
+                "Not yet: the values differ. Weigh each action's disagreement by the policy's "
+                "probability of it and sum over actions.",
+            )
+        )
     if not answer.requires_grad:
-        return _report(CheckResult(False, "The values are right but carry no gradient to the logits: did you sample an "
-                                          "action, detach, or use NumPy? The policy learns through this gradient."))
-    answer_grad, = torch.autograd.grad(answer.sum(), logits)
+        return _report(
+            CheckResult(
+                False,
+                "The values are right but carry no gradient to the logits: did you sample an "
+                "action, detach, or use NumPy? The policy learns through this gradient.",
+            )
+        )
+    (answer_grad,) = torch.autograd.grad(answer.sum(), logits)
     if not torch.allclose(answer_grad, expected_grad, atol=1e-6):
-        return _report(CheckResult(False, "The values are right but the gradient is not: keep the whole computation in torch."))
-    return _report(CheckResult(True, "Correct: sum_a softmax(logits)_a r(x, a). Its gradient raises the logit of every "
-                                     "action whose disagreement is above the policy's average, all from one state."))
+        return _report(
+            CheckResult(False, "The values are right but the gradient is not: keep the whole computation in torch.")
+        )
+    return _report(
+        CheckResult(
+            True,
+            "Correct: sum_a softmax(logits)_a r(x, a). Its gradient raises the logit of every "
+            "action whose disagreement is above the policy's average, all from one state.",
+        )
+    )
 
 
 # --- notebook 05: straight-through and beyond ---
@@ -365,15 +521,22 @@ def _straight_through_direction(probs: torch.Tensor, cov: torch.Tensor) -> torch
 
 
 STRAIGHT_THROUGH_DIRECTION_MISTAKES: dict[str, tuple[Callable[[torch.Tensor, torch.Tensor], torch.Tensor], str]] = {
-    "the exact gradient": (lambda p, c: torch.diagonal(c),
-                           "diag(C) is the gradient of the exact expectation sum_j pi_j C_jj in pi; the straight-through "
-                           "estimate differentiates r(a) = a^T C a itself, at the one-hot a = e_j it sampled."),
-    "no covariances": (lambda p, c: 2 * p * torch.diagonal(c),
-                       "the gradient of a^T C a at e_j is 2 C e_j: a component for every action i, 2 C_ij, the covariance of "
-                       "action i's predictions with action j's, not only for j itself."),
+    "the exact gradient": (
+        lambda p, c: torch.diagonal(c),
+        "diag(C) is the gradient of the exact expectation sum_j pi_j C_jj in pi; the straight-through "
+        "estimate differentiates r(a) = a^T C a itself, at the one-hot a = e_j it sampled.",
+    ),
+    "no covariances": (
+        lambda p, c: 2 * p * torch.diagonal(c),
+        "the gradient of a^T C a at e_j is 2 C e_j: a component for every action i, 2 C_ij, the covariance of "
+        "action i's predictions with action j's, not only for j itself.",
+    ),
     "the factor 2": (lambda p, c: c @ p, "a^T C a is quadratic in a: its gradient is 2 C a."),
-    "one sample": (lambda p, c: 2 * c[:, int(p.argmax())], "that is the gradient at the likeliest action; the expectation "
-                                                           "weighs the gradient at each e_j by the chance pi_j of sampling it."),
+    "one sample": (
+        lambda p, c: 2 * c[:, int(p.argmax())],
+        "that is the gradient at the likeliest action; the expectation "
+        "weighs the gradient at each e_j by the chance pi_j of sampling it.",
+    ),
 }
 
 
@@ -395,21 +558,31 @@ def check_straight_through_direction(candidate: Callable[[torch.Tensor, torch.Te
         for name, (mistake, hint) in STRAIGHT_THROUGH_DIRECTION_MISTAKES.items():
             if torch.allclose(answer.float(), mistake(probs, cov), atol=1e-5):
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
-        return _report(CheckResult(False, "Not yet: differentiate a^T C a in a, evaluate it at e_j, and average over j with "
-                                          "weights pi_j."))
-    return _report(CheckResult(True, "Correct: 2 C pi, against the exact diag(C). They point alike when the covariances "
-                                     "between different actions vanish and the policy is near uniform; where actions' "
-                                     "predictions move together, the straight-through gradient spreads over them."))
+        return _report(
+            CheckResult(
+                False, "Not yet: differentiate a^T C a in a, evaluate it at e_j, and average over j with weights pi_j."
+            )
+        )
+    return _report(
+        CheckResult(
+            True,
+            "Correct: 2 C pi, against the exact diag(C). They point alike when the covariances "
+            "between different actions vanish and the policy is near uniform; where actions' "
+            "predictions move together, the straight-through gradient spreads over them.",
+        )
+    )
 
 
 def _two_step(ensemble, policy, feat: torch.Tensor, discount: float) -> torch.Tensor:
     from minilib.differentiable import multi_step_disagreement
+
     return multi_step_disagreement(ensemble, policy, feat, horizon=2, discount=discount)
 
 
 def _imagined(ensemble, policy, feat: torch.Tensor, discount: float, next_state: Callable) -> torch.Tensor:
     """Two imagined steps with `next_state(predictions)` as x_1: the mistakes' version of `_two_step`."""
     from minilib.nets import straight_through
+
     first = ensemble(feat, straight_through(policy(feat)))
     state = next_state(first)
     return disagreement(first) + discount * disagreement(ensemble(state, straight_through(policy(state))))
@@ -417,12 +590,16 @@ def _imagined(ensemble, policy, feat: torch.Tensor, discount: float, next_state:
 
 TWO_STEP_MISTAKES: dict[str, tuple[Callable, str]] = {
     "no discount": (lambda e, p, f, g: _two_step(e, p, f, 1.0), "the second step's disagreement counts `discount` times."),
-    "one member's prediction": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds[0]),
-                                "the imagined next state is the ensemble's mean prediction, not one member's."),
-    "the state detached": (lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds.mean(0).detach()),
-                           "the value is right, but the first action gets no gradient from the second step: the "
-                           "imagined state must stay differentiable, so that a_0 is pushed towards where the models "
-                           "will disagree next."),
+    "one member's prediction": (
+        lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds[0]),
+        "the imagined next state is the ensemble's mean prediction, not one member's.",
+    ),
+    "the state detached": (
+        lambda e, p, f, g: _imagined(e, p, f, g, lambda preds: preds.mean(0).detach()),
+        "the value is right, but the first action gets no gradient from the second step: the "
+        "imagined state must stay differentiable, so that a_0 is pushed towards where the models "
+        "will disagree next.",
+    ),
 }
 
 
@@ -444,8 +621,12 @@ def check_two_step_disagreement(candidate: Callable) -> CheckResult:
             torch.manual_seed(1)
             value = objective(ensemble, policy, feat, 0.9)
             weights = list(policy.parameters())
-            grads = torch.autograd.grad(value.sum(), weights, allow_unused=True) if value.requires_grad else [None] * len(weights)
-            return value.detach(), torch.cat([(g if g is not None else torch.zeros_like(w)).flatten() for g, w in zip(grads, weights)])
+            grads = (
+                torch.autograd.grad(value.sum(), weights, allow_unused=True) if value.requires_grad else [None] * len(weights)
+            )
+            return value.detach(), torch.cat(
+                [(g if g is not None else torch.zeros_like(w)).flatten() for g, w in zip(grads, weights)]
+            )
 
         expected, expected_grad = value_and_grad(_two_step)
         answered, failed = _attempt(value_and_grad, candidate, what="your two steps")
@@ -453,17 +634,36 @@ def check_two_step_disagreement(candidate: Callable) -> CheckResult:
             return _report(failed)
         answer, answer_grad = answered
         if answer.shape != expected.shape:
-            return _report(CheckResult(False, f"Return one number per start state, shape {tuple(expected.shape)}; got {tuple(answer.shape)}."))
+            return _report(
+                CheckResult(
+                    False, f"Return one number per start state, shape {tuple(expected.shape)}; got {tuple(answer.shape)}."
+                )
+            )
         close = lambda a, b: torch.allclose(a, b, atol=1e-6, rtol=1e-4)
         if close(answer, expected) and close(answer_grad, expected_grad):
-            return _report(CheckResult(True, "Correct: the imagined trajectory is differentiable end to end, so the first action "
-                                             "is pushed towards states where the models will disagree, not only where they do now."))
+            return _report(
+                CheckResult(
+                    True,
+                    "Correct: the imagined trajectory is differentiable end to end, so the first action "
+                    "is pushed towards states where the models will disagree, not only where they do now.",
+                )
+            )
         for name, (mistake, hint) in TWO_STEP_MISTAKES.items():
             wrong, wrong_grad = value_and_grad(mistake)
             if close(answer, wrong) and close(answer_grad, wrong_grad):
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
         if close(answer, expected):
-            return _report(CheckResult(False, "The values are right, the policy's gradient is not: keep every step in torch, "
-                                              "with straight-through actions."))
-    return _report(CheckResult(False, "Not yet: the values differ. Step 0: a_0 = straight_through(policy(x_0)), predictions "
-                                      "of the ensemble, their disagreement; x_1 = their mean; step 1 the same from x_1."))
+            return _report(
+                CheckResult(
+                    False,
+                    "The values are right, the policy's gradient is not: keep every step in torch, "
+                    "with straight-through actions.",
+                )
+            )
+    return _report(
+        CheckResult(
+            False,
+            "Not yet: the values differ. Step 0: a_0 = straight_through(policy(x_0)), predictions "
+            "of the ensemble, their disagreement; x_1 = their mean; step 1 the same from x_1.",
+        )
+    )

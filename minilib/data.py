@@ -52,7 +52,9 @@ def held_out_split(labels: np.ndarray, held_out_fraction: float = 0.2, seed: int
 
 def _load_idx_folder(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     if not folder.is_dir():
-        raise FileNotFoundError(f"{MNIST_DIR_VAR}={folder} is not a folder; it must hold the IDX files {', '.join(IDX_FILES.values())}")
+        raise FileNotFoundError(
+            f"{MNIST_DIR_VAR}={folder} is not a folder; it must hold the IDX files {', '.join(IDX_FILES.values())}"
+        )
     parts = {key: read_idx(_find_idx(folder, stem)) for key, stem in IDX_FILES.items()}
     images = np.concatenate([parts["train_images"], parts["test_images"]])
     labels = np.concatenate([parts["train_labels"], parts["test_labels"]]).astype(np.int64)

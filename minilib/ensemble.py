@@ -23,8 +23,16 @@ class ForwardEnsemble(nn.Module):
     tabletop's pixel-action model over images).
     """
 
-    def __init__(self, k: int = 5, feat_dim: int = 512, n_actions: int = 1, hidden: int = 512, n_blocks: int = 4, keep_prob: float = 0.8,
-                 member: Callable[[], nn.Module] | None = None):
+    def __init__(
+        self,
+        k: int = 5,
+        feat_dim: int = 512,
+        n_actions: int = 1,
+        hidden: int = 512,
+        n_blocks: int = 4,
+        keep_prob: float = 0.8,
+        member: Callable[[], nn.Module] | None = None,
+    ):
         super().__init__()
         if k < 2:
             raise ValueError(f"an ensemble needs at least 2 members to disagree, got k={k}")

@@ -107,9 +107,20 @@ class ModelExplorer(Explorer):
     (`outcome(x, x')`, e.g. `image_change`), a replay buffer, the models' step, and the policy's step with
     the entropy bonus that every method gets alike."""
 
-    def __init__(self, policy: nn.Module, models: ForwardEnsemble | ForwardModel, outcome: Callable[[np.ndarray, np.ndarray], torch.Tensor],
-                 lr_policy: float, lr_model: float, batch_size: int = 32, model_steps: int = 1, policy_steps: int = 1,
-                 entropy_coef: float = 0.0, capacity: int = 100_000, seed: int = 0):
+    def __init__(
+        self,
+        policy: nn.Module,
+        models: ForwardEnsemble | ForwardModel,
+        outcome: Callable[[np.ndarray, np.ndarray], torch.Tensor],
+        lr_policy: float,
+        lr_model: float,
+        batch_size: int = 32,
+        model_steps: int = 1,
+        policy_steps: int = 1,
+        entropy_coef: float = 0.0,
+        capacity: int = 100_000,
+        seed: int = 0,
+    ):
         if model_steps < 1 or policy_steps < 1:
             raise ValueError(f"model_steps and policy_steps must be at least 1, got {model_steps} and {policy_steps}")
         self.policy, self.models, self.outcome = policy, models, outcome

@@ -36,6 +36,8 @@ def keep_freed_memory() -> bool:
     libc = glibc()
     if libc is None:
         return False
-    accepted = [libc.mallopt(parameter, value) for parameter, value in
-                ((M_MMAP_THRESHOLD, HEAP_UP_TO), (M_TRIM_THRESHOLD, NEVER_TRIM), (M_TOP_PAD, TOP_PAD))]
+    accepted = [
+        libc.mallopt(parameter, value)
+        for parameter, value in ((M_MMAP_THRESHOLD, HEAP_UP_TO), (M_TRIM_THRESHOLD, NEVER_TRIM), (M_TOP_PAD, TOP_PAD))
+    ]
     return all(result == 1 for result in accepted)

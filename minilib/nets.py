@@ -196,7 +196,9 @@ def reference_init_(module: nn.Module) -> nn.Module:
     return module
 
 
-def random_feature_encoder(obs_shape: tuple[int, int, int], feat_dim: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float) -> nn.Sequential:
+def random_feature_encoder(
+    obs_shape: tuple[int, int, int], feat_dim: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float
+) -> nn.Sequential:
     """Random features phi (Burda et al. 2019): standardised pixels -> a ConvTrunk initialised as the reference's
     TF1 code (`reference_init_`), no parameter taking a gradient. ICM switches them on to learn its own."""
     trunk = reference_init_(ConvTrunk(obs_shape, feat_dim))
@@ -232,20 +234,26 @@ class RotatedFCN(nn.Module):
         # near it looks new to the nets (with zeros, the corners drew the ensemble's disagreement: measured)
         same = dict(padding_mode="replicate")
         self.fcn = nn.Sequential(
-            nn.Conv2d(obs_shape[0], width, 3, padding=1, **same), nn.ReLU(),
-            nn.Conv2d(width, width, 3, padding=2, dilation=2, **same), nn.ReLU(),
-            nn.Conv2d(width, width, 3, padding=1, **same), nn.ReLU(),
-            nn.Conv2d(width, 2 * outputs, 1))
+            nn.Conv2d(obs_shape[0], width, 3, padding=1, **same),
+            nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=2, dilation=2, **same),
+            nn.ReLU(),
+            nn.Conv2d(width, width, 3, padding=1, **same),
+            nn.ReLU(),
+            nn.Conv2d(width, 2 * outputs, 1),
+        )
         self.register_buffer("angles", torch.arange(rotations) * (2 * math.pi / rotations))
 
     def check(self, obs: torch.Tensor) -> None:
         if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
-            raise ValueError(f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}")
+            raise ValueError(
+                f"observations must have shape [B, {', '.join(map(str, self.obs_shape))}], got {tuple(obs.shape)}"
+            )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         self.check(obs)
         batch, R, (H, W) = obs.shape[0], self.rotations, obs.shape[2:]
-        copies = obs.repeat_interleave(R, dim=0)                      # [B * R, C, H, W], rotation fastest
+        copies = obs.repeat_interleave(R, dim=0)  # [B * R, C, H, W], rotation fastest
         angles = self.angles.repeat(batch)
         # turning the image anticlockwise by angle r brings orientation r (clockwise from +x) onto +x
         maps = rotate(self.fcn(rotate(copies, angles, "border")), -angles)  # [B * R, 2 * outputs, H, W]
@@ -258,7 +266,9 @@ class RotatedFCN(nn.Module):
         if actions.dim() != 1 or actions.shape[0] != obs.shape[0]:
             raise ValueError(f"actions must have shape [{obs.shape[0]}], got {tuple(actions.shape)}")
         if actions.numel() and (actions.min() < 0 or actions.max() >= self.n_actions):
-            raise ValueError(f"actions must lie in [0, {self.n_actions}), got values in [{int(actions.min())}, {int(actions.max())}]")
+            raise ValueError(
+                f"actions must lie in [0, {self.n_actions}), got values in [{int(actions.min())}, {int(actions.max())}]"
+            )
         H, W = self.obs_shape[1:]
         channel, pixel = actions.long() // (H * W), actions.long() % (H * W)  # the flat order's (primitive * R + r, y * W + x)
         primitive, rotation, y, x = channel // self.rotations, channel % self.rotations, pixel // W, pixel % W

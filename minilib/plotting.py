@@ -13,7 +13,9 @@ from minilib import budget
 FIGURES_DIR = Path(__file__).resolve().parents[1] / "figures"
 
 
-def mean_with_band(ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str, color: str | None = None, **line_kwargs) -> None:
+def mean_with_band(
+    ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str, color: str | None = None, **line_kwargs
+) -> None:
     """Plot the mean over seeds (rows of `per_seed`) and shade one standard deviation either side.
 
     NaN entries (a seed with nothing to measure at that point) are left out of that point's statistics.
@@ -32,20 +34,36 @@ def mean_with_band(ax: plt.Axes, x: np.ndarray, per_seed: np.ndarray, label: str
 def draw_method(ax: plt.Axes) -> None:
     """The paper's Figure 1 as boxes and arrows: the agent acts, K forward models predict phi(s_{t+1}) from
     (phi(s_t), a_t), and the variance of their predictions is the agent's intrinsic reward (eq. 1)."""
+
     def box(x, y, text, colour):
-        return ax.text(x, y, text, ha="center", va="center", fontsize=10,
-                       bbox=dict(boxstyle="round,pad=0.5", facecolor=colour, alpha=0.25, edgecolor=colour))
+        return ax.text(
+            x,
+            y,
+            text,
+            ha="center",
+            va="center",
+            fontsize=10,
+            bbox=dict(boxstyle="round,pad=0.5", facecolor=colour, alpha=0.25, edgecolor=colour),
+        )
 
     def arrow(start, end, label="", where=(0.0, 0.0)):
-        ax.annotate("", xy=(0.5, 0.5), xycoords=end, xytext=(0.5, 0.5), textcoords=start,
-                    arrowprops=dict(arrowstyle="->", lw=1.2, patchA=start.get_bbox_patch(), patchB=end.get_bbox_patch()))
+        ax.annotate(
+            "",
+            xy=(0.5, 0.5),
+            xycoords=end,
+            xytext=(0.5, 0.5),
+            textcoords=start,
+            arrowprops=dict(arrowstyle="->", lw=1.2, patchA=start.get_bbox_patch(), patchB=end.get_bbox_patch()),
+        )
         if label:
             ax.text(*where, label, fontsize=9, style="italic", ha="center")
 
     env = box(0.10, 0.80, "environment", "tab:grey")
     agent = box(0.10, 0.20, "policy $\\pi(a \\mid s)$\n(PPO, or eq. 2)", "tab:green")
     phi = box(0.36, 0.80, "features $\\phi(s_t)$", "tab:orange")
-    models = [box(0.62, y, f"$f_{{{name}}}(\\phi(s_t), a_t)$", "tab:blue") for y, name in ((0.85, "1"), (0.62, "2"), (0.39, "K"))]
+    models = [
+        box(0.62, y, f"$f_{{{name}}}(\\phi(s_t), a_t)$", "tab:blue") for y, name in ((0.85, "1"), (0.62, "2"), (0.39, "K"))
+    ]
     ax.text(0.62, 0.505, "...", ha="center", fontsize=12)
     reward = box(0.88, 0.20, "intrinsic reward\n$r_t$ = variance of the\nK predictions (eq. 1)", "tab:red")
     arrow(env, agent, "$s_t$", (0.045, 0.50))
@@ -65,7 +83,7 @@ def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.array([np.nanmean(values[max(0, i - window + 1):i + 1]) for i in range(len(values))])
+        return np.array([np.nanmean(values[max(0, i - window + 1) : i + 1]) for i in range(len(values))])
 
 
 def save_figure(fig: plt.Figure, name: str) -> Path | None:

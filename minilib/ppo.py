@@ -66,7 +66,9 @@ class PPOConfig:
     vf_coef: float = 0.5  # weight of the (unclipped, MSE) value losses
     ext_coef: float = 0.0  # weight of the extrinsic reward (0: pure exploration, the reference default, one value head)
     int_coef: float = 1.0  # weight of the intrinsic reward
-    differentiable_coef: float = 0.0  # weight of the differentiable disagreement term, in units of the surrogate's gradient (section 5.3 A; 0: off)
+    differentiable_coef: float = (
+        0.0  # weight of the differentiable disagreement term, in units of the surrogate's gradient (section 5.3 A; 0: off)
+    )
     clip_ext_reward: bool = True  # clip r_ext to [-1, 1] as the reference does
     hidden: int = 512  # width of the policy's two fully connected layers
     conv: tuple | None = None  # the policy CNN's (channels, kernel, stride) layers; None: nets.conv_spec_for(obs)
@@ -74,13 +76,15 @@ class PPOConfig:
     seed: int = 0  # seeds torch, numpy and the environments
     device: str = "auto"  # where the networks run: auto, cpu or cuda
     channels_last: bool = True  # the policy CNN's tensors in NHWC layout (faster convolutions on the CPU; same numbers)
-    bf16: bool = False  # the networks' passes under bfloat16 autocast, the reward in fp32 (fast on CPUs with AMX, and on GPUs; off: fp32)
+    bf16: bool = False  # the networks' passes under bfloat16 autocast, the reward in fp32 (fast with AMX, and on GPUs)
 
     def __post_init__(self):
         if self.batch_size % self.n_minibatches:
             raise ValueError(f"n_envs * n_steps = {self.batch_size} must divide into n_minibatches = {self.n_minibatches}")
         if self.total_steps < self.batch_size:
-            raise ValueError(f"total_steps = {self.total_steps} is less than one rollout of n_envs * n_steps = {self.batch_size}")
+            raise ValueError(
+                f"total_steps = {self.total_steps} is less than one rollout of n_envs * n_steps = {self.batch_size}"
+            )
         for name in ("n_envs", "n_steps", "epochs", "n_minibatches", "hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
@@ -113,10 +117,22 @@ class ActorCritic(nn.Module):
     nothing of the extrinsic reward can reach the shared body.
     """
 
-    def __init__(self, obs_shape: tuple[int, ...], n_actions: int, hidden: int, obs_mean: torch.Tensor, obs_std: torch.Tensor | float,
-                 conv: tuple | None = None, extrinsic_value: bool = True):
+    def __init__(
+        self,
+        obs_shape: tuple[int, ...],
+        n_actions: int,
+        hidden: int,
+        obs_mean: torch.Tensor,
+        obs_std: torch.Tensor | float,
+        conv: tuple | None = None,
+        extrinsic_value: bool = True,
+    ):
         super().__init__()
-        trunk = ConvTrunk(obs_shape, hidden, conv) if len(obs_shape) == 3 else mlp(int(np.prod(obs_shape)), hidden, hidden, n_hidden=1)
+        trunk = (
+            ConvTrunk(obs_shape, hidden, conv)
+            if len(obs_shape) == 3
+            else mlp(int(np.prod(obs_shape)), hidden, hidden, n_hidden=1)
+        )
         self.body = nn.Sequential(Standardize(obs_mean, obs_std), trunk, nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
         self.logits, self.value_int = nn.Linear(hidden, n_actions), nn.Linear(hidden, 1)
         self.value_ext = nn.Linear(hidden, 1) if extrinsic_value else None
@@ -148,9 +164,13 @@ class Rollout:
 
     def flattened(self) -> "Rollout":
         """The same transitions with time and env merged, [T * N, ...], for minibatches."""
+
         def flat(a):
             return None if a is None else a.reshape(-1, *a.shape[2:])
-        return Rollout(*(flat(getattr(self, f.name)) for f in fields(self) if f.name != "episode_returns"), self.episode_returns)
+
+        return Rollout(
+            *(flat(getattr(self, f.name)) for f in fields(self) if f.name != "episode_returns"), self.episode_returns
+        )
 
 
 @dataclass
@@ -184,15 +204,24 @@ class PPOTrainer:
         self.obs_shape = envs.single_observation_space.shape
         self.obs_mean, self.obs_std = observation_stats(envs, config.obs_norm_steps, config.seed)
         self.obs, _ = envs.reset(seed=derived_seeds(config.seed, envs.num_envs, "training"))
-        self.agent = ActorCritic(self.obs_shape, envs.single_action_space.n, config.hidden, torch.as_tensor(self.obs_mean),
-                                 self.obs_std, config.conv, extrinsic_value=config.ext_coef != 0).to(self.device)
+        self.agent = ActorCritic(
+            self.obs_shape,
+            envs.single_action_space.n,
+            config.hidden,
+            torch.as_tensor(self.obs_mean),
+            self.obs_std,
+            config.conv,
+            extrinsic_value=config.ext_coef != 0,
+        ).to(self.device)
         if config.channels_last and len(self.obs_shape) == 3:
             self.agent.to(memory_format=torch.channels_last)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr, fused=True)  # one kernel for all tensors
         self.reward = reward_builder(self.obs_mean, self.obs_std, device=self.device) if reward_builder is not None else None
         if config.differentiable_coef and not differentiable.allows_term(self.reward):
-            raise ValueError(f"differentiable_coef needs a reward differentiable in the action alone "
-                             f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}")
+            raise ValueError(
+                f"differentiable_coef needs a reward differentiable in the action alone "
+                f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}"
+            )
         self.scaler = IntrinsicRewardScaler(config.gamma_int)
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
@@ -239,8 +268,11 @@ class PPOTrainer:
         T, N = self.config.n_steps, self.config.n_envs
         arrays = {name: np.empty((T, N, *self.obs_shape), dtype=self.obs.dtype) for name in ("obs", "next_obs")}
         arrays |= {name: np.empty((T, N), dtype=np.float32) for name in ("logp", "value_int", "reward_ext")}
-        arrays |= {"action": np.empty((T, N), dtype=np.int64), "done": np.empty((T, N), dtype=bool),
-                   "value_ext": np.empty((T, N), dtype=np.float32) if self.agent.value_ext is not None else None}
+        arrays |= {
+            "action": np.empty((T, N), dtype=np.int64),
+            "done": np.empty((T, N), dtype=bool),
+            "value_ext": np.empty((T, N), dtype=np.float32) if self.agent.value_ext is not None else None,
+        }
         finished = []
         for t in range(T):
             action, logp, value_ext, value_int = self.act(self.obs)
@@ -250,7 +282,11 @@ class PPOTrainer:
             arrays["obs"][t], arrays["next_obs"][t], arrays["action"][t], arrays["done"][t] = self.obs, next_obs, action, done
             if done.any():
                 arrays["next_obs"][t][done] = np.stack(info["final_obs"][done])
-            arrays["logp"][t], arrays["value_int"][t], arrays["reward_ext"][t] = logp.cpu().numpy(), value_int.cpu().numpy(), reward
+            arrays["logp"][t], arrays["value_int"][t], arrays["reward_ext"][t] = (
+                logp.cpu().numpy(),
+                value_int.cpu().numpy(),
+                reward,
+            )
             if value_ext is not None:
                 arrays["value_ext"][t] = value_ext.cpu().numpy()
             self.running_return += reward
@@ -285,14 +321,17 @@ class PPOTrainer:
         advantage, ret_ext = cfg.int_coef * adv_int, None
         if rollout.value_ext is not None:
             reward_ext = np.clip(rollout.reward_ext, -1, 1) if cfg.clip_ext_reward else rollout.reward_ext
-            adv_ext, ret_ext = gae(reward_ext, rollout.value_ext, last_ext.cpu().numpy(), rollout.done, cfg.gamma, cfg.gae_lambda)
+            adv_ext, ret_ext = gae(
+                reward_ext, rollout.value_ext, last_ext.cpu().numpy(), rollout.done, cfg.gamma, cfg.gae_lambda
+            )
             advantage = advantage + cfg.ext_coef * adv_ext
             ret_ext = ret_ext.reshape(-1)
         self._check_finite("advantage", advantage)
         return Targets((advantage.reshape(-1) - advantage.mean()) / (advantage.std() + 1e-8), ret_int.reshape(-1), ret_ext)
 
-    def policy_step(self, flat: Rollout, targets: Targets, index: np.ndarray, features: RolloutFeatures | None,
-                    measure: bool = False) -> dict[str, float]:
+    def policy_step(
+        self, flat: Rollout, targets: Targets, index: np.ndarray, features: RolloutFeatures | None, measure: bool = False
+    ) -> dict[str, float]:
         """4. One Adam step of the agent on a minibatch; with `measure`, also the differentiable term's gradient
         norm on the agent's parameters over the surrogate's (two more backward passes)."""
         cfg = self.config
@@ -302,7 +341,8 @@ class PPOTrainer:
         logged = {k: v.item() for k, v in losses.items()}
         if cfg.differentiable_coef and measure:
             logged["differentiable_grad_ratio"] = differentiable.gradient_ratio(
-                cfg.differentiable_coef * losses["differentiable_term"], losses["policy_loss"], self.agent.parameters())
+                cfg.differentiable_coef * losses["differentiable_term"], losses["policy_loss"], self.agent.parameters()
+            )
         self.optimiser.zero_grad(set_to_none=True)
         total = losses["policy_loss"] + cfg.vf_coef * losses["value_loss"] - cfg.ent_coef * losses["entropy"]
         if cfg.differentiable_coef:
@@ -311,7 +351,9 @@ class PPOTrainer:
         self.optimiser.step()
         return logged
 
-    def losses(self, flat: Rollout, targets: Targets, index: np.ndarray, features: RolloutFeatures | None) -> dict[str, torch.Tensor]:
+    def losses(
+        self, flat: Rollout, targets: Targets, index: np.ndarray, features: RolloutFeatures | None
+    ) -> dict[str, torch.Tensor]:
         """PPO's losses on one minibatch: the clipped surrogate, the value losses (V_int's, and V_ext's where it
         exists), the entropy; with differentiable_coef, the differentiable term and its disagreement."""
         cfg = self.config
@@ -329,8 +371,11 @@ class PPOTrainer:
         losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": dist.entropy().mean()}
         if cfg.differentiable_coef:
             rows = torch.as_tensor(index, device=features.obs.device)
-            losses.update(differentiable.balanced_disagreement_term(self.reward, features.obs[rows], logits, policy_loss,
-                                                                    self.agent.logits.weight))
+            losses.update(
+                differentiable.balanced_disagreement_term(
+                    self.reward, features.obs[rows], logits, policy_loss, self.agent.logits.weight
+                )
+            )
         with torch.no_grad():
             losses["approx_kl"] = ((ratio - 1) - log_ratio).mean()
         return losses
@@ -344,15 +389,20 @@ class PPOTrainer:
             rows = torch.as_tensor(index, device=features.obs.device)
             return self.reward.update_from_features(features.obs[rows], flat.action[index], features.next_obs[rows])
 
-    def _log(self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, logged: dict[str, list[float]],
-             clock: Stopwatch) -> dict[str, float]:
+    def _log(
+        self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, logged: dict[str, list[float]], clock: Stopwatch
+    ) -> dict[str, float]:
         returns = rollout.episode_returns
         row = {
-            "update": self.updates_done, "steps": self.steps_done,
-            "episodes": len(returns), "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
-            "intrinsic_reward": float(r_int.mean()), "intrinsic_reward_scaled": float(r_int_scaled.mean()),
+            "update": self.updates_done,
+            "steps": self.steps_done,
+            "episodes": len(returns),
+            "extrinsic_return": float(returns.mean()) if len(returns) else float("nan"),
+            "intrinsic_reward": float(r_int.mean()),
+            "intrinsic_reward_scaled": float(r_int_scaled.mean()),
             **{name: float(np.mean(values)) for name, values in logged.items()},
-            "steps_per_second": self.config.batch_size / clock.total, "reward_module_share": clock.inside / clock.total,
+            "steps_per_second": self.config.batch_size / clock.total,
+            "reward_module_share": clock.inside / clock.total,
         }
         self.history.append(row)
         return row
@@ -402,11 +452,14 @@ def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tu
 
 
 def clipped_surrogate_loss(ratio: torch.Tensor, advantage: torch.Tensor, clip: float) -> torch.Tensor:
-    """PPO's policy loss (Schulman et al. 2017, eq. 7), to minimise: -mean(min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A))."""
+    """PPO's policy loss (Schulman et al. 2017, eq. 7), to minimise:
+    -mean(min(ratio * A, clip(ratio, 1 - eps, 1 + eps) * A))."""
     return -torch.min(ratio * advantage, ratio.clamp(1 - clip, 1 + clip) * advantage).mean()
 
 
-def gae(rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+def gae(
+    rewards: np.ndarray, values: np.ndarray, last_value: np.ndarray, dones: np.ndarray, gamma: float, lam: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Generalised advantage estimation over a rollout [T, N]; `dones[t]` cuts the return after step t.
 
     Returns (advantages, returns). Pass all-False `dones` for a non-episodic return.

@@ -64,7 +64,9 @@ class IntrinsicReward(nn.Module):
 
     def _build_optimiser(self, *models: nn.Module) -> None:
         self.to(self.device)
-        self.optimiser = torch.optim.Adam([p for m in models for p in m.parameters()], lr=self.lr, fused=True)  # one kernel for all tensors
+        self.optimiser = torch.optim.Adam(
+            [p for m in models for p in m.parameters()], lr=self.lr, fused=True
+        )  # one kernel for all tensors
 
     def _encode(self, obs) -> torch.Tensor:
         feat = self.encoder(torch.as_tensor(obs if torch.is_tensor(obs) else np.asarray(obs), device=self.device))
@@ -100,7 +102,9 @@ class IntrinsicReward(nn.Module):
     def _step(self, total: torch.Tensor, **losses: torch.Tensor) -> dict[str, float]:
         for name, value in losses.items():
             if not torch.isfinite(value):
-                raise FloatingPointError(f"{type(self).__name__}: the {name} is {value.item()}; lower the learning rate or check the inputs")
+                raise FloatingPointError(
+                    f"{type(self).__name__}: the {name} is {value.item()}; lower the learning rate or check the inputs"
+                )
         self.optimiser.zero_grad(set_to_none=True)
         with torch.autocast(self.device.type, enabled=False):  # a bf16 forward pass (PPOConfig.bf16) still steps in fp32
             total.backward()
@@ -113,8 +117,18 @@ class DisagreementReward(IntrinsicReward):
 
     uses_next_state = False
 
-    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, k: int = 5, hidden: int = 512,
-                 n_blocks: int = 4, keep_prob: float = 0.8, lr: float = 1e-4, device: str | torch.device = "cpu"):
+    def __init__(
+        self,
+        encoder: nn.Module,
+        feat_dim: int,
+        n_actions: int,
+        k: int = 5,
+        hidden: int = 512,
+        n_blocks: int = 4,
+        keep_prob: float = 0.8,
+        lr: float = 1e-4,
+        device: str | torch.device = "cpu",
+    ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.ensemble = ForwardEnsemble(k, feat_dim, n_actions, hidden, n_blocks, keep_prob)
         self._build_optimiser(self.ensemble)
@@ -152,8 +166,17 @@ class PredErrorVarianceReward(DisagreementReward):
 class PredictionErrorReward(IntrinsicReward):
     """Curiosity on fixed features (Burda et al. 2019): r = ||f(phi(s), a) - phi(s')||^2 / D."""
 
-    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
-                 lr: float = 1e-4, device: str | torch.device = "cpu", dropout: float = 0.0):
+    def __init__(
+        self,
+        encoder: nn.Module,
+        feat_dim: int,
+        n_actions: int,
+        hidden: int = 512,
+        n_blocks: int = 4,
+        lr: float = 1e-4,
+        device: str | torch.device = "cpu",
+        dropout: float = 0.0,
+    ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, dropout)
         self._build_optimiser(self.forward_model)
@@ -173,8 +196,18 @@ class DropoutDisagreementReward(PredictionErrorReward):
 
     uses_next_state = False
 
-    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
-                 dropout: float = 0.1, n_samples: int = 5, lr: float = 1e-4, device: str | torch.device = "cpu"):
+    def __init__(
+        self,
+        encoder: nn.Module,
+        feat_dim: int,
+        n_actions: int,
+        hidden: int = 512,
+        n_blocks: int = 4,
+        dropout: float = 0.1,
+        n_samples: int = 5,
+        lr: float = 1e-4,
+        device: str | torch.device = "cpu",
+    ):
         if not 0.0 < dropout < 1.0:
             raise ValueError(f"dropout must lie strictly between 0 and 1 for dropout disagreement, got {dropout}")
         super().__init__(encoder, feat_dim, n_actions, hidden, n_blocks, lr, device, dropout)
@@ -195,8 +228,18 @@ class ICMReward(IntrinsicReward):
 
     learns_features = True
 
-    def __init__(self, encoder: nn.Module, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4,
-                 inverse_hidden: int = 256, beta: float = 0.2, lr: float = 1e-4, device: str | torch.device = "cpu"):
+    def __init__(
+        self,
+        encoder: nn.Module,
+        feat_dim: int,
+        n_actions: int,
+        hidden: int = 512,
+        n_blocks: int = 4,
+        inverse_hidden: int = 256,
+        beta: float = 0.2,
+        lr: float = 1e-4,
+        device: str | torch.device = "cpu",
+    ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.beta = beta
         self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks)
@@ -240,8 +283,16 @@ def make(name: str, **kwargs) -> IntrinsicReward:
 ENSEMBLE_REWARDS = ("disagreement", "pred_error_variance")  # the rewards that take `k` members
 
 
-def make_on_random_features(name: str, obs_shape: tuple[int, int, int], n_actions: int, obs_mean: np.ndarray,
-                            obs_std: float, feat_dim: int, k: int = 5, **kwargs) -> IntrinsicReward:
+def make_on_random_features(
+    name: str,
+    obs_shape: tuple[int, int, int],
+    n_actions: int,
+    obs_mean: np.ndarray,
+    obs_std: float,
+    feat_dim: int,
+    k: int = 5,
+    **kwargs,
+) -> IntrinsicReward:
     """`make(name)` on random CNN features of the standardised image (navigation and Atari, paper section 4):
     `obs_mean` per pixel and the scalar `obs_std` of `normalize.observation_mean_std`, the CNN initialised as the
     reference's (`nets.random_feature_encoder`).
@@ -266,15 +317,17 @@ class RolloutFeatures(NamedTuple):
     next_obs: torch.Tensor
 
 
-def rollout_features(reward: IntrinsicReward, obs: np.ndarray, next_obs: np.ndarray, done: np.ndarray,
-                     chunk: int = ROLLOUT_CHUNK) -> RolloutFeatures:
+def rollout_features(
+    reward: IntrinsicReward, obs: np.ndarray, next_obs: np.ndarray, done: np.ndarray, chunk: int = ROLLOUT_CHUNK
+) -> RolloutFeatures:
     """The features of a rollout [T, N, ...] of transitions (obs, next_obs; `done` where an episode ended), each
     observation encoded once: s'_t is s_{t+1} of the same env, so only the last step's s' and the final s' of
     ended episodes are new. With a fixed encoder they serve every minibatch of the update."""
     T, N = done.shape
 
     def encode(batch: np.ndarray) -> torch.Tensor:
-        return torch.cat([reward.features(batch[i:i + chunk]) for i in range(0, len(batch), chunk)]).float()
+        return torch.cat([reward.features(batch[i : i + chunk]) for i in range(0, len(batch), chunk)]).float()
+
     feat = encode(obs.reshape(T * N, *obs.shape[2:])).reshape(T, N, -1)
     next_feat = torch.cat([feat[1:], feat[-1:]])
     fresh = done.copy()
@@ -284,7 +337,19 @@ def rollout_features(reward: IntrinsicReward, obs: np.ndarray, next_obs: np.ndar
     return RolloutFeatures(feat.reshape(T * N, -1), next_feat.reshape(T * N, -1))
 
 
-def rollout_rewards(reward: IntrinsicReward, features: RolloutFeatures, actions: np.ndarray, chunk: int = ROLLOUT_CHUNK) -> np.ndarray:
+def rollout_rewards(
+    reward: IntrinsicReward, features: RolloutFeatures, actions: np.ndarray, chunk: int = ROLLOUT_CHUNK
+) -> np.ndarray:
     """`reward`'s r_int of every transition from its features [T * N, D] and actions [T * N], in fp32: [T * N]."""
-    return torch.cat([reward.reward_from_features(features.obs[i:i + chunk], actions[i:i + chunk], features.next_obs[i:i + chunk])
-                      for i in range(0, len(actions), chunk)]).cpu().numpy()
+    return (
+        torch.cat(
+            [
+                reward.reward_from_features(
+                    features.obs[i : i + chunk], actions[i : i + chunk], features.next_obs[i : i + chunk]
+                )
+                for i in range(0, len(actions), chunk)
+            ]
+        )
+        .cpu()
+        .numpy()
+    )

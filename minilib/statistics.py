@@ -13,6 +13,7 @@ from typing import Callable
 
 import numpy as np
 
+
 @dataclass(frozen=True)
 class Interval:
     """A statistic's value on the runs and its bootstrap interval at `level`."""
@@ -37,7 +38,9 @@ class Interval:
         return f"{self.estimate:+.3g} [{self.low:+.3g}, {self.high:+.3g}]"
 
 
-def bootstrap(statistic: Callable[..., float], *groups, resamples: int = 10_000, level: float = 0.95, seed: int = 0) -> Interval:
+def bootstrap(
+    statistic: Callable[..., float], *groups, resamples: int = 10_000, level: float = 0.95, seed: int = 0
+) -> Interval:
     """`statistic(*groups)` and its percentile interval, each group (one value per seed) resampled on its own.
 
     A statistic that comes out infinite in a resample (a run that never reached a rate, say) counts as

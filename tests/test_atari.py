@@ -104,8 +104,9 @@ def test_the_feature_cnn_matches_the_reference_layer_by_layer():
     expected = (32 * 4 * 8 * 8 + 32) + (64 * 32 * 4 * 4 + 64) + (64 * 64 * 3 * 3 + 64) + (64 * 7 * 7 * 512 + 512)
     assert sum(p.numel() for p in trunk.parameters()) == expected == 1_684_128
     assert trunk(torch.zeros(2, 4, 84, 84)).shape == (2, 512)
-    assert all(isinstance(m, torch.nn.LeakyReLU) and m.negative_slope == 0.2
-               for m in trunk.convs if isinstance(m, torch.nn.LeakyReLU))
+    assert all(
+        isinstance(m, torch.nn.LeakyReLU) and m.negative_slope == 0.2 for m in trunk.convs if isinstance(m, torch.nn.LeakyReLU)
+    )
 
 
 def test_the_random_feature_cnn_is_initialised_as_the_references_tf1_layers():
@@ -120,7 +121,8 @@ def test_the_random_feature_cnn_is_initialised_as_the_references_tf1_layers():
     torch.testing.assert_close(linear.weight.norm(dim=1), torch.ones(512))
     assert all(torch.count_nonzero(layer.bias) == 0 for layer in [*convs, linear])
     assert not any(p.requires_grad for p in encoder.parameters())
-    # with zero biases the features of the mean observation are 0 (up to rounding): no constant part dwarfs what tells inputs apart
+    # with zero biases the features of the mean observation are 0 (up to rounding): no constant part dwarfs what
+    # tells inputs apart
     assert encoder(torch.full((1, 4, 84, 84), 50.0)).abs().max() < 1e-6
     assert encoder(torch.randint(0, 256, (2, 4, 84, 84), dtype=torch.uint8)).abs().mean() > 0.1
 
@@ -130,8 +132,24 @@ def test_the_cli_runs_an_atari_agent_on_intrinsic_reward_alone(tmp_path):
 
     from minilib.__main__ import main
 
-    results = main(["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c"),
-                    "atari", "--game", "Breakout", "--reward", "disagreement", "--no-sticky", "--frames", "4096"])
+    results = main(
+        [
+            "--budget",
+            "quick",
+            "--results-dir",
+            str(tmp_path / "r"),
+            "--checkpoints-dir",
+            str(tmp_path / "c"),
+            "atari",
+            "--game",
+            "Breakout",
+            "--reward",
+            "disagreement",
+            "--no-sticky",
+            "--frames",
+            "4096",
+        ]
+    )
     rows = results.rows()
     assert results.csv.name == "breakout-disagreement-nosticky-seed0.csv"
     assert [int(r["frames"]) for r in rows] == [2048, 4096]
@@ -188,8 +206,10 @@ def test_the_threaded_vector_env_caps_episodes_resets_in_the_same_step_and_pickl
 def test_bad_cli_arguments_name_the_valid_choices(tmp_path, capsys):
     from minilib.__main__ import main
 
-    for argv, message in ((["atari", "--game", "Breakfast", "--reward", "icm"], "unknown Atari game 'Breakfast'"),
-                          (["noisy_tv", "--reward", "icm", "--steps", "100"], "less than one rollout")):
+    for argv, message in (
+        (["atari", "--game", "Breakfast", "--reward", "icm"], "unknown Atari game 'Breakfast'"),
+        (["noisy_tv", "--reward", "icm", "--steps", "100"], "less than one rollout"),
+    ):
         with pytest.raises(SystemExit) as stop:
             main(["--budget", "quick", "--results-dir", str(tmp_path), *argv])
         assert stop.value.code == 2 and message in capsys.readouterr().err
@@ -213,8 +233,15 @@ def test_cli_results_are_told_apart_by_game_and_by_the_differentiable_term(tmp_p
     dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
     for extra in ([], ["--differentiable-coef", "1"]):
         main([*dirs, "atari", "--game", "Pong", "--reward", "disagreement", "--frames", "2048", *extra])
-    (plain,), (differentiable,) = (load_runs("atari", "quick", tmp_path / "r", differentiable_coef=coef) for coef in (0.0, 1.0))
-    assert (plain.config.game, plain.config.reward, plain.config.sticky, plain.config.seed) == ("Pong", "disagreement", True, 0)
+    (plain,), (differentiable,) = (
+        load_runs("atari", "quick", tmp_path / "r", differentiable_coef=coef) for coef in (0.0, 1.0)
+    )
+    assert (plain.config.game, plain.config.reward, plain.config.sticky, plain.config.seed) == (
+        "Pong",
+        "disagreement",
+        True,
+        0,
+    )
     assert plain.name != differentiable.name and differentiable.config.differentiable_coef == 1.0
     assert "differentiable_disagreement" in differentiable.rows[0] and "differentiable_disagreement" not in plain.rows[0]
     assert isinstance(plain.rows[-1]["frames"], int) and isinstance(plain.rows[-1]["policy_loss"], float)  # typed rows

@@ -114,10 +114,13 @@ def test_the_straight_through_check_passes_minilibs_sample_and_names_each_mistak
         return F.one_hot(torch.multinomial(torch.softmax(logits, -1).detach(), 1).squeeze(-1), logits.shape[-1]).float()
 
     assert check_straight_through(straight_through)
-    assert "(the probabilities)" in check_straight_through(lambda l: torch.softmax(l, -1)).message
-    assert "(argmax)" in check_straight_through(lambda l: F.one_hot(l.argmax(-1), l.shape[-1]).float() + 0 * l).message
+    assert "(the probabilities)" in check_straight_through(lambda logits: torch.softmax(logits, -1)).message
+    assert (
+        "(argmax)"
+        in check_straight_through(lambda logits: F.one_hot(logits.argmax(-1), logits.shape[-1]).float() + 0 * logits).message
+    )
     assert "(no gradient)" in check_straight_through(hard).message
-    log_version = lambda l: hard(l) + torch.log_softmax(l, -1) - torch.log_softmax(l, -1).detach()
+    log_version = lambda logits: hard(logits) + torch.log_softmax(logits, -1) - torch.log_softmax(logits, -1).detach()
     assert "(log-probabilities)" in check_straight_through(log_version).message
 
 
@@ -141,7 +144,7 @@ def test_the_straight_through_direction_is_what_autograd_gives_the_sampled_one_h
     cov = torch.einsum("kad,kbd->ab", centred, centred) / (4 * 3)  # disagreement(onehot a) = a^T C a
     probs = torch.softmax(torch.randn(6), 0)
     actions = torch.nn.functional.one_hot(torch.multinomial(probs, 40_000, replacement=True), 6).float().requires_grad_()
-    grad, = torch.autograd.grad(disagreement(torch.einsum("sa,kad->ksd", actions, maps)).sum(), actions)
+    (grad,) = torch.autograd.grad(disagreement(torch.einsum("sa,kad->ksd", actions, maps)).sum(), actions)
     torch.testing.assert_close(grad.mean(0), 2 * cov @ probs, atol=0.02, rtol=0.02)  # Monte Carlo: ~0.003 of error
     assert checks.check_straight_through_direction(lambda p, c: 2 * c @ p)
     for name, (mistake, _) in checks.STRAIGHT_THROUGH_DIRECTION_MISTAKES.items():

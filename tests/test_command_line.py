@@ -35,6 +35,7 @@ def cli(tmp_path, capsys):
             status = stop.code
         results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
         return status, results, capsys.readouterr().err
+
     return run
 
 
@@ -75,12 +76,15 @@ def test_a_run_stopped_before_its_first_row_starts_afresh(cli):
     assert len(json.loads(results.manifest.read_text())["sessions"]) == 1
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda text: "\n".join(text.splitlines()[:2]) + "\n", "the CSV was cut short"),
-    (lambda text: text.replace("interaction_rate", "rate", 1), "is not this run's"),
-    (lambda text: text.replace("\n80,", "\n81,", 1), "row 2 differs from the checkpoint's in samples"),
-    (lambda text: text + "1,2\n", "does not fit the header"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda text: "\n".join(text.splitlines()[:2]) + "\n", "the CSV was cut short"),
+        (lambda text: text.replace("interaction_rate", "rate", 1), "is not this run's"),
+        (lambda text: text.replace("\n80,", "\n81,", 1), "row 2 differs from the checkpoint's in samples"),
+        (lambda text: text + "1,2\n", "does not fit the header"),
+    ],
+)
 def test_a_cut_or_garbled_csv_is_refused_on_resume_naming_the_file(cli, damage, message):
     _, results, _ = cli(*RANDOM_RUN, "--samples", "160")
     results.csv.write_text(damage(results.csv.read_text()))
@@ -126,16 +130,28 @@ def test_a_second_process_on_the_same_run_is_refused(cli, tmp_path):
     assert not list(results.csv.parent.glob("*.tmp")) and not list(results.checkpoint.parent.glob("*.tmp"))
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["tabletop", "--table", "2d", "--method", "random", "--samples", "-40"], "--samples: must be a whole number of at least 1"),
-    (["tabletop", "--table", "2d", "--method", "random", "--size", "0"], "--size: must be a whole number of at least 1"),
-    (["tabletop", "--table", "2d", "--method", "random", "--rotations", "0"], "--rotations: must be a whole number of at least 1"),
-    (["tabletop", "--table", "2d", "--method", "random", "--seed", "-1"], "--seed: must be a whole number of at least 0"),
-    (["noisy_tv", "--reward", "icm", "--steps", "0"], "--steps: must be a whole number of at least 1"),
-    (["atari", "--game", "Pong", "--reward", "icm", "--frames", "0"], "--frames: must be a whole number of at least 1"),
-    (["atari", "--game", "Pong", "--reward", "disagreement", "--differentiable-coef", "nan"], "must be a finite number of at least 0"),
-    (["tabletop", "--table", "2d", "--method", "random", "--samples", "50"], "must be a multiple of log_every"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["tabletop", "--table", "2d", "--method", "random", "--samples", "-40"],
+            "--samples: must be a whole number of at least 1",
+        ),
+        (["tabletop", "--table", "2d", "--method", "random", "--size", "0"], "--size: must be a whole number of at least 1"),
+        (
+            ["tabletop", "--table", "2d", "--method", "random", "--rotations", "0"],
+            "--rotations: must be a whole number of at least 1",
+        ),
+        (["tabletop", "--table", "2d", "--method", "random", "--seed", "-1"], "--seed: must be a whole number of at least 0"),
+        (["noisy_tv", "--reward", "icm", "--steps", "0"], "--steps: must be a whole number of at least 1"),
+        (["atari", "--game", "Pong", "--reward", "icm", "--frames", "0"], "--frames: must be a whole number of at least 1"),
+        (
+            ["atari", "--game", "Pong", "--reward", "disagreement", "--differentiable-coef", "nan"],
+            "must be a finite number of at least 0",
+        ),
+        (["tabletop", "--table", "2d", "--method", "random", "--samples", "50"], "must be a multiple of log_every"),
+    ],
+)
 def test_every_bad_argument_ends_with_one_line_naming_the_valid_range(cli, argv, message):
     status, results, err = cli(*argv)
     assert status == 2 and message in err and len(err.strip().splitlines()) == 1 and not results.csv.exists()
@@ -156,13 +172,35 @@ def test_the_paper_budget_on_a_cpu_says_so(capsys, tmp_path):
 
 
 def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
-    command = [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(tmp_path / "r"),
-               "--checkpoints-dir", str(tmp_path / "c"), "tabletop", "--table", "2d", "--method", "reinforce_curiosity",
-               "--samples", "400"]
+    command = [
+        sys.executable,
+        "-m",
+        "minilib",
+        "--budget",
+        "quick",
+        "--results-dir",
+        str(tmp_path / "r"),
+        "--checkpoints-dir",
+        str(tmp_path / "c"),
+        "tabletop",
+        "--table",
+        "2d",
+        "--method",
+        "reinforce_curiosity",
+        "--samples",
+        "400",
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     results = ResultsFile("tabletop", "2d-reinforce_curiosity-4steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
-    running = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as from a terminal, even under a background job
+    running = subprocess.Popen(
+        command,
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # as from a terminal, even under a background job
     deadline = time.time() + 120
     while time.time() < deadline and len(results.rows()) < 2:
         time.sleep(0.05)
@@ -176,7 +214,9 @@ def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
     subprocess.run(command, cwd=ROOT, env=env, check=True, capture_output=True)
     manifest = json.loads(results.manifest.read_text())
     assert [int(r["samples"]) for r in results.rows()] == list(range(40, 401, 40)) and manifest["status"] == "complete"
-    assert [s["from_row"] for s in manifest["sessions"]] == [0, stopped_at] and "new tables" in manifest["sessions"][1]["resumed"]
+    assert [s["from_row"] for s in manifest["sessions"]] == [0, stopped_at] and "new tables" in manifest["sessions"][1][
+        "resumed"
+    ]
 
 
 def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_stays_at_its_default(cli):
@@ -189,7 +229,9 @@ def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_
     results.checkpoint.unlink()
     manifest = json.loads(results.manifest.read_text())
     added = next(iter(manifest["config"]))
-    results.manifest.write_text(json.dumps({**manifest, "config": {k: v for k, v in manifest["config"].items() if k != added}}))
+    results.manifest.write_text(
+        json.dumps({**manifest, "config": {k: v for k, v in manifest["config"].items() if k != added}})
+    )
     before = snapshot(results)
     status, _, err = cli(*RANDOM_RUN)
     assert status is None and "nothing to do" in err and snapshot(results) == before
@@ -204,13 +246,16 @@ def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_
     assert not same_settings({"seed": 2}, Settings(seed=1)) and not same_settings({"seed": 1, "gone": 3}, Settings(seed=1))
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda m: [m], "the manifest is an array where an object belongs"),
-    (lambda m: None, "the manifest is null where an object belongs"),
-    (lambda m: "complete", "the manifest is a string where an object belongs"),
-    (lambda m: {**m, "config": None}, 'its "config" is null where an object belongs'),
-    (lambda m: {**m, "sessions": "one"}, 'its "sessions" is a string where an array belongs'),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda m: [m], "the manifest is an array where an object belongs"),
+        (lambda m: None, "the manifest is null where an object belongs"),
+        (lambda m: "complete", "the manifest is a string where an object belongs"),
+        (lambda m: {**m, "config": None}, 'its "config" is null where an object belongs'),
+        (lambda m: {**m, "sessions": "one"}, 'its "sessions" is a string where an array belongs'),
+    ],
+)
 def test_a_manifest_of_the_wrong_shape_is_one_line_naming_it(cli, damage, message):
     _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
     results.manifest.write_text(json.dumps(damage(json.loads(results.manifest.read_text()))))
@@ -220,11 +265,14 @@ def test_a_manifest_of_the_wrong_shape_is_one_line_naming_it(cli, damage, messag
         results.checkpoint.unlink(missing_ok=True)
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda csv: csv.write_bytes(csv.read_bytes() + b"\xff\xfe,1\n"), "UnicodeDecodeError"),
-    (lambda csv: csv.write_text(csv.read_text() + "1" * 200_000 + "\n"), "field larger than field limit"),
-    (lambda csv: (csv.unlink(), csv.mkdir()), "IsADirectoryError"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda csv: csv.write_bytes(csv.read_bytes() + b"\xff\xfe,1\n"), "UnicodeDecodeError"),
+        (lambda csv: csv.write_text(csv.read_text() + "1" * 200_000 + "\n"), "field larger than field limit"),
+        (lambda csv: (csv.unlink(), csv.mkdir()), "IsADirectoryError"),
+    ],
+)
 def test_a_csv_that_cannot_be_read_is_one_line_naming_it(cli, damage, message):
     _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
     damage(results.csv)
@@ -240,10 +288,13 @@ def test_a_folder_where_the_manifest_belongs_is_one_line_naming_it(cli):
     assert status == 2 and "IsADirectoryError" in err and str(results.manifest) in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda text: "\n".join(text.splitlines()[:-1]) + "\n", "holds 4 rows, but its run ended with 5"),
-    (lambda text: text.replace("\n80,", "\n81,", 1), "is not the file its run ended with"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda text: "\n".join(text.splitlines()[:-1]) + "\n", "holds 4 rows, but its run ended with 5"),
+        (lambda text: text.replace("\n80,", "\n81,", 1), "is not the file its run ended with"),
+    ],
+)
 def test_a_complete_run_whose_csv_lost_a_row_or_a_value_is_refused_not_complete(cli, damage, message):
     from minilib.experiments.results import RunRefused, load_runs
 
@@ -268,7 +319,11 @@ def test_a_manifest_whose_seed_was_edited_is_not_resumed_from_the_checkpoint_of_
 
 def test_the_temporary_files_of_a_killed_checkpoint_write_are_cleaned_up_on_the_next_start(cli):
     _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
-    left = [path.with_name(f"{path.name}.{pid}.tmp") for path in (results.checkpoint, results.manifest) for pid in (4_000_001, 4_000_002)]
+    left = [
+        path.with_name(f"{path.name}.{pid}.tmp")
+        for path in (results.checkpoint, results.manifest)
+        for pid in (4_000_001, 4_000_002)
+    ]
     for path in left:  # what kill -9 during each write leaves behind, one per killed process
         path.write_bytes(b"half a file")
     status, _, _ = cli(*RANDOM_RUN, "--samples", "160")

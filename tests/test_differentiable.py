@@ -110,8 +110,12 @@ def test_multi_step_disagreement_is_the_one_step_objective_at_horizon_one_and_re
 
 def _map_ensemble(obs_shape=(4, 16, 16), rotations=4, seed=0):
     torch.manual_seed(seed)
-    return ForwardEnsemble(k=3, feat_dim=2, n_actions=2 * rotations * obs_shape[1] * obs_shape[2],
-                           member=lambda: ActionMapForwardNet(obs_shape, rotations, width=8, outputs=2))
+    return ForwardEnsemble(
+        k=3,
+        feat_dim=2,
+        n_actions=2 * rotations * obs_shape[1] * obs_shape[2],
+        member=lambda: ActionMapForwardNet(obs_shape, rotations, width=8, outputs=2),
+    )
 
 
 def test_the_action_map_model_predicts_each_action_from_its_row_of_the_outcome_map():
@@ -144,12 +148,16 @@ def test_the_disagreement_map_is_eq_1_for_every_action_and_zero_where_members_ag
 def test_straight_through_from_the_maps_is_the_straight_through_of_the_ensemble():
     ensemble, obs = _map_ensemble(), torch.rand(2, 4, 16, 16)
     logits = torch.randn(2, ensemble.n_actions, requires_grad=True)
-    from_maps = differentiable.straight_through_disagreement(differentiable.outcome_maps(ensemble, obs), logits, 3, torch.Generator().manual_seed(5))
+    from_maps = differentiable.straight_through_disagreement(
+        differentiable.outcome_maps(ensemble, obs), logits, 3, torch.Generator().manual_seed(5)
+    )
     with frozen(ensemble):
-        direct = differentiable.policy_disagreement(ensemble, obs.repeat_interleave(3, 0), logits.repeat_interleave(3, 0), torch.Generator().manual_seed(5))
+        direct = differentiable.policy_disagreement(
+            ensemble, obs.repeat_interleave(3, 0), logits.repeat_interleave(3, 0), torch.Generator().manual_seed(5)
+        )
     torch.testing.assert_close(from_maps.flatten(), direct)
-    grad_maps, = torch.autograd.grad(from_maps.sum(), logits)
-    grad_direct, = torch.autograd.grad(direct.sum(), logits)
+    (grad_maps,) = torch.autograd.grad(from_maps.sum(), logits)
+    (grad_direct,) = torch.autograd.grad(direct.sum(), logits)
     torch.testing.assert_close(grad_maps, grad_direct)
     assert grad_maps.abs().max() > 0
 

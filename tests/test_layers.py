@@ -6,8 +6,25 @@ from pathlib import Path
 import pytest
 
 MINILIB = Path(__file__).resolve().parents[1] / "minilib"
-LAYERS = {"budget": 0, "seeding": 0, "memory": 0, "data": 0, "statistics": 0, "envs": 1, "nets": 1, "normalize": 1, "ensemble": 2,
-          "rewards": 3, "differentiable": 4, "ppo": 5, "explorers": 5, "experiments": 6, "plotting": 6, "checks": 6, "__main__": 7}
+LAYERS = {
+    "budget": 0,
+    "seeding": 0,
+    "memory": 0,
+    "data": 0,
+    "statistics": 0,
+    "envs": 1,
+    "nets": 1,
+    "normalize": 1,
+    "ensemble": 2,
+    "rewards": 3,
+    "differentiable": 4,
+    "ppo": 5,
+    "explorers": 5,
+    "experiments": 6,
+    "plotting": 6,
+    "checks": 6,
+    "__main__": 7,
+}
 
 
 def _imported(path: Path) -> set[str]:
@@ -22,8 +39,11 @@ def _imported(path: Path) -> set[str]:
     return found
 
 
-@pytest.mark.parametrize("path", sorted(p for p in MINILIB.rglob("*.py") if p.name != "__init__.py" or p.parent != MINILIB),
-                         ids=lambda p: str(p.relative_to(MINILIB)))
+@pytest.mark.parametrize(
+    "path",
+    sorted(p for p in MINILIB.rglob("*.py") if p.name != "__init__.py" or p.parent != MINILIB),
+    ids=lambda p: str(p.relative_to(MINILIB)),
+)
 def test_every_module_imports_only_from_the_layers_below_it(path):
     relative = path.relative_to(MINILIB)
     own = relative.parts[0] if len(relative.parts) > 1 else relative.stem

@@ -31,11 +31,15 @@ print(sum(faults[2:]))
 
 
 def faults_of_rounds_3_and_4(allocator: str) -> int:
-    run = subprocess.run([sys.executable, "-c", FAULTS_OF_FREED_MINIBATCHES, allocator], capture_output=True, text=True, check=True)
+    run = subprocess.run(
+        [sys.executable, "-c", FAULTS_OF_FREED_MINIBATCHES, allocator], capture_output=True, text=True, check=True
+    )
     return int(run.stdout.split()[-1])
 
 
-@pytest.mark.skipif(glibc() is None, reason="the C library is not glibc: it keeps its own allocator, and there is nothing to set")
+@pytest.mark.skipif(
+    glibc() is None, reason="the C library is not glibc: it keeps its own allocator, and there is nothing to set"
+)
 def test_with_freed_memory_kept_freed_minibatches_are_reused_instead_of_trimmed_and_faulted_in_again():
     block_pages = 256 * 4 * 84 * 84 * 4 // 4096
     # as glibc comes, the freed heap top (3 blocks) is above its trim threshold (twice the largest freed block):

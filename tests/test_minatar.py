@@ -63,8 +63,9 @@ def test_bad_games_and_probabilities_are_refused_with_the_choices():
 def _breakout_run_on_disagreement(seed: int, **ppo_settings) -> list[dict]:
     # 24 PPO updates of the course sizes (49,152 agent steps): the score never reaches the agent, yet staying
     # alive and breaking bricks is what keeps its forward models surprised
-    config = MinAtarConfig.for_budget("course", game="breakout", reward="disagreement", sticky=True, total_steps=49_152, seed=seed,
-                                      ppo=ppo_settings)
+    config = MinAtarConfig.for_budget(
+        "course", game="breakout", reward="disagreement", sticky=True, total_steps=49_152, seed=seed, ppo=ppo_settings
+    )
     run = MinAtarRun(config)
     assert all(getattr(run.trainer.config, name) == value for name, value in ppo_settings.items())
     while not run.done:
@@ -100,12 +101,16 @@ def test_ppo_settings_given_to_a_budget_are_added_to_its_own_not_put_in_their_pl
 
 
 def _rows(scores_per_update, episodes=4):
-    return [{"steps": 1000 * (i + 1), "episodes": episodes if np.isfinite(s) else 0, "extrinsic_return": s}
-            for i, s in enumerate(scores_per_update)]
+    return [
+        {"steps": 1000 * (i + 1), "episodes": episodes if np.isfinite(s) else 0, "extrinsic_return": s}
+        for i, s in enumerate(scores_per_update)
+    ]
 
 
 def _run(rows, game="breakout", reward="disagreement", sticky=True, seed=0, differentiable_coef=0.0):
-    config = MinAtarConfig.for_budget("quick", game=game, reward=reward, sticky=sticky, seed=seed, differentiable_coef=differentiable_coef)
+    config = MinAtarConfig.for_budget(
+        "quick", game=game, reward=reward, sticky=sticky, seed=seed, differentiable_coef=differentiable_coef
+    )
     return Run(config.run_name, config, rows, {})
 
 
@@ -121,10 +126,17 @@ def test_the_final_score_is_the_episode_weighted_mean_of_the_last_fifth_and_igno
 
 def test_the_claims_are_differences_of_final_scores_whose_intervals_give_the_verdict():
     # disagreement keeps its score with sticky actions (4, 5, 6); prediction error loses it (from 5, 6, 7 to 1, 2, 3)
-    final = {("disagreement", True): [4, 5, 6], ("prediction_error", True): [1, 2, 3],
-             ("disagreement", False): [4, 5, 6], ("prediction_error", False): [5, 6, 7]}
-    runs = [_run(_rows([score] * 5), reward=reward, sticky=sticky, seed=seed)
-            for (reward, sticky), scores in final.items() for seed, score in enumerate(scores)]
+    final = {
+        ("disagreement", True): [4, 5, 6],
+        ("prediction_error", True): [1, 2, 3],
+        ("disagreement", False): [4, 5, 6],
+        ("prediction_error", False): [5, 6, 7],
+    }
+    runs = [
+        _run(_rows([score] * 5), reward=reward, sticky=sticky, seed=seed)
+        for (reward, sticky), scores in final.items()
+        for seed, score in enumerate(scores)
+    ]
     found = minatar.claims(runs, games=("breakout",))
     assert found["breakout sticky: D - PE, sticky on"].estimate == pytest.approx(3.0)
     assert found["breakout sticky: D - PE, sticky on"].above() == "supported"
@@ -140,8 +152,13 @@ def test_the_differentiable_term_runs_on_minatar_beside_disagreement_only_and_it
     run = ["minatar", "--game", "breakout", "--reward", "disagreement", "--steps", "1024"]
     for extra in ([], ["--differentiable-coef", "1"]):
         main([*dirs, *run, *extra])
-    (plain,), (differentiable,) = (load_runs("minatar", "quick", tmp_path / "r", differentiable_coef=coef) for coef in (0.0, 1.0))
-    assert plain.name == "breakout-disagreement-sticky-seed0" and differentiable.name == "breakout-disagreement-differentiable1-sticky-seed0"
+    (plain,), (differentiable,) = (
+        load_runs("minatar", "quick", tmp_path / "r", differentiable_coef=coef) for coef in (0.0, 1.0)
+    )
+    assert (
+        plain.name == "breakout-disagreement-sticky-seed0"
+        and differentiable.name == "breakout-disagreement-differentiable1-sticky-seed0"
+    )
     assert differentiable.rows[-1]["differentiable_disagreement"] > 0 and "differentiable_disagreement" not in plain.rows[-1]
     assert load_runs("minatar", "quick", tmp_path / "r", seed=(1,)) == []
     with pytest.raises(ValueError, match=r"needs a reward differentiable in the action alone \(disagreement\)"):
@@ -162,12 +179,16 @@ def test_the_differentiable_claims_compare_the_whole_run_and_its_end():
 
 def test_the_tuned_weight_is_the_one_with_the_highest_whole_run_score_over_both_games_and_every_weight_must_have_run():
     def runs(coef, breakout, space_invaders):
-        return [_run(_rows([score] * 10), game=game, differentiable_coef=coef)
-                for game, score in (("breakout", breakout), ("space_invaders", space_invaders))]
+        return [
+            _run(_rows([score] * 10), game=game, differentiable_coef=coef)
+            for game, score in (("breakout", breakout), ("space_invaders", space_invaders))
+        ]
 
     by_coef = {0.01: runs(0.01, 4.0, 8.0), 0.1: runs(0.1, 3.0, 10.0), 1.0: runs(1.0, 0.5, 2.0)}
     assert minatar.best_differentiable_coef([run for found in by_coef.values() for run in found]) == 0.1
     tie = {**by_coef, 0.1: runs(0.1, 4.0, 8.0)}
-    assert minatar.best_differentiable_coef([run for found in tie.values() for run in found]) == 0.01  # a tie: the smaller weight
+    assert (
+        minatar.best_differentiable_coef([run for found in tie.values() for run in found]) == 0.01
+    )  # a tie: the smaller weight
     with pytest.raises(ValueError, match="make minatar-differentiable-tuning"):
         minatar.best_differentiable_coef(by_coef[0.01] + by_coef[1.0])

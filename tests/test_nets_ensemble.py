@@ -13,7 +13,9 @@ def test_residual_forward_net_matches_the_reference_layout():
     assert linear_shapes[0] == (hidden, feat + n_actions)
     assert linear_shapes[1:-1] == [(hidden, hidden + n_actions)] * (2 * n_blocks)  # the action at every layer
     assert linear_shapes[-1] == (feat, hidden + n_actions)
-    expected = (feat + n_actions + 1) * hidden + 2 * n_blocks * (hidden + n_actions + 1) * hidden + (hidden + n_actions + 1) * feat
+    expected = (
+        (feat + n_actions + 1) * hidden + 2 * n_blocks * (hidden + n_actions + 1) * hidden + (hidden + n_actions + 1) * feat
+    )
     assert sum(p.numel() for p in net.parameters()) == expected
 
 
@@ -92,7 +94,9 @@ def test_standardize_gives_uint8_pixels_the_numbers_of_the_fused_pass_on_them_an
     pixels = torch.randint(0, 256, (16, 4, 84, 84), dtype=torch.uint8, generator=generator)
     mean, std = torch.rand(4, 84, 84, generator=generator) * 255, 37.5
     standardize = Standardize(mean, std)
-    former = torch.addcmul(-standardize.mean / standardize.std, pixels, 1 / standardize.std)  # the fused pass on the uint8 pixels (slow)
+    former = torch.addcmul(
+        -standardize.mean / standardize.std, pixels, 1 / standardize.std
+    )  # the fused pass on the uint8 pixels (slow)
     assert torch.equal(standardize(pixels), former) and torch.equal(standardize(pixels), standardize(pixels.float()))
     torch.testing.assert_close(standardize(pixels), (pixels.float() - mean) / std, rtol=0, atol=1e-5)
     assert standardize(pixels).dtype == torch.float32
@@ -102,7 +106,11 @@ def _copies_of(batch: torch.Tensor, run) -> int:
     """How many aten::copy_ calls of a tensor of `batch`'s shape `run()` makes (layout conversions and casts)."""
     with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
         run()
-    return sum(1 for event in prof.events() if event.name == "aten::copy_" and event.input_shapes and event.input_shapes[0] == list(batch.shape))
+    return sum(
+        1
+        for event in prof.events()
+        if event.name == "aten::copy_" and event.input_shapes and event.input_shapes[0] == list(batch.shape)
+    )
 
 
 def test_a_channels_last_trunk_converts_an_nchw_batch_once_for_both_passes_with_the_same_numbers():

@@ -100,19 +100,44 @@ def _rows(path):
         return list(csv.DictReader(handle))
 
 
-DETERMINISTIC = ["update", "steps", "episodes", "success_rate", "remote_share", "intrinsic_reward", "policy_loss", "press_over_move"]
+DETERMINISTIC = [
+    "update",
+    "steps",
+    "episodes",
+    "success_rate",
+    "remote_share",
+    "intrinsic_reward",
+    "policy_loss",
+    "press_over_move",
+]
 
 
 def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp_path):
     def command(folder):
-        return [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(folder / "results"),
-                "--checkpoints-dir", str(folder / "checkpoints"), "noisy_tv", "--reward", "prediction_error", "--steps", "5120"]
+        return [
+            sys.executable,
+            "-m",
+            "minilib",
+            "--budget",
+            "quick",
+            "--results-dir",
+            str(folder / "results"),
+            "--checkpoints-dir",
+            str(folder / "checkpoints"),
+            "noisy_tv",
+            "--reward",
+            "prediction_error",
+            "--steps",
+            "5120",
+        ]
 
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     subprocess.run(command(tmp_path / "whole"), check=True, cwd=ROOT, env=env, capture_output=True)
     whole = _rows(tmp_path / "whole" / "results" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv")
 
-    interrupted = subprocess.Popen(command(tmp_path / "cut"), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    interrupted = subprocess.Popen(
+        command(tmp_path / "cut"), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     partial_csv = tmp_path / "cut" / "results" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
     deadline = time.time() + 120
     while time.time() < deadline and (not partial_csv.exists() or len(_rows(partial_csv)) < 4):
@@ -173,7 +198,17 @@ def test_policy_frames_follow_the_trained_policy():
 def test_a_larger_steps_extends_a_finished_run_and_other_changes_are_refused(tmp_path):
     from minilib.__main__ import main
 
-    base = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c"), "noisy_tv", "--reward", "icm"]
+    base = [
+        "--budget",
+        "quick",
+        "--results-dir",
+        str(tmp_path / "r"),
+        "--checkpoints-dir",
+        str(tmp_path / "c"),
+        "noisy_tv",
+        "--reward",
+        "icm",
+    ]
     first = main(base + ["--steps", "1024"])
     assert [r["update"] for r in first.rows()] == ["1", "2"]
     longer = main(base + ["--steps", "2048"])

@@ -66,17 +66,39 @@ def _random_return(n_episodes=40, seed=0):
 
 
 def test_it_learns_ppo_beats_a_random_policy_on_cartpole():
-    config = ppo.PPOConfig.for_budget("quick", total_steps=61_440, n_envs=8, n_steps=128, n_minibatches=4, epochs=4,
-                                      lr=1e-3, clip=0.2, ent_coef=0.01, ext_coef=1.0, int_coef=0.0, seed=1)
+    config = ppo.PPOConfig.for_budget(
+        "quick",
+        total_steps=61_440,
+        n_envs=8,
+        n_steps=128,
+        n_minibatches=4,
+        epochs=4,
+        lr=1e-3,
+        clip=0.2,
+        ent_coef=0.01,
+        ext_coef=1.0,
+        int_coef=0.0,
+        seed=1,
+    )
     history = ppo.PPOTrainer(_cartpole(config.n_envs), config).train(progress=False)
     learned = np.nanmean([row["extrinsic_return"] for row in history[-5:]])
     random_policy = _random_return()
     assert learned > 3 * random_policy, (learned, random_policy)
-    assert {"steps", "extrinsic_return", "intrinsic_reward", "policy_loss", "value_loss", "entropy", "steps_per_second"} <= history[-1].keys()
+    assert {
+        "steps",
+        "extrinsic_return",
+        "intrinsic_reward",
+        "policy_loss",
+        "value_loss",
+        "entropy",
+        "steps_per_second",
+    } <= history[-1].keys()
 
 
 def _disagreement_builder(obs_mean, obs_std, device):
-    return rewards.make("disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3, device=device)
+    return rewards.make(
+        "disagreement", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3, device=device
+    )
 
 
 def test_the_reward_module_is_trained_on_every_rollout_and_scores_it():
@@ -113,7 +135,9 @@ def test_fixed_features_are_encoded_once_per_rollout_not_once_per_minibatch(name
 def test_rollout_features_encode_each_observation_once_and_equal_encoding_every_next_observation():
     config = ppo.PPOConfig.for_budget("quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4)
     encoder = CountingIdentity()
-    build = lambda m, s, device: rewards.make("disagreement", encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
+    build = lambda m, s, device: rewards.make(
+        "disagreement", encoder=encoder, feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3
+    )
     trainer = ppo.PPOTrainer(_cartpole(4), config, build)
     rollout = trainer.collect()
     assert rollout.done.any(), "the rollout must hold episode ends for the test to mean anything"
@@ -137,8 +161,9 @@ class NaNRewardEnv(gym.Env):
 
 
 def test_a_nan_in_training_stops_the_run_and_names_the_quantity_and_update():
-    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2,
-                                      ext_coef=1.0, clip_ext_reward=False)
+    config = ppo.PPOConfig.for_budget(
+        "quick", total_steps=256, n_envs=2, n_steps=64, n_minibatches=2, ext_coef=1.0, clip_ext_reward=False
+    )
     trainer = ppo.PPOTrainer(make_vector_env(NaNRewardEnv, 2), config)
     with pytest.raises(FloatingPointError, match="PPO update 1: the extrinsic reward from the environment holds NaN"):
         trainer.run_update()
@@ -168,7 +193,9 @@ class ScoreChanged(gym.Wrapper):
 
 def _agent_after_one_update(ext_coef, change_score):
     make = (lambda: ScoreChanged(gym.make("CartPole-v1"))) if change_score else partial(gym.make, "CartPole-v1")
-    config = ppo.PPOConfig.for_budget("quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4, ext_coef=ext_coef, seed=3)
+    config = ppo.PPOConfig.for_budget(
+        "quick", total_steps=512, n_envs=4, n_steps=128, n_minibatches=4, ext_coef=ext_coef, seed=3
+    )
     trainer = ppo.PPOTrainer(make_vector_env(make, 4), config, _disagreement_builder)
     trainer.run_update()
     return trainer.agent
@@ -196,7 +223,9 @@ def test_the_trainer_demands_same_step_autoreset_and_matching_env_count():
 
 
 def _differentiable_trainer(coef):
-    config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4, differentiable_coef=coef)
+    config = ppo.PPOConfig.for_budget(
+        "quick", total_steps=256, n_envs=4, n_steps=64, n_minibatches=4, differentiable_coef=coef
+    )
     return ppo.PPOTrainer(_cartpole(4), config, _disagreement_builder)
 
 
@@ -237,8 +266,12 @@ def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient
 
 def test_the_differentiable_term_refuses_a_reward_that_needs_the_next_state():
     config = ppo.PPOConfig.for_budget("quick", total_steps=256, n_envs=4, n_steps=64, differentiable_coef=1.0)
-    build = lambda m, s, device: rewards.make("prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3)
-    with pytest.raises(ValueError, match="differentiable_coef needs a reward differentiable in the action alone .disagreement."):
+    build = lambda m, s, device: rewards.make(
+        "prediction_error", encoder=nn.Identity(), feat_dim=4, n_actions=2, hidden=16, n_blocks=1, lr=1e-3
+    )
+    with pytest.raises(
+        ValueError, match="differentiable_coef needs a reward differentiable in the action alone .disagreement."
+    ):
         ppo.PPOTrainer(_cartpole(4), config, build)
 
 
@@ -254,22 +287,28 @@ def test_every_network_of_an_experiments_trainer_lives_on_the_trainers_device(mo
     from minilib.experiments import atari, minatar, noisy_tv
 
     monkeypatch.setattr(ppo, "pick_device", lambda name: torch.device("meta"))
-    make = {"atari": lambda: atari.AtariRun(atari.AtariConfig.for_budget("quick", reward="disagreement")),
-            "minatar": lambda: minatar.MinAtarRun(minatar.MinAtarConfig.for_budget("quick", reward="icm")),
-            "noisy_tv": lambda: noisy_tv.NoisyTVRun(noisy_tv.NoisyTVConfig.for_budget("quick", reward="dropout_disagreement"))}
+    make = {
+        "atari": lambda: atari.AtariRun(atari.AtariConfig.for_budget("quick", reward="disagreement")),
+        "minatar": lambda: minatar.MinAtarRun(minatar.MinAtarConfig.for_budget("quick", reward="icm")),
+        "noisy_tv": lambda: noisy_tv.NoisyTVRun(noisy_tv.NoisyTVConfig.for_budget("quick", reward="dropout_disagreement")),
+    }
     trainer = make[experiment]().trainer
     modules = (trainer.agent, trainer.reward)
     assert {t.device.type for m in modules for t in (*m.parameters(), *m.buffers())} == {"meta"}
     assert trainer.reward.device == trainer.device
 
 
-@pytest.mark.parametrize("reward, coef", [("disagreement", 0.0), ("disagreement", 1.0), ("icm", 0.0), ("prediction_error", 0.0)])
+@pytest.mark.parametrize(
+    "reward, coef", [("disagreement", 0.0), ("disagreement", 1.0), ("icm", 0.0), ("prediction_error", 0.0)]
+)
 def test_under_bf16_features_and_rewards_stay_fp32_and_every_network_still_takes_its_steps(reward, coef):
     # autocast runs on any CPU (slowly without bf16 hardware): one MinAtar update of each path bf16 touches, the
     # fixed features, ICM's learned ones and the differentiable term
     from minilib.experiments import minatar
 
-    config = minatar.MinAtarConfig.for_budget("quick", reward=reward, differentiable_coef=coef, total_steps=512, ppo=dict(bf16=True))
+    config = minatar.MinAtarConfig.for_budget(
+        "quick", reward=reward, differentiable_coef=coef, total_steps=512, ppo=dict(bf16=True)
+    )
     trainer = minatar.MinAtarRun(config).trainer
     r_int, features = trainer.intrinsic_rewards(trainer.collect())
     assert r_int.dtype == np.float32 and np.isfinite(r_int).all() and (r_int > 0).any()

@@ -90,7 +90,9 @@ def test_it_learns_disagreement_vanishes_on_noise_while_prediction_error_stays_a
     def transitions(n, kind=None):
         noisy = torch.rand(n) < 0.5 if kind is None else torch.full((n,), kind == "noisy")
         obs = torch.where(noisy[:, None], start["noisy"], start["deterministic"])
-        next_obs = torch.where(noisy[:, None], noisy_mean + noise_var**0.5 * torch.randn(n, 4), deterministic_next.expand(n, 4))
+        next_obs = torch.where(
+            noisy[:, None], noisy_mean + noise_var**0.5 * torch.randn(n, 4), deterministic_next.expand(n, 4)
+        )
         return obs, torch.zeros(n, dtype=torch.long), next_obs
 
     common = dict(encoder=nn.Identity(), feat_dim=4, n_actions=1, hidden=64, n_blocks=1, lr=1e-3)
@@ -177,13 +179,20 @@ def test_icm_built_as_the_experiments_build_it_learns_its_cnn_from_the_inverse_l
     obs = torch.randint(0, 256, (64, 1, 16, 32), dtype=torch.uint8)
     act = torch.randint(5, (64,))
     next_obs = torch.roll(obs, shifts=1, dims=-1)
-    built = {name: rewards.make_on_random_features(name, (1, 16, 32), 5, np.full((1, 16, 32), 128.0), 60.0, feat_dim=16,
-                                                   hidden=16, n_blocks=1, lr=1e-3) for name in ("icm", "prediction_error")}
+    built = {
+        name: rewards.make_on_random_features(
+            name, (1, 16, 32), 5, np.full((1, 16, 32), 128.0), 60.0, feat_dim=16, hidden=16, n_blocks=1, lr=1e-3
+        )
+        for name in ("icm", "prediction_error")
+    }
     before = {name: [p.clone() for p in model.encoder.parameters()] for name, model in built.items()}
     for model in built.values():
         for _ in range(3):
             model.update(obs, act, next_obs)
-    changed = {name: any(not torch.equal(a, b) for a, b in zip(before[name], model.encoder.parameters())) for name, model in built.items()}
+    changed = {
+        name: any(not torch.equal(a, b) for a, b in zip(before[name], model.encoder.parameters()))
+        for name, model in built.items()
+    }
     assert changed == {"icm": True, "prediction_error": False}
     icm = built["icm"]
     losses = icm.losses(obs, act, next_obs)

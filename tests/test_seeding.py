@@ -34,7 +34,11 @@ def test_device_auto_is_the_cpu_without_cuda_and_unknown_names_fail():
 
 def test_derived_seeds_are_repeatable_and_disjoint_across_runs_and_streams():
     assert seeding.derived_seeds(0, 16, "training") == seeding.derived_seeds(0, 16, "training")
-    drawn = [set(seeding.derived_seeds(seed, 16, *stream)) for seed in (0, 1, 2) for stream in (("training",), ("tables", 0), ("tables", 1))]
+    drawn = [
+        set(seeding.derived_seeds(seed, 16, *stream))
+        for seed in (0, 1, 2)
+        for stream in (("training",), ("tables", 0), ("tables", 1))
+    ]
     assert all(len(s) == 16 for s in drawn) and len(set().union(*drawn)) == 16 * len(drawn)
     assert all(0 <= s < seeding.SEED_BOUND for s in drawn[0])
     with pytest.raises(ValueError, match="non-negative integer"):
@@ -71,13 +75,17 @@ def test_two_seeds_of_the_maze_share_no_env_seed(monkeypatch):
 
 def test_two_seeds_of_an_atari_run_share_no_emulator_seed(monkeypatch):
     seen = _recording_resets(monkeypatch, AtariVector)
-    first, second = _seeds_of_two_runs(lambda s: atari.AtariRun(atari.AtariConfig.for_budget("quick", game="Pong", seed=s)), seen)
+    first, second = _seeds_of_two_runs(
+        lambda s: atari.AtariRun(atari.AtariConfig.for_budget("quick", game="Pong", seed=s)), seen
+    )
     assert len(first) == 2 * 8 and not first & second
 
 
 def test_two_seeds_of_a_tabletop_run_share_no_table_seed_and_a_resume_draws_new_ones(monkeypatch):
     seen = _recording_resets(monkeypatch, gym.vector.SyncVectorEnv)
-    first, second = _seeds_of_two_runs(lambda s: tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", seed=s)), seen)
+    first, second = _seeds_of_two_runs(
+        lambda s: tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", seed=s)), seen
+    )
     assert not first & second
     run = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=80, log_every=40))
     run.next_row()

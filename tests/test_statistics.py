@@ -29,7 +29,9 @@ def test_verdicts_say_supported_reversed_or_undecided():
 def test_identical_groups_give_a_difference_of_exactly_zero_and_never_reached_runs_an_infinite_end():
     same = statistics.bootstrap(statistics.difference_of_means, [1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
     assert (same.estimate, same.low, same.high) == (0.0, 0.0, 0.0)
-    late = statistics.bootstrap(statistics.ratio_of_medians, [400.0, np.inf, 600.0, np.inf, 500.0], [100.0, 120.0, 80.0, 100.0, 90.0])
+    late = statistics.bootstrap(
+        statistics.ratio_of_medians, [400.0, np.inf, 600.0, np.inf, 500.0], [100.0, 120.0, 80.0, 100.0, 90.0]
+    )
     assert late.high == np.inf and late.low > 1
 
 

@@ -23,9 +23,20 @@ def rows(path):
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.parametrize("grid, size", [("noisy-tv", 50), ("minatar", 70), ("atari", 30), ("enduro", 4),
-                                        ("minatar-differentiable", 30), ("minatar-differentiable-tuning", 6), ("tabletop-tuning", 39),
-                                        ("tabletop-results", 50), ("smoke", 3)])
+@pytest.mark.parametrize(
+    "grid, size",
+    [
+        ("noisy-tv", 50),
+        ("minatar", 70),
+        ("atari", 30),
+        ("enduro", 4),
+        ("minatar-differentiable", 30),
+        ("minatar-differentiable-tuning", 6),
+        ("tabletop-tuning", 39),
+        ("tabletop-results", 50),
+        ("smoke", 3),
+    ],
+)
 def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, size):
     runs = GRIDS[grid]
     assert len(runs) == size and len({tuple(argv) for argv in runs}) == size
@@ -42,23 +53,32 @@ def test_the_ale_grids_take_other_seeds_than_the_runs_made_before_the_fidelity_f
     from minilib.experiments.results import load_runs
 
     committed = load_runs("atari")
-    made_before = {(run.config.game, run.config.seed) for run in committed if run.manifest["git_commit"][:7] in PRE_FIX_COMMITS}
+    made_before = {
+        (run.config.game, run.config.seed) for run in committed if run.manifest["git_commit"][:7] in PRE_FIX_COMMITS
+    }
     assert made_before, "the pre-fix ALE runs are committed in data/results/atari/course/"
-    grid_runs = {(argv[argv.index("--game") + 1], int(argv[argv.index("--seed") + 1])) for argv in GRIDS["atari"] + GRIDS["enduro"]}
+    grid_runs = {
+        (argv[argv.index("--game") + 1], int(argv[argv.index("--seed") + 1])) for argv in GRIDS["atari"] + GRIDS["enduro"]
+    }
     assert not grid_runs & made_before
-    made_after = {(run.config.game, run.config.seed) for run in committed if run.manifest["git_commit"][:7] not in PRE_FIX_COMMITS}
+    made_after = {
+        (run.config.game, run.config.seed) for run in committed if run.manifest["git_commit"][:7] not in PRE_FIX_COMMITS
+    }
     assert made_after <= grid_runs, "every other committed ALE run is one of the grids'"
 
 
 def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and_the_committed_runs_stay_complete():
-    # its PPO-alone arm has the grid's file names: on the grid's seeds it would pass the grid's runs (another commit) for its own
+    # its PPO-alone arm has the grid's file names: on the grid's seeds it would pass the grid's runs (another commit)
+    # for its own
     from minilib.experiments import minatar
     from minilib.experiments.results import load_runs, same_settings
 
     def seeds(grid):
         return {int(argv[argv.index("--seed") + 1]) for argv in GRIDS[grid]}
 
-    assert seeds("minatar-differentiable") == set(minatar.DIFFERENTIABLE_SEEDS) and not seeds("minatar") & seeds("minatar-differentiable")
+    assert seeds("minatar-differentiable") == set(minatar.DIFFERENTIABLE_SEEDS) and not seeds("minatar") & seeds(
+        "minatar-differentiable"
+    )
     tuning = load_runs("minatar", seed=minatar.DIFFERENTIABLE_TUNING_SEEDS)
     assert minatar.best_differentiable_coef(tuning) == minatar.TUNED_DIFFERENTIABLE_COEF  # the committed tuning runs chose it
     committed = load_runs("minatar", seed=minatar.REPORTED_SEEDS)
@@ -93,8 +113,19 @@ def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_compl
 
 
 def test_a_sweep_killed_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
-    command = [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(tmp_path / "r"),
-               "--checkpoints-dir", str(tmp_path / "c"), "sweep", "smoke"]
+    command = [
+        sys.executable,
+        "-m",
+        "minilib",
+        "--budget",
+        "quick",
+        "--results-dir",
+        str(tmp_path / "r"),
+        "--checkpoints-dir",
+        str(tmp_path / "c"),
+        "sweep",
+        "smoke",
+    ]
     maze_csv = tmp_path / "r" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
     sweep = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 180

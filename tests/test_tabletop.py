@@ -6,8 +6,22 @@ from gymnasium.utils.env_checker import check_env
 import minilib.envs  # noqa: F401  (registers the environments)
 from minilib.envs import Tabletop2D, Tabletop3D
 from minilib.envs.tabletop import (
-    BORDER, GRASP, HELD_OUT_OBJECTS, KNOCK_DISTANCE, OBJECT_SETS, PUSH, PUSH_DISTANCE, PUSHER_RADIUS, TRAINING_OBJECTS,
-    WALL_HEIGHT, decode_action, effector_sweep, encode_action, height_level, pixel_to_table, segment_distance,
+    BORDER,
+    GRASP,
+    HELD_OUT_OBJECTS,
+    KNOCK_DISTANCE,
+    OBJECT_SETS,
+    PUSH,
+    PUSH_DISTANCE,
+    PUSHER_RADIUS,
+    TRAINING_OBJECTS,
+    WALL_HEIGHT,
+    decode_action,
+    effector_sweep,
+    encode_action,
+    height_level,
+    pixel_to_table,
+    segment_distance,
     table_to_pixel,
 )
 

@@ -23,19 +23,29 @@ def test_bad_tabletop_configs_name_the_valid_choices():
 
 def test_every_method_takes_its_tuned_policy_steps_a_round_unless_told():
     steps_taken, expected = {}, {}
-    for method, policy_steps in (("differentiable", None), ("reinforce_curiosity", None), ("reinforce_curiosity", 3), ("differentiable_exact", 1)):
-        run = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", method=method, policy_steps=policy_steps, samples=40, log_every=40))
+    for method, policy_steps in (
+        ("differentiable", None),
+        ("reinforce_curiosity", None),
+        ("reinforce_curiosity", 3),
+        ("differentiable_exact", 1),
+    ):
+        run = tabletop.TabletopRun(
+            tabletop.TabletopConfig.for_budget("quick", method=method, policy_steps=policy_steps, samples=40, log_every=40)
+        )
         run.train(progress=False)
         first_weight = next(run.explorer.policy.parameters())
         steps_taken[method, policy_steps] = int(run.explorer.policy_optimiser.state[first_weight]["step"])
         expected[method, policy_steps] = (policy_steps or tabletop.POLICY_STEPS[method]) * 40 // run.config.n_envs
     assert steps_taken == expected
     assert set(tabletop.POLICY_STEPS) == set(tabletop.METHODS) and all(
-        tabletop.POLICY_STEPS[m] in tabletop.POLICY_STEPS_GRID for m in tabletop.METHODS if m != "random")
+        tabletop.POLICY_STEPS[m] in tabletop.POLICY_STEPS_GRID for m in tabletop.METHODS if m != "random"
+    )
 
 
 def test_every_learning_method_gets_the_same_entropy_bonus_and_the_bonus_spreads_a_policy():
-    configs = {m: tabletop.TabletopConfig.for_budget("quick", method=m, entropy_coef=0.3) for m in tabletop.METHODS if m != "random"}
+    configs = {
+        m: tabletop.TabletopConfig.for_budget("quick", method=m, entropy_coef=0.3) for m in tabletop.METHODS if m != "random"
+    }
     made = {m: tabletop.make_explorer(config, (4, 32, 32), 2 * 4 * 32 * 32) for m, config in configs.items()}
     assert {type(e).__name__ for e in made.values()} == {"DifferentiableDisagreement", "Reinforce"}
     assert {m: e.entropy_coef for m, e in made.items()} == dict.fromkeys(made, 0.3)
@@ -70,7 +80,10 @@ def test_the_policy_is_kept_for_the_held_out_test_after_its_samples():
     run = tabletop.TabletopRun(config)
     run.train(progress=False)
     assert run.kept_at == 40 and run.summary()["evaluated_after_samples"] == 40
-    kept, last = torch.nn.utils.parameters_to_vector(run.kept_policy.parameters()), torch.nn.utils.parameters_to_vector(run.explorer.policy.parameters())
+    kept, last = (
+        torch.nn.utils.parameters_to_vector(run.kept_policy.parameters()),
+        torch.nn.utils.parameters_to_vector(run.explorer.policy.parameters()),
+    )
     assert run.kept_policy is not run.explorer.policy and not torch.equal(kept, last)  # the copy stopped learning
     never = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=40, log_every=40, evaluate_after=10**6))
     never.train(progress=False)
@@ -106,23 +119,36 @@ def test_a_tabletop_run_resumed_from_its_checkpoint_continues_its_rows(tmp_path,
 
 
 def test_samples_to_reach_finds_the_first_row_at_the_rate():
-    rows = [{"samples": 100, "interaction_rate": 0.1}, {"samples": 200, "interaction_rate": 0.4}, {"samples": 300, "interaction_rate": 0.3}]
+    rows = [
+        {"samples": 100, "interaction_rate": 0.1},
+        {"samples": 200, "interaction_rate": 0.4},
+        {"samples": 300, "interaction_rate": 0.3},
+    ]
     assert tabletop.samples_to_reach(rows, 0.3) == 200.0
     assert tabletop.samples_to_reach(rows, 0.5) == np.inf  # never: infinitely late
 
 
 def _rows(rates, block=40):
-    return [{"samples": block * (i + 1), "interaction_rate": r, "interactions": round(block * sum(rates[:i + 1]))} for i, r in enumerate(rates)]
+    return [
+        {"samples": block * (i + 1), "interaction_rate": r, "interactions": round(block * sum(rates[: i + 1]))}
+        for i, r in enumerate(rates)
+    ]
 
 
 def test_the_tuned_steps_are_those_of_the_highest_mean_rate_so_a_collapse_after_a_fast_start_loses():
     fast_then_collapsed, steady, slow = _rows([0.9, 0.0, 0.0, 0.0]), _rows([0.3, 0.6, 0.6, 0.6]), _rows([0.0, 0.1, 0.2, 0.3])
     assert tabletop.mean_interaction_rate(steady) == pytest.approx(0.525)
     curves = {1: slow, 4: steady, 16: fast_then_collapsed}
-    runs = [Run("", tabletop.TabletopConfig.for_budget("quick", method=m, policy_steps=steps, seed=seed), rows, {})
-            for m in tabletop.METHODS[:-1] for steps, rows in curves.items() for seed in (0, 1, 2)]
+    runs = [
+        Run("", tabletop.TabletopConfig.for_budget("quick", method=m, policy_steps=steps, seed=seed), rows, {})
+        for m in tabletop.METHODS[:-1]
+        for steps, rows in curves.items()
+        for seed in (0, 1, 2)
+    ]
     assert tabletop.best_policy_steps(runs) == dict.fromkeys(tabletop.METHODS[:-1], 4)
-    missing = [run for run in runs if not run.matches(method="differentiable", policy_steps=4, seed=2)]  # a method without a full sweep
+    missing = [
+        run for run in runs if not run.matches(method="differentiable", policy_steps=4, seed=2)
+    ]  # a method without a full sweep
     assert "differentiable" not in tabletop.best_policy_steps(missing)
 
 
@@ -147,8 +173,14 @@ def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_di
             optimiser.zero_grad()
             ((net.outcome_map(x) - target) ** 2).mean().backward()
             optimiser.step()
-    explorer = explorers.DifferentiableDisagreement(RotatedFCNPolicy(obs_shape, rotations, width=8), models, explorers.image_change,
-                                                         lr_policy=3e-3, lr_model=0.0, policy_batch=1)
+    explorer = explorers.DifferentiableDisagreement(
+        RotatedFCNPolicy(obs_shape, rotations, width=8),
+        models,
+        explorers.image_change,
+        lr_policy=3e-3,
+        lr_model=0.0,
+        policy_batch=1,
+    )
     explorer.buffer.add(obs, np.zeros(1, np.int64), obs)
     share = lambda: torch.softmax(explorer.policy(x), -1)[0, on_object.flatten()].sum().item()
     before = share()

@@ -47,8 +47,14 @@ def machine() -> dict:
                 flags = set(value.split())
     except OSError:
         pass
-    return {"cpu": model, "cores": os.cpu_count(), "cpu_flags": [flag for flag in SPEED_FLAGS if flag in flags],
-            "torch": torch.__version__, "torch_threads": torch.get_num_threads(), "python": platform.python_version()}
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "cpu_flags": [flag for flag in SPEED_FLAGS if flag in flags],
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        "python": platform.python_version(),
+    }
 
 
 def command() -> str:
@@ -61,8 +67,15 @@ def write_results(script: str, results: dict, settings: dict) -> Path:
     """Writes `results` (the script's medians and ratios) and `settings` of the benchmark `script` (its __file__),
     with the date, commit, machine and command, to benchmarks/results/<script's name>.json; returns that path."""
     name = Path(script).stem
-    record = {"script": f"benchmarks/{name}.py", "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-              "commit": git_commit(), "command": command(), "machine": machine(), "settings": settings, "results": results}
+    record = {
+        "script": f"benchmarks/{name}.py",
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "commit": git_commit(),
+        "command": command(),
+        "machine": machine(),
+        "settings": settings,
+        "results": results,
+    }
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(record, indent=2, default=lambda value: value.item()) + "\n")  # .item(): numpy's numbers

@@ -1,4 +1,5 @@
-"""Gymnasium environments of the project, registered under `minilib/...` ids on import (MinAtar's games as `minilib/MinAtar-<Game>-v0`), and the Atari pipeline."""
+"""Gymnasium environments of the project, registered under `minilib/...` ids on import (MinAtar's games as
+`minilib/MinAtar-<Game>-v0`), the Atari pipeline, and the vector env that every trainer steps."""
 
 from gymnasium.envs.registration import register, registry
 
@@ -26,4 +27,16 @@ for _env_id, _game in MINATAR_IDS.items():
     if _env_id not in registry:
         register(id=_env_id, entry_point="minilib.envs.minatar:MinAtar", kwargs={"game": _game})
 
-__all__ = ["NoisyMNIST", "NoisyTVMaze", "Tabletop2D", "Tabletop3D", "make_atari", "AtariVector", "MinAtar", "make_minatar", "ENVIRONMENTS", "MINATAR_IDS", "make_vector_env"]
+__all__ = [
+    "NoisyMNIST",
+    "NoisyTVMaze",
+    "Tabletop2D",
+    "Tabletop3D",
+    "make_atari",
+    "AtariVector",
+    "MinAtar",
+    "make_minatar",
+    "ENVIRONMENTS",
+    "MINATAR_IDS",
+    "make_vector_env",
+]

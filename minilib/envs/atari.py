@@ -30,26 +30,48 @@ EPISODE_CAP = 4500  # agent steps
 def atari_id(game: str) -> str:
     """The gymnasium id of a game given as `Breakout`, `breakout` or `ALE/Breakout-v5`."""
     name = game.removeprefix("ALE/").removesuffix("-v5")
-    known = {spec_id.removeprefix("ALE/").removesuffix("-v5").lower(): spec_id
-             for spec_id in gym.registry if spec_id.startswith("ALE/") and spec_id.endswith("-v5")}
+    known = {
+        spec_id.removeprefix("ALE/").removesuffix("-v5").lower(): spec_id
+        for spec_id in gym.registry
+        if spec_id.startswith("ALE/") and spec_id.endswith("-v5")
+    }
     if name.lower() not in known:
         close = sorted(g for g in known if g[:3] == name.lower()[:3]) or sorted(known)[:10]
-        raise ValueError(f"unknown Atari game {game!r}; {len(known)} games ship with ale-py, e.g. "
-                         f"{', '.join(known[g].removeprefix('ALE/').removesuffix('-v5') for g in close)}")
+        raise ValueError(
+            f"unknown Atari game {game!r}; {len(known)} games ship with ale-py, e.g. "
+            f"{', '.join(known[g].removeprefix('ALE/').removesuffix('-v5') for g in close)}"
+        )
     return known[name.lower()]
 
 
-def make_atari(game: str, sticky: bool = True, episode_cap: int = EPISODE_CAP, frame_stack: int = FRAME_STACK,
-               render_mode: str | None = None) -> gym.Env:
+def make_atari(
+    game: str,
+    sticky: bool = True,
+    episode_cap: int = EPISODE_CAP,
+    frame_stack: int = FRAME_STACK,
+    render_mode: str | None = None,
+) -> gym.Env:
     """One Atari env with REFERENCE.md's pipeline; observations uint8 [frame_stack, 84, 84].
 
     `sticky=False` gives the nearly deterministic game of the paper's sanity check (no no-op resets either,
     so that the only difference between the two settings is the stickiness).
     """
-    env = gym.make(atari_id(game), frameskip=1, repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0,
-                   full_action_space=False, render_mode=render_mode)
-    env = AtariPreprocessing(env, noop_max=0, frame_skip=FRAME_SKIP, screen_size=SCREEN_SIZE, terminal_on_life_loss=False,
-                             grayscale_obs=True, scale_obs=False)
+    env = gym.make(
+        atari_id(game),
+        frameskip=1,
+        repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0,
+        full_action_space=False,
+        render_mode=render_mode,
+    )
+    env = AtariPreprocessing(
+        env,
+        noop_max=0,
+        frame_skip=FRAME_SKIP,
+        screen_size=SCREEN_SIZE,
+        terminal_on_life_loss=False,
+        grayscale_obs=True,
+        scale_obs=False,
+    )
     env = TimeLimit(env, max_episode_steps=episode_cap)
     return FrameStackObservation(env, frame_stack)
 
@@ -64,11 +86,23 @@ class AtariVector(AtariVectorEnv):
 
     def __init__(self, game: str, n_envs: int, sticky: bool = True, episode_cap: int = EPISODE_CAP):
         self.settings = (game, n_envs, sticky, episode_cap)
-        super().__init__(gym.registry[atari_id(game)].kwargs["game"], n_envs,
-                         repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0, noop_max=0, use_fire_reset=False,
-                         reward_clipping=False, episodic_life=False, frameskip=FRAME_SKIP, maxpool=True, grayscale=True,
-                         img_height=SCREEN_SIZE, img_width=SCREEN_SIZE, stack_num=FRAME_STACK,
-                         max_num_frames_per_episode=episode_cap * FRAME_SKIP, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+        super().__init__(
+            gym.registry[atari_id(game)].kwargs["game"],
+            n_envs,
+            repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0,
+            noop_max=0,
+            use_fire_reset=False,
+            reward_clipping=False,
+            episodic_life=False,
+            frameskip=FRAME_SKIP,
+            maxpool=True,
+            grayscale=True,
+            img_height=SCREEN_SIZE,
+            img_width=SCREEN_SIZE,
+            stack_num=FRAME_STACK,
+            max_num_frames_per_episode=episode_cap * FRAME_SKIP,
+            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+        )
 
     def reset(self, *, seed: int | list[int] | np.ndarray | None = None, options: dict | None = None):
         """As ale-py's, also taking one seed per env as a list (`seeding.derived_seeds`); an int seeds the

@@ -23,10 +23,15 @@ import numpy as np
 from gymnasium import spaces
 from minatar import Environment
 
-
 STICKY_PROBABILITY = 0.25  # the default of MinAtar and of ALE (Machado et al. 2018), here once per agent step
 EPISODE_CAP = 4500  # agent steps, as ALE's
-GAMES = {"breakout": "Breakout", "asterix": "Asterix", "freeway": "Freeway", "seaquest": "Seaquest", "space_invaders": "SpaceInvaders"}
+GAMES = {
+    "breakout": "Breakout",
+    "asterix": "Asterix",
+    "freeway": "Freeway",
+    "seaquest": "Seaquest",
+    "space_invaders": "SpaceInvaders",
+}
 
 
 def minatar_game(game: str) -> str:
@@ -46,8 +51,13 @@ class MinAtar(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, game: str = "breakout", sticky: float = STICKY_PROBABILITY, episode_cap: int = EPISODE_CAP,
-                 render_mode: str | None = None):
+    def __init__(
+        self,
+        game: str = "breakout",
+        sticky: float = STICKY_PROBABILITY,
+        episode_cap: int = EPISODE_CAP,
+        render_mode: str | None = None,
+    ):
         if not 0 <= sticky <= 1:
             raise ValueError(f"sticky is a probability, between 0 and 1, got {sticky}")
         self.game_name = minatar_game(game)
@@ -73,7 +83,9 @@ class MinAtar(gym.Env):
 
     def step(self, action):
         if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not one of the {self.action_space.n} actions of MinAtar {GAMES[self.game_name]}")
+            raise ValueError(
+                f"action {action!r} is not one of the {self.action_space.n} actions of MinAtar {GAMES[self.game_name]}"
+            )
         reward, terminated = self.game.act(self.actions[int(action)])
         self.steps += 1
         return self._observation(), float(reward), bool(terminated), self.steps >= self.episode_cap, {}

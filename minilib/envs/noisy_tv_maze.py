@@ -129,7 +129,12 @@ class NoisyTVMaze(gym.Env):
         return np.concatenate([view, screen], axis=1)[None]
 
     def _info(self, pressed: bool, reached: bool) -> dict:
-        return {"cell": self.position.copy(), "tv_in_view": self.tv_in_view(), "pressed_remote": pressed, "reached_goal": reached}
+        return {
+            "cell": self.position.copy(),
+            "tv_in_view": self.tv_in_view(),
+            "pressed_remote": pressed,
+            "reached_goal": reached,
+        }
 
     def render(self):
         """The observation, enlarged 8x, as RGB."""

@@ -293,7 +293,9 @@ class TabletopEnv(gym.Env):
         if self._obs is None:
             raise RuntimeError("call reset before step")
         if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in {self.action_space}: (primitive, rotation, y, x), see encode_action")
+            raise ValueError(
+                f"action {action!r} is not in {self.action_space}: (primitive, rotation, y, x), see encode_action"
+            )
         primitive, rotation, y, x = decode_action(int(action), self.rotations, self.size)
         point, angle = pixel_to_table(y, x, self.size), rotation * 2 * np.pi / self.rotations
         before = self.poses()
@@ -317,7 +319,9 @@ class TabletopEnv(gym.Env):
         """Each object's footprint on the table now: vertices [k, 2] in table units."""
         return [place_polygon(shape.vertices, pose) for shape, pose in zip(self.objects, self.poses())]
 
-    def _run_primitive(self, primitive: int, point: np.ndarray, angle: float, poses: np.ndarray) -> tuple[set[int], int | None]:
+    def _run_primitive(
+        self, primitive: int, point: np.ndarray, angle: float, poses: np.ndarray
+    ) -> tuple[set[int], int | None]:
         """The touched objects and the caught one (or None), by the rules in the module docstring."""
         feet = effector_footprints(primitive, point, angle)
         polygons = [place_polygon(shape.vertices, pose) for shape, pose in zip(self.objects, poses)]
@@ -369,8 +373,14 @@ class TabletopEnv(gym.Env):
 
     def _info(self, interaction, primitive, rotation, pixel, moved, grasped, respawned) -> dict:
         return {
-            "interaction": interaction, "primitive": primitive, "rotation": rotation, "pixel": pixel, "moved": moved,
-            "grasped": grasped, "respawned": respawned, "objects": tuple(s.name for s in self.objects),
+            "interaction": interaction,
+            "primitive": primitive,
+            "rotation": rotation,
+            "pixel": pixel,
+            "moved": moved,
+            "grasped": grasped,
+            "respawned": respawned,
+            "objects": tuple(s.name for s in self.objects),
             "poses": self.poses(),
         }
 

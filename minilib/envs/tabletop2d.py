@@ -15,8 +15,18 @@ import numpy as np
 import pymunk
 
 from minilib.envs.tabletop import (
-    BORDER, BORDER_RGB, FINGER_HALF, GRASP_WIDTH, PUSH_DISTANCE, PUSHER_RADIUS, TABLE_RGB, WALL_HEIGHT,
-    ObjectShape, TabletopEnv, height_level, rectangle,
+    BORDER,
+    BORDER_RGB,
+    FINGER_HALF,
+    GRASP_WIDTH,
+    PUSH_DISTANCE,
+    PUSHER_RADIUS,
+    TABLE_RGB,
+    WALL_HEIGHT,
+    ObjectShape,
+    TabletopEnv,
+    height_level,
+    rectangle,
 )
 
 DT, PUSH_SUBSTEPS, GRASP_SUBSTEPS, SETTLE_SUBSTEPS = 1 / 60, 24, 16, 6

@@ -22,8 +22,17 @@ import mujoco  # noqa: E402  (after MUJOCO_GL is chosen)
 import numpy as np  # noqa: E402
 
 from minilib.envs.tabletop import (  # noqa: E402
-    BORDER, BORDER_RGB, FINGER_HALF, GRASP_WIDTH, HEIGHT_PER_LEVEL, PUSH_DISTANCE, PUSHER_RADIUS, TABLE_RGB,
-    WALL_HEIGHT, ObjectShape, TabletopEnv,
+    BORDER,
+    BORDER_RGB,
+    FINGER_HALF,
+    GRASP_WIDTH,
+    HEIGHT_PER_LEVEL,
+    PUSH_DISTANCE,
+    PUSHER_RADIUS,
+    TABLE_RGB,
+    WALL_HEIGHT,
+    ObjectShape,
+    TabletopEnv,
 )
 
 CAMERA_HEIGHT = 1.0
@@ -85,11 +94,11 @@ def tabletop_mjcf(shapes: tuple[ObjectShape, ...]) -> str:
     <geom type="box" pos="0 0 -0.05" size="0.5 0.5 0.05" material="table"/>
     {walls}
     {bodies}
-    <body name="pusher" mocap="true" pos="{' '.join(map(str, PARKED_EFFECTOR))}">
+    <body name="pusher" mocap="true" pos="{" ".join(map(str, PARKED_EFFECTOR))}">
       <geom type="cylinder" fromto="0 0 {EFFECTOR_BOTTOM} 0 0 {EFFECTOR_TOP}" size="{PUSHER_RADIUS}" {bits}/>
     </body>
-    <body name="finger0" mocap="true" pos="{' '.join(map(str, PARKED_EFFECTOR))}">{finger}</body>
-    <body name="finger1" mocap="true" pos="{' '.join(map(str, PARKED_EFFECTOR))}">{finger}</body>
+    <body name="finger0" mocap="true" pos="{" ".join(map(str, PARKED_EFFECTOR))}">{finger}</body>
+    <body name="finger1" mocap="true" pos="{" ".join(map(str, PARKED_EFFECTOR))}">{finger}</body>
   </worldbody>
 </mujoco>"""
 
@@ -142,7 +151,7 @@ class Tabletop3D(TabletopEnv):
     def poses(self) -> np.ndarray:
         rows = []
         for k in self.active:
-            x, y, _, w, qx, qy, qz = self.data.qpos[self.qpos_at[k]: self.qpos_at[k] + 7]
+            x, y, _, w, qx, qy, qz = self.data.qpos[self.qpos_at[k] : self.qpos_at[k] + 7]
             yaw = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
             rows.append((x + 0.5, 0.5 - y, -yaw))
         return np.array(rows).reshape(-1, 3)
@@ -150,8 +159,8 @@ class Tabletop3D(TabletopEnv):
     def _set_pose(self, index: int, pose: np.ndarray) -> None:
         k = self.active[index]
         on_table = [*_world(pose[:2]), self.shapes[k].height / 2, *_yaw_quat(-pose[2])]
-        self.data.qpos[self.qpos_at[k]: self.qpos_at[k] + 7] = on_table
-        self.data.qvel[self.qvel_at[k]: self.qvel_at[k] + 6] = 0.0
+        self.data.qpos[self.qpos_at[k] : self.qpos_at[k] + 7] = on_table
+        self.data.qvel[self.qvel_at[k] : self.qvel_at[k] + 6] = 0.0
 
     def _fallen(self) -> list[int]:
         """Off the table (centre outside it or below its top) or tipped over (the rules need upright prisms)."""
@@ -203,7 +212,7 @@ class Tabletop3D(TabletopEnv):
             if held:
                 caught = min(held)
                 k = self.active[caught]
-                self.data.qvel[self.qvel_at[k]: self.qvel_at[k] + 6] = 0.0
+                self.data.qvel[self.qvel_at[k] : self.qvel_at[k] + 6] = 0.0
                 break
         self._settle()
         return touched, caught

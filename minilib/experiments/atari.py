@@ -30,7 +30,9 @@ class AtariConfig(GameExplorationConfig):
     `for_budget` gives the quick, course and paper sizes."""
 
     SIZES: ClassVar[dict[str, dict]] = {
-        "quick": dict(total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4, ppo=dict(conv=DQN_2013_CONV)),
+        "quick": dict(
+            total_steps=1_024, feat_dim=128, forward_hidden=64, forward_blocks=1, reward_lr=5e-4, ppo=dict(conv=DQN_2013_CONV)
+        ),
         "course": dict(total_steps=65_536, forward_hidden=256, forward_blocks=2, reward_lr=3e-4, ppo=dict(conv=DQN_2013_CONV)),
         "paper": {},
     }
@@ -48,8 +50,9 @@ class AtariConfig(GameExplorationConfig):
 
     @classmethod
     def add_length_flag(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--frames", type=command.LENGTH, default=None,
-                            help="raw frames in all, 4 per agent step (default: the budget's)")
+        parser.add_argument(
+            "--frames", type=command.LENGTH, default=None, help="raw frames in all, 4 per agent step (default: the budget's)"
+        )
 
     @classmethod
     def length_from_flags(cls, flags: argparse.Namespace) -> dict:
@@ -73,8 +76,9 @@ class AtariRun(PPORun):
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self.trainer.obs, _ = self.trainer.envs.reset(seed=derived_seeds(self.config.seed, self.trainer.config.n_envs, "resume",
-                                                                         self.trainer.updates_done))
+        self.trainer.obs, _ = self.trainer.envs.reset(
+            seed=derived_seeds(self.config.seed, self.trainer.config.n_envs, "resume", self.trainer.updates_done)
+        )
         self.trainer.running_return[:] = 0.0
 
     def metrics(self) -> dict:
@@ -86,5 +90,9 @@ def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, s
     return random_agent_scores(AtariVector(game, n_episodes, sticky), seed)
 
 
-EXPERIMENT = command.Experiment("atari", AtariConfig, AtariRun,
-                                help="PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded")
+EXPERIMENT = command.Experiment(
+    "atari",
+    AtariConfig,
+    AtariRun,
+    help="PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded",
+)

@@ -53,6 +53,7 @@ def experiment(name: str) -> Experiment:
 
 def at_least(low: int) -> Callable[[str], int]:
     """An argparse type: a whole number of at least `low`."""
+
     def whole_number(text: str) -> int:
         try:
             value = int(text)
@@ -61,6 +62,7 @@ def at_least(low: int) -> Callable[[str], int]:
         if value is None or value < low:
             raise argparse.ArgumentTypeError(f"must be a whole number of at least {low}, got {text!r}")
         return value
+
     return whole_number
 
 

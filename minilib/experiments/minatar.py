@@ -76,8 +76,12 @@ class MinAtarRun(PPORun):
         super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, obs_shape, n_actions)))
 
 
-EXPERIMENT = command.Experiment("minatar", MinAtarConfig, MinAtarRun,
-                                help="PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded")
+EXPERIMENT = command.Experiment(
+    "minatar",
+    MinAtarConfig,
+    MinAtarRun,
+    help="PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded",
+)
 
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, seed: int = 0) -> np.ndarray:
@@ -119,15 +123,20 @@ def claims(runs: list[Run], games: tuple[str, ...] = CLAIM_GAMES) -> dict[str, s
     """
     found = {}
     for game in games:
-        (d_sticky, p_sticky), (d_plain, p_plain) = ([_scores(runs, game, r, s) for r in ("disagreement", "prediction_error")]
-                                                    for s in (True, False))
+        (d_sticky, p_sticky), (d_plain, p_plain) = (
+            [_scores(runs, game, r, s) for r in ("disagreement", "prediction_error")] for s in (True, False)
+        )
         found[f"{game} sanity: D - PE, sticky off"] = statistics.bootstrap(statistics.difference_of_means, d_plain, p_plain)
         found[f"{game} sticky: D - PE, sticky on"] = statistics.bootstrap(statistics.difference_of_means, d_sticky, p_sticky)
-        found[f"{game} sticky hurts PE more"] = statistics.bootstrap(_change_of_difference, d_sticky, p_sticky, d_plain, p_plain)
+        found[f"{game} sticky hurts PE more"] = statistics.bootstrap(
+            _change_of_difference, d_sticky, p_sticky, d_plain, p_plain
+        )
     return found
 
 
-def differentiable_claims(plain: list[Run], differentiable: list[Run], games: tuple[str, ...]) -> dict[str, statistics.Interval]:
+def differentiable_claims(
+    plain: list[Run], differentiable: list[Run], games: tuple[str, ...]
+) -> dict[str, statistics.Interval]:
     """Section 5.3 A's claim, "differentiability helps the agent learn faster", on each game: PPO on disagreement
     with the differentiable term against PPO alone (sticky actions), as bootstrap 95% intervals over seeds of
     - "learns faster": the difference of the mean score of every episode of a run (the area under its learning
@@ -139,8 +148,10 @@ def differentiable_claims(plain: list[Run], differentiable: list[Run], games: tu
     for game in games:
         for name, share in (("learns faster", 1.0), ("final", FINAL_SHARE)):
             found[f"{game}: PPO + term - PPO, {name}"] = statistics.bootstrap(
-                statistics.difference_of_means, _scores(differentiable, game, "disagreement", True, share),
-                _scores(plain, game, "disagreement", True, share))
+                statistics.difference_of_means,
+                _scores(differentiable, game, "disagreement", True, share),
+                _scores(plain, game, "disagreement", True, share),
+            )
     return found
 
 
@@ -150,10 +161,15 @@ def best_differentiable_coef(runs: list[Run], seeds: tuple[int, ...] = DIFFERENT
     totals = {}
     for coef in DIFFERENTIABLE_WEIGHTS:
         cells = [(game, seed) for game in DIFFERENTIABLE_GAMES for seed in seeds]
-        found = {(run.config.game, run.config.seed): run for run in runs if run.config.differentiable_coef == coef
-                 and run.config.reward == "disagreement" and run.config.sticky}
+        found = {
+            (run.config.game, run.config.seed): run
+            for run in runs
+            if run.config.differentiable_coef == coef and run.config.reward == "disagreement" and run.config.sticky
+        }
         missing = [cell for cell in cells if cell not in found]
         if missing:
-            raise ValueError(f"no complete run of weight {coef:g} for (game, seed) {missing}: make minatar-differentiable-tuning makes them")
+            raise ValueError(
+                f"no complete run of weight {coef:g} for (game, seed) {missing}: make minatar-differentiable-tuning makes them"
+            )
         totals[coef] = sum(final_score(found[cell].rows, share=1.0) for cell in cells) / len(seeds)
     return max(totals, key=lambda coef: (totals[coef], -coef))

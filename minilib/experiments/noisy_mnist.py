@@ -67,7 +67,9 @@ class NoisyMnistResult:
         return self.curves[method][start_class][:, point]
 
 
-def train_digit_classifier(images: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int = 64, lr: float = 1e-3) -> DigitClassifier:
+def train_digit_classifier(
+    images: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int = 64, lr: float = 1e-3
+) -> DigitClassifier:
     """Fit the classifier whose class probabilities are the features phi (paper section 4)."""
     classifier = DigitClassifier()
     optimiser = torch.optim.Adam(classifier.parameters(), lr=lr)
@@ -75,7 +77,7 @@ def train_digit_classifier(images: np.ndarray, labels: np.ndarray, epochs: int, 
     for _ in range(epochs):
         order = torch.randperm(len(x))
         for start in range(0, len(x), batch_size):
-            batch = order[start:start + batch_size]
+            batch = order[start : start + batch_size]
             loss = nn.functional.cross_entropy(classifier(x[batch]), y[batch])
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
@@ -90,7 +92,9 @@ def measurement_steps(n_updates: int, n_points: int) -> np.ndarray:
     return np.unique(np.concatenate([[0, n_updates], early, even]).astype(int))
 
 
-def classification_features(config: NoisyMnistConfig, mnist: tuple[np.ndarray, np.ndarray]) -> tuple[ClassProbabilities, float]:
+def classification_features(
+    config: NoisyMnistConfig, mnist: tuple[np.ndarray, np.ndarray]
+) -> tuple[ClassProbabilities, float]:
     """phi(x) = class probabilities of a classifier fit on the training images; also its held-out accuracy."""
     images, labels = mnist
     train_index, held_out_index = held_out_split(labels, config.held_out_fraction, config.split_seed)
@@ -113,7 +117,14 @@ def run_seed(config: NoisyMnistConfig, seed: int, mnist: tuple[np.ndarray, np.nd
     """One seed: returns `(curves[method][class] -> [n_points], irreducible error per class, accuracy)`."""
     seed_everything(seed)
     features, accuracy = classification_features(config, mnist)
-    shared = dict(encoder=features, feat_dim=features.classifier.n_classes, n_actions=1, hidden=config.hidden, n_blocks=config.n_blocks, lr=config.lr)
+    shared = dict(
+        encoder=features,
+        feat_dim=features.classifier.n_classes,
+        n_actions=1,
+        hidden=config.hidden,
+        n_blocks=config.n_blocks,
+        lr=config.lr,
+    )
     models = {
         "disagreement": rewards.make("disagreement", k=config.k, keep_prob=config.keep_prob, **shared),
         "prediction_error": rewards.make("prediction_error", **shared),

@@ -59,8 +59,11 @@ def make_maze(tv: bool, max_steps: int, n_channels: int | None) -> MazeStats:
 class NoisyTVConfig(PPOExperimentConfig):
     """One agent in the maze: which reward, TV or not, seed, and the sizes of the budget."""
 
-    SIZES: ClassVar[dict[str, dict]] = {"quick": dict(total_steps=8_192), "course": dict(total_steps=65_536),
-                                        "paper": dict(total_steps=2_000_000)}
+    SIZES: ClassVar[dict[str, dict]] = {
+        "quick": dict(total_steps=8_192),
+        "course": dict(total_steps=65_536),
+        "paper": dict(total_steps=2_000_000),
+    }
 
     total_steps: int = 100_000  # agent steps summed over the envs
     feat_dim: int = 64  # width of the fixed random features phi
@@ -123,7 +126,9 @@ class NoisyTVRun(PPORun):
         ppo_config = config.ppo_config()
         envs = make_vector_env(partial(make_maze, config.tv, config.max_steps, config.n_channels), ppo_config.n_envs)
         space = envs.single_observation_space
-        super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, space.shape, envs.single_action_space.n)))
+        super().__init__(
+            config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, space.shape, envs.single_action_space.n))
+        )
         self.wrappers: list[MazeStats] = list(envs.envs)
         self.last_counters, self.last_visits = self._counters(), self.visits()
         self.probes = probe_transitions(config.tv, n_channels=config.n_channels)
@@ -154,11 +159,17 @@ class NoisyTVRun(PPORun):
         return {"visits": self.visits().tolist()}
 
 
-EXPERIMENT = command.Experiment("noisy_tv", NoisyTVConfig, NoisyTVRun,
-                                help="PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update")
+EXPERIMENT = command.Experiment(
+    "noisy_tv",
+    NoisyTVConfig,
+    NoisyTVRun,
+    help="PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update",
+)
 
 
-def random_agent_probe(config: NoisyTVConfig, n_updates: int = 150, batch_size: int = 256, every: int = 5) -> tuple[np.ndarray, np.ndarray]:
+def random_agent_probe(
+    config: NoisyTVConfig, n_updates: int = 150, batch_size: int = 256, every: int = 5
+) -> tuple[np.ndarray, np.ndarray]:
     """Train `config.reward` on a random agent's stream in the maze (no policy learning); every `every`
     updates measure its press-over-move ratio, what the reward would pull a policy towards.
 
@@ -190,7 +201,9 @@ def random_agent_probe(config: NoisyTVConfig, n_updates: int = 150, batch_size: 
     return np.array(seen), np.array(ratios)
 
 
-def policy_frames(run: NoisyTVRun, start: tuple[int, int] = (3, 3), n_steps: int = 12, seed: int = 0) -> tuple[list[np.ndarray], list[str]]:
+def policy_frames(
+    run: NoisyTVRun, start: tuple[int, int] = (3, 3), n_steps: int = 12, seed: int = 0
+) -> tuple[list[np.ndarray], list[str]]:
     """Observations and action names of the trained policy acting from `start` (sampled actions)."""
     maze = NoisyTVMaze(tv=run.config.tv, max_steps=run.config.max_steps, n_channels=run.config.n_channels)
     maze.reset(seed=seed)
@@ -212,9 +225,13 @@ def policy_frames(run: NoisyTVRun, start: tuple[int, int] = (3, 3), n_steps: int
 FINAL_UPDATES = 4  # the "end of training" of a run: its last 4 PPO updates
 
 
-def run_grid(reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[int, ...], budget_name: str | None = None) -> dict[tuple[str, bool, int], NoisyTVRun]:
+def run_grid(
+    reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[int, ...], budget_name: str | None = None
+) -> dict[tuple[str, bool, int], NoisyTVRun]:
     """Train one agent per (reward, tv, seed), in that order, under one progress bar over all PPO updates."""
-    configs = [NoisyTVConfig.for_budget(budget_name, reward=r, tv=tv, seed=s) for r in reward_names for tv in tvs for s in seeds]
+    configs = [
+        NoisyTVConfig.for_budget(budget_name, reward=r, tv=tv, seed=s) for r in reward_names for tv in tvs for s in seeds
+    ]
     total = sum(c.ppo_config().n_updates for c in configs)
     runs = {}
     with tqdm(total=total, desc="noisy-TV agents", unit="update") as bar:

@@ -44,15 +44,24 @@ class RunRefused(Exception):
 def git_commit() -> str:
     """HEAD's hash, with "-dirty" when minilib/ differs from it (the code that runs is not exactly HEAD's)."""
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
-        changed = subprocess.run(["git", "status", "--porcelain", "--", "minilib"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        changed = subprocess.run(
+            ["git", "status", "--porcelain", "--", "minilib"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("-dirty" if changed.strip() else "")
 
 
 def versions() -> dict[str, str]:
-    return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__, "gymnasium": gymnasium.__version__}
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "gymnasium": gymnasium.__version__,
+    }
 
 
 def plain(config) -> dict:
@@ -102,8 +111,12 @@ class Run:
 
     def matches(self, **where) -> bool:
         """Whether the config has each field=value of `where` (a tuple, list or set: one of its values)."""
-        return all(getattr(self.config, name) in value if isinstance(value, (tuple, list, set, frozenset))
-                   else getattr(self.config, name) == value for name, value in where.items())
+        return all(
+            getattr(self.config, name) in value
+            if isinstance(value, (tuple, list, set, frozenset))
+            else getattr(self.config, name) == value
+            for name, value in where.items()
+        )
 
 
 def load_runs(experiment: str, budget: str = "course", results_dir: Path | None = None, **where) -> list[Run]:
@@ -114,7 +127,10 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
     config_class = named(experiment).config
     fields = {f.name for f in dataclasses.fields(config_class)}
     if set(where) - fields:
-        raise ValueError(f"{experiment} configs have no field {', '.join(sorted(set(where) - fields))}: choose of {', '.join(sorted(fields))}")
+        raise ValueError(
+            f"{experiment} configs have no field {', '.join(sorted(set(where) - fields))}: "
+            f"choose of {', '.join(sorted(fields))}"
+        )
     runs = []
     for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.csv")):
         results = ResultsFile(experiment, path.stem, budget, results_dir)
@@ -125,7 +141,9 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
         config = _rebuilt(config_class, manifest.get("config", {}))
         if config is None:
             raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
-        run = Run(path.stem, config, [{name: _typed(value) for name, value in row.items()} for row in results.rows()], manifest)
+        run = Run(
+            path.stem, config, [{name: _typed(value) for name, value in row.items()} for row in results.rows()], manifest
+        )
         if run.matches(**where):
             runs.append(run)
     return sorted(runs, key=lambda run: (run.config.seed, run.name))
@@ -138,7 +156,9 @@ def _reading(path: Path):
     try:
         yield
     except (OSError, UnicodeDecodeError, csv.Error) as error:
-        raise RunRefused(f"{path} cannot be read ({type(error).__name__}: {error}); restore it from git or pass --restart") from None
+        raise RunRefused(
+            f"{path} cannot be read ({type(error).__name__}: {error}); restore it from git or pass --restart"
+        ) from None
 
 
 _JSON_KINDS = {dict: "an object", list: "an array", str: "a string", bool: "true or false", type(None): "null"}
@@ -152,7 +172,9 @@ def _format(value) -> str:
 class ResultsFile:
     """One run's CSV, manifest, checkpoint and lock."""
 
-    def __init__(self, experiment: str, run: str, budget: str, results_dir: Path | None = None, checkpoints_dir: Path | None = None):
+    def __init__(
+        self, experiment: str, run: str, budget: str, results_dir: Path | None = None, checkpoints_dir: Path | None = None
+    ):
         self.csv = Path(results_dir or RESULTS_DIR) / experiment / budget / f"{run}.csv"
         self.manifest = self.csv.with_suffix(".json")
         self.checkpoint = Path(checkpoints_dir or CHECKPOINTS_DIR) / experiment / budget / f"{run}.pt"
@@ -170,8 +192,10 @@ class ResultsFile:
             try:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise RunRefused(f"{self.csv.stem} is being run by another process (it holds {self.lock_file}); "
-                                 "wait for it, or stop it and run this command again") from None
+                raise RunRefused(
+                    f"{self.csv.stem} is being run by another process (it holds {self.lock_file}); "
+                    "wait for it, or stop it and run this command again"
+                ) from None
             for path in (self.csv, self.manifest, self.checkpoint):
                 for left_behind in path.parent.glob(f"{path.name}.*.tmp"):
                     left_behind.unlink()
@@ -191,8 +215,10 @@ class ResultsFile:
             rows = list(csv.DictReader(handle, restkey="\0extra", restval="\0missing"))
         for number, row in enumerate(rows, start=1):
             if "\0extra" in row or "\0missing" in row.values():
-                raise RunRefused(f"{self.csv}: row {number} does not fit the header (a damaged file); "
-                                 "restore it from git or pass --restart to run it again")
+                raise RunRefused(
+                    f"{self.csv}: row {number} does not fit the header (a damaged file); "
+                    "restore it from git or pass --restart to run it again"
+                )
         return rows
 
     def read_manifest(self) -> dict:
@@ -207,11 +233,17 @@ class ResultsFile:
             raise RunRefused(f"{self.manifest} is not valid JSON ({error}); restore it from git or pass --restart") from None
         expected = {"the manifest": (manifest, dict)}
         if isinstance(manifest, dict):
-            expected |= {f'its "{name}"': (manifest[name], kind) for name, kind in (("config", dict), ("sessions", list)) if name in manifest}
+            expected |= {
+                f'its "{name}"': (manifest[name], kind)
+                for name, kind in (("config", dict), ("sessions", list))
+                if name in manifest
+            }
         for what, (value, kind) in expected.items():
             if not isinstance(value, kind):
-                raise RunRefused(f"{self.manifest}: {what} is {_JSON_KINDS.get(type(value), 'a number')} where {_JSON_KINDS[kind]} "
-                                 "belongs; restore it from git or pass --restart")
+                raise RunRefused(
+                    f"{self.manifest}: {what} is {_JSON_KINDS.get(type(value), 'a number')} where {_JSON_KINDS[kind]} "
+                    "belongs; restore it from git or pass --restart"
+                )
         return manifest
 
     def checksum(self) -> str:
@@ -224,11 +256,15 @@ class ResultsFile:
         its manifest records, or other bytes than its checksum (recorded since the checksum was added)."""
         manifest, written = self.read_manifest(), len(self.rows())
         if "rows" in manifest and written != manifest["rows"]:
-            raise RunRefused(f"{self.csv} holds {written} rows, but its run ended with {manifest['rows']} ({self.manifest}): "
-                             "restore it from git or pass --restart")
+            raise RunRefused(
+                f"{self.csv} holds {written} rows, but its run ended with {manifest['rows']} ({self.manifest}): "
+                "restore it from git or pass --restart"
+            )
         if "csv_sha256" in manifest and self.checksum() != manifest["csv_sha256"]:
-            raise RunRefused(f"{self.csv} is not the file its run ended with (its checksum differs from {self.manifest}'s): "
-                             "restore it from git or pass --restart")
+            raise RunRefused(
+                f"{self.csv} is not the file its run ended with (its checksum differs from {self.manifest}'s): "
+                "restore it from git or pass --restart"
+            )
 
     def agree_with_settings(self, config, length_field: str) -> None:
         """Refuse a manifest whose settings are not those of the checkpoint's run `config` (its length aside, which
@@ -238,13 +274,18 @@ class ResultsFile:
             return
         made = _rebuilt(type(config), manifest["config"])
         made_plain, config_plain = (plain(made) if made is not None else manifest["config"]), plain(config)
-        differing = sorted(name for name in set(made_plain) | set(config_plain)
-                           if name != length_field and made_plain.get(name) != config_plain.get(name))
+        differing = sorted(
+            name
+            for name in set(made_plain) | set(config_plain)
+            if name != length_field and made_plain.get(name) != config_plain.get(name)
+        )
         if manifest.get("seed", config.seed) != config.seed:
             differing = sorted({*differing, "seed"})
         if differing:
-            raise RunRefused(f"{self.manifest}: its {', '.join(differing)} differ from the checkpoint {self.checkpoint}'s; "
-                             "restore the manifest from git, or pass --restart to run it again")
+            raise RunRefused(
+                f"{self.manifest}: its {', '.join(differing)} differ from the checkpoint {self.checkpoint}'s; "
+                "restore the manifest from git, or pass --restart to run it again"
+            )
 
     def status(self) -> str | None:
         """The manifest's status ("running" or "complete"), or None before the first write."""
@@ -255,21 +296,29 @@ class ResultsFile:
         stop, which is cut); refuse naming the file and the mismatch otherwise."""
         written, manifest = self.rows(), self.read_manifest()
         if rows and written and self.header() != list(rows[0]):
-            raise RunRefused(f"{self.csv}: its header {self.header()} is not this run's {list(rows[0])}; "
-                             "restore it from git or pass --restart")
+            raise RunRefused(
+                f"{self.csv}: its header {self.header()} is not this run's {list(rows[0])}; "
+                "restore it from git or pass --restart"
+            )
         if len(written) < len(rows):
-            raise RunRefused(f"{self.csv} has {len(written)} rows but the checkpoint {self.checkpoint} holds {len(rows)}: "
-                             "the CSV was cut short; restore it from git or pass --restart")
+            raise RunRefused(
+                f"{self.csv} has {len(written)} rows but the checkpoint {self.checkpoint} holds {len(rows)}: "
+                "the CSV was cut short; restore it from git or pass --restart"
+            )
         if len(written) > len(rows) + 1 or (manifest.get("status") == "complete" and len(written) != len(rows)):
-            raise RunRefused(f"{self.csv} has {len(written)} rows, the checkpoint {self.checkpoint} {len(rows)}: "
-                             "they are not of one run; pass --restart to run it again")
+            raise RunRefused(
+                f"{self.csv} has {len(written)} rows, the checkpoint {self.checkpoint} {len(rows)}: "
+                "they are not of one run; pass --restart to run it again"
+            )
         for number, (row, expected) in enumerate(zip(written, rows), start=1):
             differing = [name for name, value in expected.items() if row.get(name) != _format(value)]
             if differing:
-                raise RunRefused(f"{self.csv}: row {number} differs from the checkpoint's in {', '.join(differing)}; "
-                                 "pass --restart to run it again")
+                raise RunRefused(
+                    f"{self.csv}: row {number} differs from the checkpoint's in {', '.join(differing)}; "
+                    "pass --restart to run it again"
+                )
         if len(written) > len(rows):
-            self._write(written[:len(rows)], self.header())
+            self._write(written[: len(rows)], self.header())
 
     def append(self, row: dict) -> None:
         self.csv.parent.mkdir(parents=True, exist_ok=True)
@@ -318,8 +367,10 @@ class ResultsFile:
             np.random.set_state(saved["rngs"]["numpy"])
             torch.set_rng_state(saved["rngs"]["torch"])
         except Exception as error:  # a damaged file can fail in many ways inside the unpickler
-            raise RunRefused(f"cannot read the checkpoint {self.checkpoint} ({type(error).__name__}); "
-                             "pass --restart to run the run again from its start") from None
+            raise RunRefused(
+                f"cannot read the checkpoint {self.checkpoint} ({type(error).__name__}); "
+                "pass --restart to run the run again from its start"
+            ) from None
         return saved["state"]
 
     def write_manifest(self, start_row: int | None = None, resumed: str | None = None, **fields) -> None:
@@ -329,7 +380,11 @@ class ResultsFile:
         previous = self.read_manifest()
         manifest = {**previous, **fields, "versions": versions()}
         if start_row is not None:
-            session = {"command": " ".join(["python -m minilib", *sys.argv[1:]]), "git_commit": git_commit(), "from_row": start_row}
+            session = {
+                "command": " ".join(["python -m minilib", *sys.argv[1:]]),
+                "git_commit": git_commit(),
+                "from_row": start_row,
+            }
             if start_row and resumed:
                 session["resumed"] = resumed
             manifest["sessions"] = previous.get("sessions", []) + [session]

@@ -67,8 +67,9 @@ class PPOExperimentConfig:
         return {}
 
     def ppo_config(self) -> ppo.PPOConfig:
-        return ppo.PPOConfig.for_budget(self.budget, **{"total_steps": self.total_steps, "seed": self.seed,
-                                                        **self.ppo_settings(), **self.ppo})
+        return ppo.PPOConfig.for_budget(
+            self.budget, **{"total_steps": self.total_steps, "seed": self.seed, **self.ppo_settings(), **self.ppo}
+        )
 
     @classmethod
     def add_flags(cls, parser: argparse.ArgumentParser) -> None:
@@ -106,8 +107,10 @@ class GameExplorationConfig(PPOExperimentConfig):
 
     def __post_init__(self):
         if self.differentiable_coef and not differentiable.allows_term(rewards.REWARDS[self.reward]):
-            raise ValueError(f"differentiable_coef needs a reward differentiable in the action alone "
-                             f"({', '.join(differentiable.TERM_REWARDS)}), got {self.reward!r}")
+            raise ValueError(
+                f"differentiable_coef needs a reward differentiable in the action alone "
+                f"({', '.join(differentiable.TERM_REWARDS)}), got {self.reward!r}"
+            )
         super().__post_init__()
 
     def ppo_settings(self) -> dict:
@@ -117,29 +120,52 @@ class GameExplorationConfig(PPOExperimentConfig):
     def run_name(self) -> str:
         """The run's file name: game, reward, the differentiable term's weight where it is on, sticky, seed."""
         differentiable_part = f"-differentiable{self.differentiable_coef:g}" if self.differentiable_coef else ""
-        return f"{self.game.lower()}-{self.reward}{differentiable_part}-{'sticky' if self.sticky else 'nosticky'}-seed{self.seed}"
+        return (
+            f"{self.game.lower()}-{self.reward}{differentiable_part}-{'sticky' if self.sticky else 'nosticky'}-seed{self.seed}"
+        )
 
     @classmethod
     def add_flags(cls, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--game", required=True, help=cls.GAME_HELP)
         super().add_flags(parser)
-        parser.add_argument("--sticky", action=argparse.BooleanOptionalAction, default=True,
-                            help="sticky actions, 0.25 a step (--no-sticky: off)")
-        parser.add_argument("--differentiable-coef", type=command.coefficient, default=0.0,
-                            help="weight of the differentiable disagreement term added to PPO's loss (at 1 its gradient on "
-                                 "the policy has the surrogate's norm; default 0: PPO alone)")
+        parser.add_argument(
+            "--sticky",
+            action=argparse.BooleanOptionalAction,
+            default=True,
+            help="sticky actions, 0.25 a step (--no-sticky: off)",
+        )
+        parser.add_argument(
+            "--differentiable-coef",
+            type=command.coefficient,
+            default=0.0,
+            help="weight of the differentiable disagreement term added to PPO's loss (at 1 its gradient on "
+            "the policy has the surrogate's norm; default 0: PPO alone)",
+        )
 
     @classmethod
     def settings_from_flags(cls, flags: argparse.Namespace) -> dict:
-        return {**super().settings_from_flags(flags), "game": flags.game, "sticky": flags.sticky,
-                "differentiable_coef": flags.differentiable_coef}
+        return {
+            **super().settings_from_flags(flags),
+            "game": flags.game,
+            "sticky": flags.sticky,
+            "differentiable_coef": flags.differentiable_coef,
+        }
 
 
 def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):
     """The intrinsic reward of a PPO experiment's `config`, on fixed random features of the standardised
     observation: a function of the observation statistics, which PPOTrainer measures first."""
-    return partial(rewards.make_on_random_features, config.reward, obs_shape, n_actions, feat_dim=config.feat_dim,
-                   k=config.k, hidden=config.forward_hidden, n_blocks=config.forward_blocks, lr=config.reward_lr)
+    return partial(
+        rewards.make_on_random_features,
+        config.reward,
+        obs_shape,
+        n_actions,
+        feat_dim=config.feat_dim,
+        k=config.k,
+        hidden=config.forward_hidden,
+        n_blocks=config.forward_blocks,
+        lr=config.reward_lr,
+    )
 
 
 def random_agent_scores(envs: gym.vector.VectorEnv, seed: int) -> np.ndarray:

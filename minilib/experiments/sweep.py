@@ -33,47 +33,82 @@ ROOT = Path(__file__).resolve().parents[2]
 LEARNING_METHODS = [m for m in METHODS if m != "random"]
 # seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept
 ATARI_SEEDS, ENDURO_SEEDS = (2, 3, 4), (1, 2)
-ATARI_RUNS = ([(g, r, sticky, s) for g in ("Breakout", "Pong") for sticky in ("--sticky", "--no-sticky")
-               for r in ("disagreement", "prediction_error") for s in ATARI_SEEDS]
-              + [("Breakout", r, "--sticky", s) for r in ("icm", "dropout_disagreement") for s in ATARI_SEEDS])
+ATARI_RUNS = [
+    (g, r, sticky, s)
+    for g in ("Breakout", "Pong")
+    for sticky in ("--sticky", "--no-sticky")
+    for r in ("disagreement", "prediction_error")
+    for s in ATARI_SEEDS
+] + [("Breakout", r, "--sticky", s) for r in ("icm", "dropout_disagreement") for s in ATARI_SEEDS]
 
 GRIDS: dict[str, list[list[str]]] = {
     # notebook 02: the five rewards, with and without the TV, seeds 0-4
-    "noisy-tv": [["noisy_tv", "--reward", r, tv, "--seed", str(s)] for r in rewards.REWARDS for tv in ("--tv", "--no-tv") for s in range(5)],
+    "noisy-tv": [
+        ["noisy_tv", "--reward", r, tv, "--seed", str(s)]
+        for r in rewards.REWARDS
+        for tv in ("--tv", "--no-tv")
+        for s in range(5)
+    ],
     # notebook 03: the ALE runs, Breakout and Pong x sticky on/off x both rewards, and ICM and dropout disagreement on
     # sticky Breakout, seeds 2-4 (the Makefile adds --frames)
     "atari": [["atari", "--game", g, "--reward", r, sticky, "--seed", str(s)] for g, r, sticky, s in ATARI_RUNS],
     # notebook 03: MinAtar, the sanity check and the sticky test on three games (seeds 1-5), then ICM and dropout
     # disagreement on sticky Breakout; the longest (Freeway's) first
-    "minatar": [["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
-                for g in reversed(minatar.CLAIM_GAMES) for sticky in ("--sticky", "--no-sticky")
-                for r in ("disagreement", "prediction_error") for s in minatar.REPORTED_SEEDS]
-               + [["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
-                  for r in ("icm", "dropout_disagreement") for s in minatar.REPORTED_SEEDS],
+    "minatar": [
+        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
+        for g in reversed(minatar.CLAIM_GAMES)
+        for sticky in ("--sticky", "--no-sticky")
+        for r in ("disagreement", "prediction_error")
+        for s in minatar.REPORTED_SEEDS
+    ]
+    + [
+        ["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
+        for r in ("icm", "dropout_disagreement")
+        for s in minatar.REPORTED_SEEDS
+    ],
     # notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
-    "enduro": [["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
-               for c in ("0", "1") for s in ENDURO_SEEDS],
+    "enduro": [
+        ["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
+        for c in ("0", "1")
+        for s in ENDURO_SEEDS
+    ],
     # notebook 05: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
     # sticky, fresh seeds 6-10, the term at weight 1 and at the tuned weight, and PPO alone (all at one commit; the
     # Makefile adds --steps)
-    "minatar-differentiable": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
-                               for g in minatar.DIFFERENTIABLE_GAMES for c in (1.0, minatar.TUNED_DIFFERENTIABLE_COEF, 0.0)
-                               for s in minatar.DIFFERENTIABLE_SEEDS],
+    "minatar-differentiable": [
+        ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
+        for g in minatar.DIFFERENTIABLE_GAMES
+        for c in (1.0, minatar.TUNED_DIFFERENTIABLE_COEF, 0.0)
+        for s in minatar.DIFFERENTIABLE_SEEDS
+    ],
     # notebook 05: the term's weight, tuned on seed 0 of both games (minatar.best_differentiable_coef)
-    "minatar-differentiable-tuning": [["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
-                                      for g in minatar.DIFFERENTIABLE_GAMES for c in minatar.DIFFERENTIABLE_WEIGHTS
-                                      for s in minatar.DIFFERENTIABLE_TUNING_SEEDS],
+    "minatar-differentiable-tuning": [
+        ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
+        for g in minatar.DIFFERENTIABLE_GAMES
+        for c in minatar.DIFFERENTIABLE_WEIGHTS
+        for s in minatar.DIFFERENTIABLE_TUNING_SEEDS
+    ],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
-    "tabletop-tuning": [["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
-                        for n in sorted(POLICY_STEPS_GRID, reverse=True) for m in LEARNING_METHODS for s in TUNING_SEEDS]
-                       + [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s), "--policy-steps", "1", "--samples", "1000"]
-                          for s in TUNING_SEEDS],
+    "tabletop-tuning": [
+        ["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
+        for n in sorted(POLICY_STEPS_GRID, reverse=True)
+        for m in LEARNING_METHODS
+        for s in TUNING_SEEDS
+    ]
+    + [
+        ["tabletop", "--table", "2d", "--method", "random", "--seed", str(s), "--policy-steps", "1", "--samples", "1000"]
+        for s in TUNING_SEEDS
+    ],
     # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
-    "tabletop-results": [["tabletop", "--table", t, "--method", m, "--seed", str(s), "--samples", "1000"]
-                         for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
+    "tabletop-results": [
+        ["tabletop", "--table", t, "--method", m, "--seed", str(s), "--samples", "1000"]
+        for t in ("3d", "2d")
+        for m in METHODS
+        for s in REPORTED_SEEDS
+    ],
     # a few short runs, to try a machine or a cluster before a long sweep
     "smoke": [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)]
-             + [["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]],
+    + [["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]],
 }
 
 
@@ -87,14 +122,22 @@ def _die_with_the_task() -> None:
 def _run(argv: list[str]) -> tuple[int, str]:
     """One run as its own process with one torch thread: (its exit status, its last line of its own)."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    done = subprocess.run([sys.executable, "-m", "minilib", *argv], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True, preexec_fn=_die_with_the_task)
+    done = subprocess.run(
+        [sys.executable, "-m", "minilib", *argv],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_die_with_the_task,
+    )
     said = [line for line in done.stderr.splitlines() if line.startswith("python -m minilib") or "Error" in line]
     return done.returncode, said[-1] if said else ""
 
 
-def run_sweep(runs: list[list[str]], options: list[str], address: str | None = None, gpus_per_run: float = 0,
-              progress: bool = True) -> dict[str, tuple[int, str]]:
+def run_sweep(
+    runs: list[list[str]], options: list[str], address: str | None = None, gpus_per_run: float = 0, progress: bool = True
+) -> dict[str, tuple[int, str]]:
     """Run every argv of `runs` (after the shared `options`: budget and folders) as a Ray task of one CPU (and
     `gpus_per_run` GPUs), as many at once as the cluster allows; -> each run's command: (exit status, last line)."""
     import ray  # only the sweep needs it
@@ -123,10 +166,15 @@ def run_sweep(runs: list[list[str]], options: list[str], address: str | None = N
 def add_flags(parser: argparse.ArgumentParser) -> None:
     """The command line of `python -m minilib sweep`."""
     parser.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (see minilib/experiments/sweep.py)")
-    parser.add_argument("--address", default=None,
-                        help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores")
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores",
+    )
     parser.add_argument("--gpus-per-run", type=coefficient, default=0, help="GPUs each run asks of the cluster (default 0)")
-    parser.add_argument("extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000")
+    parser.add_argument(
+        "extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000"
+    )
     parser.set_defaults(run=run_grid)
 
 
@@ -134,14 +182,24 @@ def run_grid(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
     """A named grid of runs as Ray tasks, here or on a cluster; a rerun skips complete runs and resumes the rest."""
     extra = args.extra[1:] if args.extra[:1] == ["--"] else args.extra
     if {"-h", "--help"} & set(extra):
-        raise RunRefused(f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help")
-    options = ["--budget", args.budget] + [f"--{name.replace('_', '-')}={getattr(args, name)}"
-                                           for name in ("results_dir", "checkpoints_dir") if getattr(args, name)]
+        raise RunRefused(
+            f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help"
+        )
+    options = ["--budget", args.budget] + [
+        f"--{name.replace('_', '-')}={getattr(args, name)}"
+        for name in ("results_dir", "checkpoints_dir")
+        if getattr(args, name)
+    ]
     runs = [[*argv, *extra] for argv in GRIDS[args.grid]]
     outcomes = run_sweep(runs, options + (["--restart"] if args.restart else []), args.address, args.gpus_per_run)
     failed = [command for command, (status, _) in outcomes.items() if status != 0]
-    print(f"python -m minilib sweep {args.grid}: {len(runs) - len(failed)} of {len(runs)} runs complete"
-          + (f"; failed: {'; '.join(failed)}" if failed else ""), file=sys.stderr)
+    print(
+        f"python -m minilib sweep {args.grid}: {len(runs) - len(failed)} of {len(runs)} runs complete"
+        + (f"; failed: {'; '.join(failed)}" if failed else ""),
+        file=sys.stderr,
+    )
     if failed:
-        raise RunRefused(f"{len(failed)} of {len(runs)} runs of the sweep failed (each named above); run the sweep again to resume them")
+        raise RunRefused(
+            f"{len(failed)} of {len(runs)} runs of the sweep failed (each named above); run the sweep again to resume them"
+        )
     return outcomes

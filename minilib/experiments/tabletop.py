@@ -44,11 +44,26 @@ POLICY_STEPS_GRID = (1, 4, 16)  # the policy's steps a round that each method wa
 # mean interaction rate over 1,000 samples (`make tabletop-tuning`; `best_policy_steps` reads it off the runs, and
 # notebook 04 prints each method's rates). The differentiable policy's gradient needs no new sample; REINFORCE's
 # steps after the first reuse the round's samples.
-POLICY_STEPS = {"differentiable": 16, "differentiable_exact": 16, "reinforce_curiosity": 4, "reinforce_disagreement": 1, "random": 1}
+POLICY_STEPS = {
+    "differentiable": 16,
+    "differentiable_exact": 16,
+    "reinforce_curiosity": 4,
+    "reinforce_disagreement": 1,
+    "random": 1,
+}
 # each budget's departures from TabletopConfig's defaults (the paper's sizes)
 SIZES = {
-    "quick": dict(samples=200, size=32, rotations=4, model_width=16, batch_size=16, model_steps=1, policy_batch=4, log_every=40,
-                  evaluate_after=120),
+    "quick": dict(
+        samples=200,
+        size=32,
+        rotations=4,
+        model_width=16,
+        batch_size=16,
+        model_steps=1,
+        policy_batch=4,
+        log_every=40,
+        evaluate_after=120,
+    ),
     "course": dict(samples=1000, size=32, rotations=8, model_width=16, batch_size=16, policy_batch=4, log_every=40),
     "paper": {},
 }
@@ -94,10 +109,14 @@ class TabletopConfig:
         if self.policy_steps is None:
             self.policy_steps = POLICY_STEPS[self.method]
         if self.policy_steps < 1 or self.model_steps < 1:
-            raise ValueError(f"policy_steps and model_steps must be at least 1, got {self.policy_steps} and {self.model_steps}")
+            raise ValueError(
+                f"policy_steps and model_steps must be at least 1, got {self.policy_steps} and {self.model_steps}"
+            )
         if self.log_every % self.n_envs or self.samples % self.log_every:
-            raise ValueError(f"samples ({self.samples}) must be a multiple of log_every ({self.log_every}), "
-                             f"and log_every of n_envs ({self.n_envs})")
+            raise ValueError(
+                f"samples ({self.samples}) must be a multiple of log_every ({self.log_every}), "
+                f"and log_every of n_envs ({self.n_envs})"
+            )
 
     @classmethod
     def for_budget(cls, name: str | None = None, **overrides) -> "TabletopConfig":
@@ -108,7 +127,11 @@ class TabletopConfig:
     def run_name(self) -> str:
         """Table, method, the image's size and orientations where they are not the budget's, policy steps, seed."""
         sized = SIZES[self.budget]
-        resized = "" if (self.size, self.rotations) == (sized.get("size", 224), sized.get("rotations", 16)) else f"-{self.size}px-r{self.rotations}"
+        resized = (
+            ""
+            if (self.size, self.rotations) == (sized.get("size", 224), sized.get("rotations", 16))
+            else f"-{self.size}px-r{self.rotations}"
+        )
         return f"{self.table}-{self.method}{resized}-{self.policy_steps}steps-seed{self.seed}"
 
     @classmethod
@@ -116,22 +139,46 @@ class TabletopConfig:
         parser.add_argument("--table", choices=sorted(TABLES), required=True, help="2d (pymunk) or 3d (MuJoCo)")
         parser.add_argument("--method", choices=METHODS, required=True)
         parser.add_argument("--seed", type=command.SEED, default=0)
-        parser.add_argument("--samples", type=command.LENGTH, default=None, help="actions on the table in all (default: the budget's)")
-        parser.add_argument("--size", type=command.LENGTH, default=None,
-                            help="pixels a side of the image and the action grid (default: the budget's)")
-        parser.add_argument("--rotations", type=command.LENGTH, default=None, help="orientations of each primitive (default: the budget's)")
-        parser.add_argument("--policy-steps", type=command.LENGTH, default=None,
-                            help="the policy's steps after each round of samples (default: the method's tuned ones, "
-                                 + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random") + ")")
+        parser.add_argument(
+            "--samples", type=command.LENGTH, default=None, help="actions on the table in all (default: the budget's)"
+        )
+        parser.add_argument(
+            "--size",
+            type=command.LENGTH,
+            default=None,
+            help="pixels a side of the image and the action grid (default: the budget's)",
+        )
+        parser.add_argument(
+            "--rotations", type=command.LENGTH, default=None, help="orientations of each primitive (default: the budget's)"
+        )
+        parser.add_argument(
+            "--policy-steps",
+            type=command.LENGTH,
+            default=None,
+            help="the policy's steps after each round of samples (default: the method's tuned ones, "
+            + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random")
+            + ")",
+        )
 
     @classmethod
     def from_flags(cls, flags: argparse.Namespace, budget_name: str) -> "TabletopConfig":
-        return cls.for_budget(budget_name, table=flags.table, method=flags.method, seed=flags.seed,
-                              **command.given(flags, samples="samples", size="size", rotations="rotations", policy_steps="policy_steps"))
+        return cls.for_budget(
+            budget_name,
+            table=flags.table,
+            method=flags.method,
+            seed=flags.seed,
+            **command.given(flags, samples="samples", size="size", rotations="rotations", policy_steps="policy_steps"),
+        )
 
     def env_kwargs(self, **overrides) -> dict:
-        return {"size": self.size, "rotations": self.rotations, "n_objects": self.n_objects,
-                "object_set": self.object_set, "max_steps": self.episode_steps, **overrides}
+        return {
+            "size": self.size,
+            "rotations": self.rotations,
+            "n_objects": self.n_objects,
+            "object_set": self.object_set,
+            "max_steps": self.episode_steps,
+            **overrides,
+        }
 
 
 def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> explorers.Explorer:
@@ -145,13 +192,21 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
     else:
         models = ForwardEnsemble(config.k, outcome_dim, n_actions, member=member)
     policy = RotatedFCNPolicy(obs_shape, config.rotations, config.policy_width)
-    common = dict(lr_policy=config.lr_policy, lr_model=config.lr_model, batch_size=config.batch_size, model_steps=config.model_steps,
-                  policy_steps=config.policy_steps, entropy_coef=config.entropy_coef, capacity=max(config.samples, config.batch_size),
-                  seed=config.seed)
+    common = dict(
+        lr_policy=config.lr_policy,
+        lr_model=config.lr_model,
+        batch_size=config.batch_size,
+        model_steps=config.model_steps,
+        policy_steps=config.policy_steps,
+        entropy_coef=config.entropy_coef,
+        capacity=max(config.samples, config.batch_size),
+        seed=config.seed,
+    )
     if config.method.startswith("differentiable"):
         samples = None if config.method == "differentiable_exact" else config.policy_samples
-        return explorers.DifferentiableDisagreement(policy, models, explorers.image_change, policy_batch=config.policy_batch,
-                                                         policy_samples=samples, **common)
+        return explorers.DifferentiableDisagreement(
+            policy, models, explorers.image_change, policy_batch=config.policy_batch, policy_samples=samples, **common
+        )
     reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
     return explorers.Reinforce(policy, models, explorers.image_change, reward=reward, **common)
 
@@ -190,7 +245,9 @@ class TabletopRun(ResumableRun):
         self.samples_done, self.interactions, self.rows = 0, 0, []
         self.wall_seconds, self.kept_policy, self.kept_at = 0.0, None, None
         self._set_tables()
-        self.explorer = make_explorer(config, self.tables.single_observation_space.shape, int(self.tables.single_action_space.n))
+        self.explorer = make_explorer(
+            config, self.tables.single_observation_space.shape, int(self.tables.single_action_space.n)
+        )
 
     def _set_tables(self) -> None:
         self.tables = make_tables(self.config)
@@ -223,8 +280,13 @@ class TabletopRun(ResumableRun):
                 self.kept_policy, self.kept_at = copy.deepcopy(getattr(self.explorer, "policy", None)), self.samples_done
         seconds = time.perf_counter() - start
         self.wall_seconds += seconds
-        row = {"samples": self.samples_done, "interaction_rate": touched_in_block / self.config.log_every,
-               "interactions": self.interactions, **logged, "samples_per_second": self.config.log_every / seconds}
+        row = {
+            "samples": self.samples_done,
+            "interaction_rate": touched_in_block / self.config.log_every,
+            "interactions": self.interactions,
+            **logged,
+            "samples_per_second": self.config.log_every / seconds,
+        }
         self.rows.append(row)
         return row
 
@@ -236,11 +298,16 @@ class TabletopRun(ResumableRun):
 
     def summary(self) -> dict:
         """The held-out test of the kept policy (or of the last, if the run never reached `evaluate_after`)."""
-        return {"held_out_rate": evaluate(self), "evaluated_after_samples": self.kept_at or self.samples_done,
-                "reached_evaluate_after": self.kept_at is not None}
+        return {
+            "held_out_rate": evaluate(self),
+            "evaluated_after_samples": self.kept_at or self.samples_done,
+            "reached_evaluate_after": self.kept_at is not None,
+        }
 
 
-def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3, steps: int = 80, reset_every: int = 10) -> float:
+def evaluate(
+    run: TabletopRun, object_set: str = "held_out", n_objects: int = 3, steps: int = 80, reset_every: int = 10
+) -> float:
     """The held-out test of section 5.3: the share of `steps` actions of the run's kept policy (sampled, no
     learning; the last policy if none was kept) that touch one of `n_objects` objects of `object_set`, the
     table reset every `reset_every`. Random actions for the random method.
@@ -248,7 +315,9 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     The tables and the action draws come from the run's seed: every method of one seed meets the same
     tables, and each seed other ones."""
     config = run.config
-    env = gym.make(TABLES[config.table], **config.env_kwargs(n_objects=n_objects, object_set=object_set, max_steps=reset_every))
+    env = gym.make(
+        TABLES[config.table], **config.env_kwargs(n_objects=n_objects, object_set=object_set, max_steps=reset_every)
+    )
     policy = run.kept_policy or getattr(run.explorer, "policy", None)
     episodes = steps // reset_every
     *table_seeds, action_seed = derived_seeds(config.seed, episodes + 1, "held_out")
@@ -257,7 +326,11 @@ def evaluate(run: TabletopRun, object_set: str = "held_out", n_objects: int = 3,
     for episode in range(episodes):
         obs, _ = env.reset(seed=table_seeds[episode])
         for _ in range(reset_every):
-            action = explorers.sample_actions(policy, obs[None], generator)[0] if policy is not None else rng.integers(env.action_space.n)
+            action = (
+                explorers.sample_actions(policy, obs[None], generator)[0]
+                if policy is not None
+                else rng.integers(env.action_space.n)
+            )
             obs, _, _, _, info = env.step(int(action))
             touched += info["interaction"]
     env.close()
@@ -292,5 +365,9 @@ def best_policy_steps(runs: list[Run], table: str = "2d", seeds: tuple[int, ...]
     return best
 
 
-EXPERIMENT = command.Experiment("tabletop", TabletopConfig, TabletopRun,
-                                help="One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end")
+EXPERIMENT = command.Experiment(
+    "tabletop",
+    TabletopConfig,
+    TabletopRun,
+    help="One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end",
+)
