@@ -37,7 +37,7 @@ class NoisyMnistConfig:
     hidden: int = 128  # width of each residual forward model (the reference uses 512 for Atari)
     n_blocks: int = 1  # residual blocks per forward model (the reference uses 4 for Atari)
     keep_prob: float = 0.8  # Bernoulli keep probability of each member's per-sample loss mask
-    lr: float = 1e-3  # Adam learning rate of the forward models (the reference's 1e-4 is 10x slower here)
+    lr: float = 1e-3  # Adam learning rate of the forward models (the authors' 1e-4 learns too slowly for these runs)
     classifier_epochs: int = 20  # epochs of the feature classifier on the training images
     held_out_fraction: float = 0.2  # share of each class kept for evaluation only
     split_seed: int = 0  # fixes which images are held out
