@@ -32,11 +32,17 @@ lint: $(STAMP)
 	$(PYTHON) -m ruff format --check .
 	$(PYTHON) -m ruff check .
 
+# One OpenMP thread a process, and two processes: xdist's two workers, then the notebooks two at a time (one kernel
+# each; --dist loadfile keeps a notebook's cells in order on one worker). With more OpenMP threads than free cores,
+# a thread that waits at a barrier spins while the one it waits for is descheduled: beside a second CPU-bound job a
+# notebook of two threads ran more than 18x slower; with one thread a process a shared machine only shares the cores.
+TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 unit: $(STAMP)
-	MINILIB_BUDGET=quick $(PYTHON) -m pytest -n 2 tests
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 tests
 
 notebooks: $(STAMP)
-	MINILIB_BUDGET=quick $(PYTHON) -m pytest --nbval-lax --nbval-current-env $(NOTEBOOKS)
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
 
 # The course as a static HTML site in build/site/ (open build/site/index.html): the committed, executed notebooks
 # (nothing re-executed), the README as the front page, a page of the results; any Sphinx warning is an error.
