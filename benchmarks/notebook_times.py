@@ -22,7 +22,10 @@ def execution_seconds(notebook: Path) -> float:
     ]
     if not stamps:
         raise ValueError(f"{notebook} holds no execution record: execute it (make run) first")
-    first, last = (datetime.fromisoformat(stamps[0]["iopub.execute_input"]), datetime.fromisoformat(stamps[-1]["shell.execute_reply"]))
+    first, last = (
+        datetime.fromisoformat(stamps[0]["iopub.execute_input"]),
+        datetime.fromisoformat(stamps[-1]["shell.execute_reply"]),
+    )
     return (last - first).total_seconds()
 
 
