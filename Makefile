@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test lint unit notebooks site lab benchmark noisy-tv-results minatar-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results clean
+.PHONY: setup run test lint unit notebooks site lab benchmark noisy-tv-results minatar-results minatar-scale-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results clean
 
 setup: $(STAMP)
 
@@ -66,11 +66,18 @@ SWEEP_WHERE = $(if $(ADDRESS),--address $(ADDRESS))
 noisy-tv-results: $(STAMP)
 	$(SWEEP) noisy-tv $(SWEEP_WHERE)
 
-# notebook 03: MinAtar's grid (three games x sticky on/off x disagreement/prediction error x seeds 1-5, and ICM and
-# dropout disagreement on sticky Breakout), 300,000 agent steps each; STEPS extends every run
+# notebook 03: MinAtar's grid (three games x sticky on/off x disagreement/prediction error x seeds 1-5, ICM and
+# dropout disagreement on sticky Breakout, prediction error on Breakout with the reset as the episode-end target),
+# 300,000 agent steps each; STEPS extends every run
 STEPS ?= 300000
 minatar-results: $(STAMP)
 	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
+
+# notebook 03's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, extended
+# from their checkpoints to SCALE_STEPS (about 1,000 s of one core per run and 1M steps here: 40 runs)
+SCALE_STEPS ?= 3000000
+minatar-scale-results: $(STAMP)
+	$(SWEEP) minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)
 
 # notebook 03: the ALE runs (30), 1M frames each at the course sizes; FRAMES=4000000 extends every run
 FRAMES ?= 1000000

@@ -19,8 +19,8 @@ from minilib.nets import ResidualForwardNet
 class ForwardEnsemble(nn.Module):
     """K forward models over shared inputs; `forward` returns predictions [K, B, D].
 
-    The members are the reference's residual nets over features, or `member()` for other inputs (the
-    tabletop's pixel-action model over images).
+    The members are the reference's residual nets over features, initialised by `init` (`nets.FORWARD_INITS`; the
+    authors' Glorot-uniform by default), or `member()` for other inputs (the tabletop's pixel-action model over images).
     """
 
     def __init__(
@@ -32,6 +32,7 @@ class ForwardEnsemble(nn.Module):
         n_blocks: int = 4,
         keep_prob: float = 0.8,
         member: Callable[[], nn.Module] | None = None,
+        init: str = "glorot",
     ):
         super().__init__()
         if k < 2:
@@ -39,7 +40,7 @@ class ForwardEnsemble(nn.Module):
         if not 0.0 < keep_prob <= 1.0:
             raise ValueError(f"keep_prob must lie in (0, 1], got {keep_prob}")
         self.k, self.feat_dim, self.n_actions, self.keep_prob = k, feat_dim, n_actions, keep_prob
-        build = member or (lambda: ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks))
+        build = member or (lambda: ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, init=init))
         self.members = nn.ModuleList(build() for _ in range(k))
 
     def forward(self, feat: torch.Tensor, act: torch.Tensor) -> torch.Tensor:

@@ -64,15 +64,47 @@ def frozen(module: nn.Module) -> Iterator[nn.Module]:
             p.requires_grad_(flag)
 
 
+def glorot_init_(module: nn.Module) -> nn.Module:
+    """Glorot-uniform kernels and zero biases for every dense layer of `module`: `tf.layers.dense` with no
+    initializer given, which is how the authors' forward models and ICM's heads are built (their `dynamics.py`)."""
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            nn.init.xavier_uniform_(layer.weight)
+            if layer.bias is not None:
+                nn.init.zeros_(layer.bias)
+    return module
+
+
+# how the dense layers of the forward models (and ICM's inverse head) start: "glorot" as the authors' TF1 code,
+# "pytorch" for nn.Linear's own (Kaiming-uniform kernels, non-zero biases), as the runs made before this setting had
+FORWARD_INITS = ("glorot", "pytorch")
+
+
+def init_forward_model_(module: nn.Module, init: str) -> nn.Module:
+    """Initialise a forward model's dense layers by one of FORWARD_INITS."""
+    if init not in FORWARD_INITS:
+        raise ValueError(f"unknown forward-model init {init!r}: choose one of {', '.join(FORWARD_INITS)}")
+    return glorot_init_(module) if init == "glorot" else module
+
+
 class ResidualForwardNet(nn.Module):
     """Forward model f(phi(s), a) -> phi(s') of the reference code, with the action at every layer.
 
     concat(phi, a) -> dense leaky ReLU -> `n_blocks` residual blocks
     [dense(concat(x, a)) leaky ReLU -> dense(concat(res, a)); x + res] -> dense(concat(x, a)) -> feat_dim.
-    `dropout` > 0 drops hidden units after each leaky ReLU (for the dropout-disagreement baseline).
+    `dropout` > 0 drops hidden units after each leaky ReLU (for the dropout-disagreement baseline). Its dense
+    layers start as the authors' (`init="glorot"`, `glorot_init_`).
     """
 
-    def __init__(self, feat_dim: int, n_actions: int, hidden: int = 512, n_blocks: int = 4, dropout: float = 0.0):
+    def __init__(
+        self,
+        feat_dim: int,
+        n_actions: int,
+        hidden: int = 512,
+        n_blocks: int = 4,
+        dropout: float = 0.0,
+        init: str = "glorot",
+    ):
         super().__init__()
         self.feat_dim, self.n_actions = feat_dim, n_actions
         self.drop = nn.Dropout(dropout)  # identity at 0; the "Bayesian" baseline samples masks with it
@@ -82,6 +114,7 @@ class ResidualForwardNet(nn.Module):
             for _ in range(n_blocks)
         )
         self.out = nn.Linear(hidden + n_actions, feat_dim)
+        init_forward_model_(self, init)
 
     def forward(self, feat: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         if feat.dim() != 2 or feat.shape[1] != self.feat_dim:

@@ -36,12 +36,21 @@ from torch.distributions import Categorical
 from tqdm.auto import tqdm
 
 from minilib import budget, differentiable
+from minilib.envs.vector import step_values
 from minilib.memory import keep_freed_memory
 from minilib.nets import ConvTrunk, Standardize, mlp
 from minilib.normalize import IntrinsicRewardScaler, observation_mean_std
 from minilib.rewards import IntrinsicReward, RolloutFeatures, rollout_features, rollout_rewards
 from minilib.seeding import derived_seeds, seed_everything
 from minilib.seeding import device as pick_device
+
+# What the reward module is given as s' at the step where an episode ends: "final", the episode's real last
+# observation; "reset", the next episode's first, as the authors' code does (its vector env resets in the step and
+# its next features are the rollout's shifted by one), which makes a random reset a random outcome of that step.
+EPISODE_END_TARGETS = ("final", "reset")
+# the env's info key that marks a transition whose action sticky actions replaced (envs.minatar); where the env
+# reports it, each row logs the intrinsic reward on marked and unmarked transitions apart
+STICKY_MARK = "sticky_replaced"
 
 
 @dataclass
@@ -77,6 +86,7 @@ class PPOConfig:
     device: str = "auto"  # where the networks run: auto, cpu or cuda
     channels_last: bool = True  # the policy CNN's tensors in NHWC layout (faster convolutions on the CPU; same numbers)
     bf16: bool = False  # the networks' passes under bfloat16 autocast, the reward in fp32 (fast with AMX, and on GPUs)
+    episode_end_target: str = "final"  # s' where an episode ends, for the reward: one of EPISODE_END_TARGETS
 
     def __post_init__(self):
         if self.batch_size % self.n_minibatches:
@@ -88,6 +98,10 @@ class PPOConfig:
         for name in ("n_envs", "n_steps", "epochs", "n_minibatches", "hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.episode_end_target not in EPISODE_END_TARGETS:
+            raise ValueError(
+                f"unknown episode_end_target {self.episode_end_target!r}: choose one of {', '.join(EPISODE_END_TARGETS)}"
+            )
 
     @property
     def batch_size(self) -> int:
@@ -149,8 +163,10 @@ RewardBuilder = Callable[..., IntrinsicReward]  # (obs_mean, obs_std, device=...
 @dataclass
 class Rollout:
     """What the agent saw and did in one rollout: arrays [T, N, ...] (time first), or [T * N, ...] once
-    `flattened()`. `next_obs` is the real s' of every transition (the final observation where an episode
-    ended); `value_ext` is None without a V_ext head."""
+    `flattened()`. `next_obs` is the s' of every transition given to the reward module (where an episode ended,
+    its final observation or the next one's first: `PPOConfig.episode_end_target`); `value_ext` is None without a
+    V_ext head; `sticky` marks the transitions whose action sticky actions replaced, None where the env does not
+    say."""
 
     obs: np.ndarray
     next_obs: np.ndarray
@@ -160,6 +176,7 @@ class Rollout:
     value_ext: np.ndarray | None
     reward_ext: np.ndarray
     done: np.ndarray
+    sticky: np.ndarray | None
     episode_returns: np.ndarray  # the scores of the episodes that ended in the rollout
 
     def flattened(self) -> "Rollout":
@@ -272,6 +289,7 @@ class PPOTrainer:
             "action": np.empty((T, N), dtype=np.int64),
             "done": np.empty((T, N), dtype=bool),
             "value_ext": np.empty((T, N), dtype=np.float32) if self.agent.value_ext is not None else None,
+            "sticky": None,
         }
         finished = []
         for t in range(T):
@@ -280,8 +298,13 @@ class PPOTrainer:
             next_obs, reward, terminated, truncated, info = self.envs.step(action)
             done = terminated | truncated
             arrays["obs"][t], arrays["next_obs"][t], arrays["action"][t], arrays["done"][t] = self.obs, next_obs, action, done
-            if done.any():
+            if done.any() and self.config.episode_end_target == "final":
                 arrays["next_obs"][t][done] = np.stack(info["final_obs"][done])
+            marks = step_values(info, STICKY_MARK, done)
+            if marks is not None:
+                if arrays["sticky"] is None:
+                    arrays["sticky"] = np.zeros((T, N), dtype=bool)
+                arrays["sticky"][t] = marks
             arrays["logp"][t], arrays["value_int"][t], arrays["reward_ext"][t] = (
                 logp.cpu().numpy(),
                 value_int.cpu().numpy(),
@@ -404,6 +427,8 @@ class PPOTrainer:
             "steps_per_second": self.config.batch_size / clock.total,
             "reward_module_share": clock.inside / clock.total,
         }
+        if rollout.sticky is not None:
+            row |= rewards_on_sticky_transitions(rollout.sticky, r_int, r_int_scaled)
         self.history.append(row)
         return row
 
@@ -449,6 +474,23 @@ def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tu
         obs, *_ = envs.step(rng.integers(n_actions, size=envs.num_envs))
         seen.append(obs)
     return observation_mean_std(np.concatenate(seen))
+
+
+def rewards_on_sticky_transitions(sticky: np.ndarray, r_int: np.ndarray, r_int_scaled: np.ndarray) -> dict[str, float]:
+    """The share of transitions whose action sticky actions replaced, and the mean intrinsic reward (raw and scaled)
+    on those and on the others: where the paper's argument lives (section 3: prediction error keeps paying for
+    the randomness of an outcome, disagreement stops once the models agree on its mean). NaN where none is marked."""
+
+    def mean(values: np.ndarray, where: np.ndarray) -> float:
+        return float(values[where].mean()) if where.any() else float("nan")
+
+    return {
+        "sticky_share": float(sticky.mean()),
+        "intrinsic_reward_sticky": mean(r_int, sticky),
+        "intrinsic_reward_not_sticky": mean(r_int, ~sticky),
+        "intrinsic_reward_scaled_sticky": mean(r_int_scaled, sticky),
+        "intrinsic_reward_scaled_not_sticky": mean(r_int_scaled, ~sticky),
+    }
 
 
 def clipped_surrogate_loss(ratio: torch.Tensor, advantage: torch.Tensor, clip: float) -> torch.Tensor:

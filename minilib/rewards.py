@@ -6,7 +6,8 @@ The five of the paper's comparisons: `disagreement` (eq. 1), `prediction_error` 
 
 Each reward owns its forward model(s) and its Adam optimiser. With Adam, a separate optimiser with the
 same learning rate takes the same steps as adding the reward's loss to the policy loss, as the reference
-code does, because the two losses share no parameters.
+code does, because the two losses share no parameters. The forward models' dense layers (and ICM's inverse
+head) start as the authors' `tf.layers.dense`: Glorot-uniform kernels, zero biases (`init`, `nets.FORWARD_INITS`).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import torch
 from torch import nn
 
 from minilib.ensemble import ForwardEnsemble
-from minilib.nets import ResidualForwardNet, frozen, mlp, random_feature_encoder
+from minilib.nets import ResidualForwardNet, frozen, init_forward_model_, mlp, random_feature_encoder
 
 
 def disagreement(preds: torch.Tensor) -> torch.Tensor:
@@ -128,9 +129,10 @@ class DisagreementReward(IntrinsicReward):
         keep_prob: float = 0.8,
         lr: float = 1e-4,
         device: str | torch.device = "cpu",
+        init: str = "glorot",
     ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
-        self.ensemble = ForwardEnsemble(k, feat_dim, n_actions, hidden, n_blocks, keep_prob)
+        self.ensemble = ForwardEnsemble(k, feat_dim, n_actions, hidden, n_blocks, keep_prob, init=init)
         self._build_optimiser(self.ensemble)
 
     def reward_from_features(self, feat, act, next_feat=None) -> torch.Tensor:
@@ -176,9 +178,10 @@ class PredictionErrorReward(IntrinsicReward):
         lr: float = 1e-4,
         device: str | torch.device = "cpu",
         dropout: float = 0.0,
+        init: str = "glorot",
     ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
-        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, dropout)
+        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, dropout, init)
         self._build_optimiser(self.forward_model)
 
     def reward_from_features(self, feat, act, next_feat) -> torch.Tensor:
@@ -207,10 +210,11 @@ class DropoutDisagreementReward(PredictionErrorReward):
         n_samples: int = 5,
         lr: float = 1e-4,
         device: str | torch.device = "cpu",
+        init: str = "glorot",
     ):
         if not 0.0 < dropout < 1.0:
             raise ValueError(f"dropout must lie strictly between 0 and 1 for dropout disagreement, got {dropout}")
-        super().__init__(encoder, feat_dim, n_actions, hidden, n_blocks, lr, device, dropout)
+        super().__init__(encoder, feat_dim, n_actions, hidden, n_blocks, lr, device, dropout, init)
         self.n_samples = n_samples
 
     def reward_from_features(self, feat, act, next_feat=None) -> torch.Tensor:
@@ -239,11 +243,12 @@ class ICMReward(IntrinsicReward):
         beta: float = 0.2,
         lr: float = 1e-4,
         device: str | torch.device = "cpu",
+        init: str = "glorot",
     ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.beta = beta
-        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks)
-        self.inverse_model = mlp(2 * feat_dim, inverse_hidden, n_actions, n_hidden=1)
+        self.forward_model = ResidualForwardNet(feat_dim, n_actions, hidden, n_blocks, init=init)
+        self.inverse_model = init_forward_model_(mlp(2 * feat_dim, inverse_hidden, n_actions, n_hidden=1), init)
         self._build_optimiser(self.encoder, self.forward_model, self.inverse_model)
 
     def reward_from_features(self, feat, act, next_feat) -> torch.Tensor:

@@ -74,8 +74,10 @@ def _breakout_run_on_disagreement(seed: int, **ppo_settings) -> list[dict]:
 
 
 def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
-    random_score = minatar.random_agent_returns("breakout", sticky=True).mean()
-    assert minatar.final_score(_breakout_run_on_disagreement(seed=0)) > 2 * random_score
+    # above the random agent's mean score by four standard errors of that mean (64 episodes)
+    random_scores = minatar.random_agent_returns("breakout", sticky=True)
+    floor = random_scores.mean() + 4 * random_scores.std(ddof=1) / np.sqrt(len(random_scores))
+    assert minatar.final_score(_breakout_run_on_disagreement(seed=0)) > floor
 
 
 @pytest.mark.skipif(not has_fast_bf16(), reason="this CPU computes no bfloat16 in hardware (AVX512-BF16 or AMX)")

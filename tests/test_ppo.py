@@ -252,7 +252,7 @@ def test_the_differentiable_disagreement_term_sends_a_gradient_to_the_policy_and
 
 @pytest.mark.parametrize("coef", [1.0, 0.1])
 def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient_says(coef):
-    # the raw disagreement's gradient is orders of magnitude below the surrogate's; at coefficient 1 the term's
+    # the raw disagreement's gradient norm is whatever the ensemble's scale makes it; at coefficient 1 the term's
     # gradient norm on the agent's parameters is of the order of the surrogate's, at 0.1 ten times less
     trainer = _differentiable_trainer(coef)
     row = trainer.run_update()
@@ -260,7 +260,7 @@ def test_the_differentiable_term_weighs_on_the_policy_as_much_as_its_coefficient
     params = list(trainer.agent.parameters())
     raw = differentiable.gradient_ratio(losses["differentiable_disagreement"], losses["policy_loss"], params)
     weighted = differentiable.gradient_ratio(coef * losses["differentiable_term"], losses["policy_loss"], params)
-    assert raw < 0.1 and 0.2 * coef < weighted < 5 * coef, (raw, weighted)
+    assert 0.2 * coef < weighted < 5 * coef and abs(np.log(weighted / coef)) < abs(np.log(raw / coef)), (raw, weighted)
     assert 0.2 * coef < row["differentiable_grad_ratio"] < 5 * coef  # logged in every row
 
 

@@ -27,7 +27,8 @@ def rows(path):
     "grid, size",
     [
         ("noisy-tv", 50),
-        ("minatar", 70),
+        ("minatar", 80),
+        ("minatar-scale", 40),
         ("atari", 30),
         ("enduro", 4),
         ("minatar-differentiable", 30),

@@ -2,7 +2,9 @@
 a max-pool, 84x84 grey, 4 frames.
 
 Sticky actions (Machado et al. 2018) repeat the previous action with probability 0.25 on every raw
-emulator frame; with them there are no no-op resets. Episodes are capped at 4,500 agent steps.
+emulator frame; with them there are no no-op resets, and without them each episode starts with a random number
+of no-ops, up to 30 (`noop_max`; the authors' `NoopResetEnv(noop_max=30)`), drawn from the env's seed. Episodes
+are capped at 4,500 agent steps.
 
 `make_atari` builds one env from gymnasium's wrappers; `AtariVector` is ale-py's threaded vector env with
 the same settings, which PPO uses because its threads step the emulators in parallel. The two give
@@ -25,6 +27,12 @@ FRAME_SKIP = 4
 SCREEN_SIZE = 84
 FRAME_STACK = 4
 EPISODE_CAP = 4500  # agent steps
+NOOP_MAX = 30  # the most no-ops that start an episode where sticky actions are off (the authors' NoopResetEnv)
+
+
+def noop_max_for(sticky: bool, noop_starts: bool = True) -> int:
+    """The authors' rule: random no-op starts only where sticky actions are off (`noop_starts=False`: none)."""
+    return NOOP_MAX if noop_starts and not sticky else 0
 
 
 def atari_id(game: str) -> str:
@@ -50,11 +58,12 @@ def make_atari(
     episode_cap: int = EPISODE_CAP,
     frame_stack: int = FRAME_STACK,
     render_mode: str | None = None,
+    noop_starts: bool = True,
 ) -> gym.Env:
     """One Atari env with REFERENCE.md's pipeline; observations uint8 [frame_stack, 84, 84].
 
-    `sticky=False` gives the nearly deterministic game of the paper's sanity check (no no-op resets either,
-    so that the only difference between the two settings is the stickiness).
+    `sticky=False` gives the nearly deterministic game of the paper's sanity check, whose only randomness is
+    then the number of no-ops that start each episode (`noop_max_for`).
     """
     env = gym.make(
         atari_id(game),
@@ -65,7 +74,7 @@ def make_atari(
     )
     env = AtariPreprocessing(
         env,
-        noop_max=0,
+        noop_max=noop_max_for(sticky, noop_starts),
         frame_skip=FRAME_SKIP,
         screen_size=SCREEN_SIZE,
         terminal_on_life_loss=False,
@@ -77,20 +86,20 @@ def make_atari(
 
 
 class AtariVector(AtariVectorEnv):
-    """`n_envs` copies of `make_atari(game, sticky, episode_cap)` stepped by ale-py's threads, resetting a
-    finished episode in the same step (its last observation in info["final_obs"]).
+    """`n_envs` copies of `make_atari(game, sticky, episode_cap, noop_starts=...)` stepped by ale-py's threads,
+    resetting a finished episode in the same step (its last observation in info["final_obs"]).
 
     The emulators cannot be pickled: a pickled AtariVector keeps its settings and, when loaded, starts new
     episodes (the caller resets it).
     """
 
-    def __init__(self, game: str, n_envs: int, sticky: bool = True, episode_cap: int = EPISODE_CAP):
-        self.settings = (game, n_envs, sticky, episode_cap)
+    def __init__(self, game: str, n_envs: int, sticky: bool = True, episode_cap: int = EPISODE_CAP, noop_starts: bool = True):
+        self.settings = (game, n_envs, sticky, episode_cap, noop_starts)
         super().__init__(
             gym.registry[atari_id(game)].kwargs["game"],
             n_envs,
             repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0,
-            noop_max=0,
+            noop_max=noop_max_for(sticky, noop_starts),
             use_fire_reset=False,
             reward_clipping=False,
             episodic_life=False,

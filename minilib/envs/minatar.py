@@ -46,7 +46,10 @@ def minatar_game(game: str) -> str:
 class MinAtar(gym.Env):
     """One MinAtar game as a gymnasium env: observations uint8 [C, 10, 10], the game's minimal action set.
 
-    `reset(seed=s)` seeds the game's randomness and the sticky actions (one generator, MinAtar's own).
+    `reset(seed=s)` seeds the game's randomness and the sticky actions (one generator, MinAtar's own). Each step's
+    info says whether sticky actions replaced the agent's action by a different one (`info["sticky_replaced"]`):
+    the sticky draw is made here, as MinAtar's `Environment.act` makes it (the same draw of the same generator, so
+    the same games), where it can be seen.
     """
 
     metadata = {"render_modes": ["rgb_array"]}
@@ -61,7 +64,7 @@ class MinAtar(gym.Env):
         if not 0 <= sticky <= 1:
             raise ValueError(f"sticky is a probability, between 0 and 1, got {sticky}")
         self.game_name = minatar_game(game)
-        self.game = Environment(self.game_name, sticky_action_prob=sticky)
+        self.game = Environment(self.game_name, sticky_action_prob=sticky)  # its act() is written out in step()
         self.sticky, self.episode_cap, self.render_mode = sticky, episode_cap, render_mode
         self.actions = self.game.minimal_action_set()
         rows, cols, channels = self.game.state_shape()
@@ -86,9 +89,14 @@ class MinAtar(gym.Env):
             raise ValueError(
                 f"action {action!r} is not one of the {self.action_space.n} actions of MinAtar {GAMES[self.game_name]}"
             )
-        reward, terminated = self.game.act(self.actions[int(action)])
+        chosen = self.actions[int(action)]
+        repeated = self.game.random.rand() < self.sticky  # MinAtar's Environment.act, written out
+        played = self.game.last_action if repeated else chosen
+        self.game.last_action = played
+        reward, terminated = self.game.env.act(played)
         self.steps += 1
-        return self._observation(), float(reward), bool(terminated), self.steps >= self.episode_cap, {}
+        info = {"sticky_replaced": bool(played != chosen)}
+        return self._observation(), float(reward), bool(terminated), self.steps >= self.episode_cap, info
 
     def render(self) -> np.ndarray:
         """An RGB image [10, 10, 3]: each channel's objects in a colour of its own on black."""

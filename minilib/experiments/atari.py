@@ -37,8 +37,10 @@ class AtariConfig(GameExplorationConfig):
         "paper": {},
     }
     GAME_HELP: ClassVar[str] = "an Atari game that ships with ale-py, e.g. Breakout, Pong"
+    UNRECORDED: ClassVar[dict] = {**GameExplorationConfig.UNRECORDED, "noop_starts": False}
 
     game: str = "Breakout"  # any game that ships with ale-py
+    noop_starts: bool = True  # up to 30 random no-ops start each episode where sticky actions are off (the authors')
 
     def __post_init__(self):
         super().__post_init__()
@@ -70,7 +72,7 @@ class AtariRun(PPORun):
 
     def __init__(self, config: AtariConfig):
         ppo_config = config.ppo_config()
-        envs = AtariVector(config.game, ppo_config.n_envs, config.sticky)
+        envs = AtariVector(config.game, ppo_config.n_envs, config.sticky, noop_starts=config.noop_starts)
         obs_shape, n_actions = envs.single_observation_space.shape, envs.single_action_space.n
         super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, obs_shape, n_actions)))
 

@@ -28,6 +28,7 @@ MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, st
 MINATAR_POLICY = dict(conv=MINATAR_CONV, hidden=128)  # and one hidden layer of 128 units (Young & Tian 2019)
 CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given their start (module docstring)
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
+SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs extended past the grid's length
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
 # on fresh seeds of its own, every arm made at one commit (notebook 05)
 DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6, 7, 8, 9, 10)

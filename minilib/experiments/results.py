@@ -71,16 +71,18 @@ def plain(config) -> dict:
 
 def same_settings(made: dict, config) -> bool:
     """Whether a manifest's config `made` is `config`: rebuilt as `config`'s dataclass, so that a field added to
-    the config since the run was made, absent from its manifest, counts as its default (what the run used)."""
+    the config since the run was made, absent from its manifest, counts as what the run used (its default, or
+    the dataclass's `UNRECORDED` value)."""
     rebuilt = _rebuilt(type(config), made)
     return rebuilt is not None and plain(rebuilt) == plain(config)
 
 
 def _rebuilt(config_class, made: dict):
-    """`config_class(**made)`, or None where the manifest's settings are not of this dataclass (a field that it
-    no longer has, a value that it refuses)."""
+    """`config_class(**made)`, a field absent from `made` at its `UNRECORDED` value where the class names one, or
+    None where the manifest's settings are not of this dataclass (a field that it no longer has, a value that it
+    refuses)."""
     try:
-        return config_class(**made)
+        return config_class(**{**getattr(config_class, "UNRECORDED", {}), **made})
     except (TypeError, ValueError):
         return None
 

@@ -20,7 +20,8 @@ from tqdm.auto import tqdm
 
 from minilib import budget, differentiable, ppo, rewards
 from minilib.experiments import command
-from minilib.ppo import PPOTrainer
+from minilib.nets import FORWARD_INITS
+from minilib.ppo import EPISODE_END_TARGETS, PPOTrainer
 from minilib.seeding import derived_seeds
 
 
@@ -31,9 +32,12 @@ class PPOExperimentConfig:
     budget. The defaults are the authors' sizes; `SIZES` holds each budget's departures from them.
 
     A field added here or in a subclass must default to what the committed runs did: their manifests lack
-    it, and they stay complete only while it is at its default (`results.same_settings`)."""
+    it, and they stay complete only while it is at its default (`results.same_settings`), or it names in
+    `UNRECORDED` what the runs made before it did."""
 
     SIZES: ClassVar[dict[str, dict]] = {"quick": {}, "course": {}, "paper": {}}
+    # a field whose default differs from what the runs made before the field existed did: their value of it
+    UNRECORDED: ClassVar[dict] = {"forward_init": "pytorch"}
 
     reward: str = "disagreement"  # one of rewards.REWARDS
     seed: int = 0
@@ -43,12 +47,15 @@ class PPOExperimentConfig:
     forward_hidden: int = 512  # width of each residual forward model (the authors' 512)
     forward_blocks: int = 4  # residual blocks of each forward model (the authors' 4)
     reward_lr: float = 1e-4  # Adam learning rate of the reward module (the authors', shared with PPO)
+    forward_init: str = "glorot"  # the forward models' dense layers: the authors' Glorot-uniform (nets.FORWARD_INITS)
     ppo: dict = field(default_factory=dict)  # further PPOConfig overrides
     budget: str = "paper"  # sizes PPO's rollouts and policy (PPOConfig.for_budget)
 
     def __post_init__(self):
         if self.reward not in rewards.REWARDS:
             raise ValueError(f"unknown reward {self.reward!r}: choose one of {', '.join(sorted(rewards.REWARDS))}")
+        if self.forward_init not in FORWARD_INITS:
+            raise ValueError(f"unknown forward-model init {self.forward_init!r}: choose one of {', '.join(FORWARD_INITS)}")
         budget.validate(self.budget)
         self.ppo_config()  # a run shorter than one rollout is an error now, not after the set-up
 
@@ -104,6 +111,7 @@ class GameExplorationConfig(PPOExperimentConfig):
     game: str = ""  # set by each suite
     sticky: bool = True  # sticky actions (probability 0.25); False: the nearly deterministic game
     differentiable_coef: float = 0.0  # > 0: PPO plus the differentiable disagreement term (paper section 5.3 A)
+    episode_end_target: str = "final"  # what the forward models predict where an episode ends (ppo.EPISODE_END_TARGETS)
 
     def __post_init__(self):
         if self.differentiable_coef and not differentiable.allows_term(rewards.REWARDS[self.reward]):
@@ -114,15 +122,16 @@ class GameExplorationConfig(PPOExperimentConfig):
         super().__post_init__()
 
     def ppo_settings(self) -> dict:
-        return {"differentiable_coef": self.differentiable_coef}
+        return {"differentiable_coef": self.differentiable_coef, "episode_end_target": self.episode_end_target}
 
     @property
     def run_name(self) -> str:
-        """The run's file name: game, reward, the differentiable term's weight where it is on, sticky, seed."""
+        """The run's file name: game, reward, the differentiable term's weight where it is on, the episode-end target
+        where it is the reset observation, sticky, seed."""
         differentiable_part = f"-differentiable{self.differentiable_coef:g}" if self.differentiable_coef else ""
-        return (
-            f"{self.game.lower()}-{self.reward}{differentiable_part}-{'sticky' if self.sticky else 'nosticky'}-seed{self.seed}"
-        )
+        target_part = "-resettarget" if self.episode_end_target == "reset" else ""
+        sticky_part = "sticky" if self.sticky else "nosticky"
+        return f"{self.game.lower()}-{self.reward}{differentiable_part}{target_part}-{sticky_part}-seed{self.seed}"
 
     @classmethod
     def add_flags(cls, parser: argparse.ArgumentParser) -> None:
@@ -141,6 +150,13 @@ class GameExplorationConfig(PPOExperimentConfig):
             help="weight of the differentiable disagreement term added to PPO's loss (at 1 its gradient on "
             "the policy has the surrogate's norm; default 0: PPO alone)",
         )
+        parser.add_argument(
+            "--episode-end-target",
+            choices=EPISODE_END_TARGETS,
+            default="final",
+            help="what the forward models predict at an episode's last step: its final observation (default) or, "
+            "as the authors' auto-reset does, the next episode's first",
+        )
 
     @classmethod
     def settings_from_flags(cls, flags: argparse.Namespace) -> dict:
@@ -149,6 +165,7 @@ class GameExplorationConfig(PPOExperimentConfig):
             "game": flags.game,
             "sticky": flags.sticky,
             "differentiable_coef": flags.differentiable_coef,
+            "episode_end_target": flags.episode_end_target,
         }
 
 
@@ -165,6 +182,7 @@ def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):
         hidden=config.forward_hidden,
         n_blocks=config.forward_blocks,
         lr=config.reward_lr,
+        init=config.forward_init,
     )
 
 

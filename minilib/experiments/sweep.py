@@ -65,6 +65,32 @@ GRIDS: dict[str, list[list[str]]] = {
         ["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
         for r in ("icm", "dropout_disagreement")
         for s in minatar.REPORTED_SEEDS
+    ]
+    # prediction error asked to predict the reset observation at an episode's end, as the authors' code does
+    + [
+        [
+            "minatar",
+            "--game",
+            "breakout",
+            "--reward",
+            "prediction_error",
+            sticky,
+            "--seed",
+            str(s),
+            "--episode-end-target",
+            "reset",
+        ]
+        for sticky in ("--sticky", "--no-sticky")
+        for s in minatar.REPORTED_SEEDS
+    ],
+    # notebook 03's scale curve: the grid's runs of the two games whose verdicts reverse, extended (the Makefile adds
+    # --steps); a run extends from its checkpoint, so its first 300,000 steps are the grid's
+    "minatar-scale": [
+        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
+        for g in minatar.SCALE_GAMES
+        for s in minatar.REPORTED_SEEDS
+        for sticky in ("--sticky", "--no-sticky")
+        for r in ("disagreement", "prediction_error")
     ],
     # notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [
