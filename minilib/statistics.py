@@ -1,22 +1,29 @@
-"""Claims over seeds: a bootstrap interval of a statistic of the runs, and what it says of a claim.
+"""Claims over seeds: an interval for a statistic of the runs, and what it says of a claim.
 
-With a handful of seeds a mean hides how much the outcome varies; the percentile bootstrap (Efron 1979)
-resamples each group's seeds with replacement and reads the interval off the statistic's spread. A claim
-"A is larger than B" is supported when the interval of A - B lies above 0, reversed when it lies below,
-and undecided otherwise; "A and B are about equal" is supported when the interval lies within a margin.
+With a handful of seeds a mean hides how much the outcome varies. Every verdict of the project comes from a
+Welch t interval (Welch 1947, with Satterthwaite's degrees of freedom) for a contrast of the groups' means: a
+difference D - PE, or a change of a difference (D - PE with sticky actions) - (D - PE without). At 3 and 5
+seeds its coverage holds where the percentile bootstrap's does not (`benchmarks/interval_coverage.py`
+simulates both: the bootstrap resamples so few seeds that its spread is too narrow, and covers a known
+difference about 87% of the time at 5 seeds and 78% at 3 where 95% is asked). A ratio of how long two methods
+take to reach a goal is the same interval on the log scale (a ratio of geometric means).
+
+A claim "A is larger than B" is supported when the interval of A - B lies above 0, reversed when it lies
+below, and undecided otherwise; "A and B are about equal" is supported when the interval lies within a margin.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Sequence
 
 import numpy as np
+from scipy import stats
 
 
 @dataclass(frozen=True)
 class Interval:
-    """A statistic's value on the runs and its bootstrap interval at `level`."""
+    """A statistic's value on the runs and its interval at `level`."""
 
     estimate: float
     low: float
@@ -38,36 +45,65 @@ class Interval:
         return f"{self.estimate:+.3g} [{self.low:+.3g}, {self.high:+.3g}]"
 
 
-def bootstrap(
-    statistic: Callable[..., float], *groups, resamples: int = 10_000, level: float = 0.95, seed: int = 0
-) -> Interval:
-    """`statistic(*groups)` and its percentile interval, each group (one value per seed) resampled on its own.
-
-    A statistic that comes out infinite in a resample (a run that never reached a rate, say) counts as
-    infinite: the interval's end is then infinite, which says that the seeds do not bound it.
-    """
+def _groups(groups) -> list[np.ndarray]:
     groups = [np.asarray(g, dtype=float) for g in groups]
     if not groups or any(g.ndim != 1 or len(g) < 2 for g in groups):
         raise ValueError(f"every group needs one value per seed and at least 2 seeds, got sizes {[g.shape for g in groups]}")
+    if any(not np.isfinite(g).all() for g in groups):
+        raise ValueError("every value must be finite; give a run that never reached a goal to ratio(..., censored_at=)")
+    return groups
+
+
+def contrast(weights: Sequence[float], *groups, level: float = 0.95) -> Interval:
+    """sum_i w_i mean(group_i) and its Welch t interval: standard error sqrt(sum_i w_i^2 s_i^2 / n_i), degrees of
+    freedom by Welch-Satterthwaite. The groups (one value per seed) are independent, each with its own variance."""
+    groups = _groups(groups)
+    if len(weights) != len(groups):
+        raise ValueError(f"one weight per group: {len(weights)} weights for {len(groups)} groups")
     if not 0 < level < 1:
         raise ValueError(f"level must lie strictly between 0 and 1, got {level}")
-    rng = np.random.default_rng(seed)
-    draws = [g[rng.integers(len(g), size=(resamples, len(g)))] for g in groups]
-    values = np.array([statistic(*(d[i] for d in draws)) for i in range(resamples)], dtype=float)
-    if np.isnan(values).any():
-        raise ValueError("the statistic gave NaN on a resample; give never-reached values as inf, not NaN")
-    low, high = np.quantile(values, [(1 - level) / 2, (1 + level) / 2], method="inverted_cdf")
-    return Interval(float(statistic(*groups)), float(low), float(high), level)
+    weights = np.asarray(weights, dtype=float)
+    estimate = float(sum(w * g.mean() for w, g in zip(weights, groups)))
+    parts = np.array([w**2 * g.var(ddof=1) / len(g) for w, g in zip(weights, groups)])
+    variance = parts.sum()
+    if variance == 0:  # every group constant: the contrast is known exactly
+        return Interval(estimate, estimate, estimate, level)
+    dof = variance**2 / sum(p**2 / (len(g) - 1) for p, g in zip(parts, groups))
+    half = stats.t.ppf((1 + level) / 2, dof) * np.sqrt(variance)
+    return Interval(estimate, float(estimate - half), float(estimate + half), level)
 
 
-def difference_of_means(a, b) -> float:
-    """mean(a) - mean(b)."""
-    return float(np.mean(a) - np.mean(b))
+def difference(a, b, level: float = 0.95) -> Interval:
+    """mean(a) - mean(b), Welch's interval."""
+    return contrast((1, -1), a, b, level=level)
 
 
-def ratio_of_medians(a, b) -> float:
-    """median(a) / median(b): how many times b's typical value a's is (inf where b's median is 0 and a's not)."""
-    numerator, denominator = float(np.median(a)), float(np.median(b))
-    if denominator == 0:
-        return float("inf") if numerator > 0 else float("nan")
-    return numerator / denominator
+def change_of_difference(a, b, c, d, level: float = 0.95) -> Interval:
+    """(mean(a) - mean(b)) - (mean(c) - mean(d)): how much a setting changes a difference, Welch's interval."""
+    return contrast((1, -1, -1, 1), a, b, c, d, level=level)
+
+
+def mean(a, level: float = 0.95) -> Interval:
+    """mean(a), Student's t interval."""
+    return contrast((1,), a, level=level)
+
+
+def ratio(a, b, censored_at: float | None = None, level: float = 0.95) -> Interval:
+    """How many times b's typical value a's is, for positive values such as samples to reach a goal: the ratio of
+    geometric means, exp of the Welch interval of mean(log a) - mean(log b).
+
+    A run that never reached the goal is given as inf and counts as having needed `censored_at` (its length), at
+    least what it needed: where a holds one, the ratio is at least the interval's low end and its high end is
+    inf; where b holds one, its low end is 0.
+    """
+    a, b = (np.asarray(g, dtype=float) for g in (a, b))
+    if (a <= 0).any() or (b <= 0).any():
+        raise ValueError("a ratio of geometric means needs positive values")
+    censored = [np.isinf(g).any() for g in (a, b)]
+    if any(censored):
+        if censored_at is None:
+            raise ValueError("a group holds a run that never reached the goal (inf): give the runs' length as censored_at")
+        a, b = (np.where(np.isinf(g), censored_at, g) for g in (a, b))
+    logs = difference(np.log(a), np.log(b), level)
+    low, high = (0.0 if censored[1] else np.exp(logs.low)), (np.inf if censored[0] else np.exp(logs.high))
+    return Interval(float(np.exp(logs.estimate)), float(low), float(high), level)

@@ -200,7 +200,7 @@ def test_the_threaded_vector_env_caps_episodes_resets_in_the_same_step_and_pickl
     assert truncated.all() and not terminated.any() and info["final_obs"].shape == (2, 4, 84, 84)
     assert (obs[:, :3] == 0).all()  # the new episode's stack starts black
     loaded = pickle.loads(pickle.dumps(envs))
-    assert loaded.settings == ("Pong", 2, True, 50) and loaded.reset(seed=1)[0].shape == (2, 4, 84, 84)
+    assert loaded.settings == ("Pong", 2, True, 50, True) and loaded.reset(seed=1)[0].shape == (2, 4, 84, 84)
 
 
 def test_bad_cli_arguments_name_the_valid_choices(tmp_path, capsys):
@@ -252,3 +252,31 @@ def test_ppo_settings_given_to_an_atari_budget_keep_its_policy_cnn():
     from minilib.experiments.atari import AtariConfig
 
     assert AtariConfig.for_budget("course", game="Breakout", ppo=dict(bf16=True)).ppo == {"conv": DQN_2013_CONV, "bf16": True}
+
+
+def test_without_sticky_actions_episodes_start_with_up_to_30_seeded_no_ops_and_with_them_none():
+    # the authors' NoopResetEnv(noop_max=30) where sticky actions are off: starts differ between seeds and repeat for
+    # one seed; with sticky actions (and with noop_starts=False, the runs made before) every start is the same
+    def starts(sticky, noop_starts=True, seeds=(1, 2, 3, 4, 5, 6)):
+        envs = AtariVector("Freeway", len(seeds), sticky=sticky, noop_starts=noop_starts)
+        obs, _ = envs.reset(seed=list(seeds))
+        single = make_atari("Freeway", sticky=sticky, noop_starts=noop_starts)
+        return {o.tobytes() for o in obs}, {single.reset(seed=s)[0].tobytes() for s in seeds}, obs
+
+    vector, single, obs = starts(sticky=False)
+    assert len(vector) >= 4 and len(single) >= 4
+    assert np.array_equal(starts(sticky=False)[2], obs)
+    assert all(len(found) == 1 for found in starts(sticky=True)[:2])
+    assert all(len(found) == 1 for found in starts(sticky=False, noop_starts=False)[:2])
+
+
+def test_the_atari_experiment_starts_its_sticky_off_episodes_with_no_ops_and_old_runs_read_back_without():
+    from minilib.experiments import results
+    from minilib.experiments.atari import AtariConfig, AtariRun
+
+    run = AtariRun(AtariConfig.for_budget("quick", game="Freeway", reward="prediction_error", sticky=False))
+    assert run.trainer.envs.settings[-1] is True
+    assert len({o.tobytes() for o in run.trainer.obs}) > 1  # the trainer's envs start apart
+    made = results.plain(run.config)
+    del made["noop_starts"]
+    assert results._rebuilt(AtariConfig, made).noop_starts is False

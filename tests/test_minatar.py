@@ -73,27 +73,29 @@ def _breakout_run_on_disagreement(seed: int, **ppo_settings) -> list[dict]:
     return run.rows
 
 
-def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
-    # above the random agent's mean score by four standard errors of that mean (64 episodes)
+def _above_random_at_breakout() -> float:
+    # the random agent's mean score and four standard errors of that mean (64 episodes)
     random_scores = minatar.random_agent_returns("breakout", sticky=True)
-    floor = random_scores.mean() + 4 * random_scores.std(ddof=1) / np.sqrt(len(random_scores))
-    assert minatar.final_score(_breakout_run_on_disagreement(seed=0)) > floor
+    return random_scores.mean() + 4 * random_scores.std(ddof=1) / np.sqrt(len(random_scores))
+
+
+def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
+    assert minatar.final_score(_breakout_run_on_disagreement(seed=0)) > _above_random_at_breakout()
 
 
 @pytest.mark.skipif(not has_fast_bf16(), reason="this CPU computes no bfloat16 in hardware (AVX512-BF16 or AMX)")
 def test_it_learns_in_bf16_as_well_as_in_fp32_five_seeds_each():
     # the gate of PPOConfig.bf16: with the networks under bf16 autocast the agent still learns, and neither its
     # learning curve (the whole run's mean score) nor its final score is shown worse than fp32's by the claims' rule
-    # (reversed: the bootstrap interval of bf16 - fp32 over the five seeds lies wholly below 0). Not shown worse is
+    # (reversed: the Welch interval of bf16 - fp32 over the five seeds lies wholly below 0). Not shown worse is
     # not shown as good: five seeds bound the difference only to about +-0.1 of a score near 1.5
-    random_score = minatar.random_agent_returns("breakout", sticky=True).mean()
     runs = {bf16: [_breakout_run_on_disagreement(seed, bf16=bf16) for seed in range(5)] for bf16 in (False, True)}
     for share in (1.0, minatar.FINAL_SHARE):
         scores = {bf16: [minatar.final_score(rows, share) for rows in runs[bf16]] for bf16 in runs}
-        difference = statistics.bootstrap(statistics.difference_of_means, scores[True], scores[False])
+        difference = statistics.difference(scores[True], scores[False])
         assert difference.above() != "reversed", (share, difference)
     for bf16, arm in runs.items():
-        assert np.mean([minatar.final_score(rows) for rows in arm]) > 2 * random_score, bf16
+        assert np.mean([minatar.final_score(rows) for rows in arm]) > _above_random_at_breakout(), bf16
 
 
 def test_ppo_settings_given_to_a_budget_are_added_to_its_own_not_put_in_their_place():
@@ -194,3 +196,113 @@ def test_the_tuned_weight_is_the_one_with_the_highest_whole_run_score_over_both_
     )  # a tie: the smaller weight
     with pytest.raises(ValueError, match="make minatar-differentiable-tuning"):
         minatar.best_differentiable_coef(by_coef[0.01] + by_coef[1.0])
+
+
+def test_each_step_says_whether_sticky_actions_replaced_the_agents_action():
+    # at sticky 1 every step repeats the action played before, the no-op of the reset: a step is marked exactly where
+    # the agent asked for another action; at 0.25, where the executed action is not the asked one
+    actions = np.random.default_rng(2).integers(3, size=400)
+    for sticky in (1.0, 0.25, 0.0):
+        env = make_minatar("breakout", sticky=sticky)
+        env.reset(seed=0)
+        marks, replaced = [], []
+        for action in actions:
+            marks.append(env.step(int(action))[-1]["sticky_replaced"])
+            replaced.append(env.game.last_action != env.actions[int(action)])
+        assert marks == replaced
+        if sticky == 1.0:
+            assert marks == list(actions != 0)
+        elif sticky == 0.25:
+            assert 0.1 < np.mean(marks) < 0.25
+    assert not any(marks)  # sticky 0
+
+
+def test_ppo_rows_log_the_reward_on_sticky_transitions_apart_and_the_two_means_make_the_whole():
+    config = MinAtarConfig.for_budget("quick", game="breakout", reward="prediction_error", sticky=True, seed=0)
+    row = MinAtarRun(config).next_row()
+    share = row["sticky_share"]
+    assert 0.05 < share < 0.4  # a quarter of the steps draw a repeat, of which some repeat another action
+    for raw in ("intrinsic_reward", "intrinsic_reward_scaled"):
+        parts = share * row[f"{raw}_sticky"] + (1 - share) * row[f"{raw}_not_sticky"]
+        assert parts == pytest.approx(row[raw], rel=1e-5)
+
+
+def test_the_sticky_marks_of_an_episodes_last_step_come_from_its_own_step_not_the_reset():
+    # at sticky 1 the mark is "the agent asked for another action than the no-op": known for every step, the last of
+    # each 3-step episode too (whose info the vector env moves to final_info)
+    from functools import partial
+
+    from minilib import ppo
+    from minilib.envs.vector import make_vector_env
+
+    envs = make_vector_env(partial(make_minatar, "breakout", 1.0, episode_cap=3), 4)
+    trainer = ppo.PPOTrainer(envs, ppo.PPOConfig.for_budget("quick", n_envs=4, n_steps=12, n_minibatches=2, total_steps=48))
+    rollout = trainer.collect()
+    assert rollout.done.sum() == 16
+    np.testing.assert_array_equal(rollout.sticky, rollout.action != 0)
+
+
+def _sticky_rows(ratio, shares=0.2, n=10):
+    return [
+        {
+            "steps": 1000 * (i + 1),
+            "sticky_share": shares,
+            "intrinsic_reward_sticky": ratio,
+            "intrinsic_reward_not_sticky": 1.0,
+        }
+        for i in range(n)
+    ]
+
+
+def test_the_mechanism_claims_compare_each_rewards_sticky_over_other_reward_at_each_window():
+    runs = [
+        _run(_sticky_rows(ratio + 0.1 * seed), reward=reward, seed=seed)
+        for reward, ratio in (("prediction_error", 3.0), ("disagreement", 1.0))
+        for seed in range(4)
+    ]
+    found = minatar.mechanism_claims(runs, games=("breakout",), width=5000)
+    assert list(found) == [(0, 5000), (5000, 10000)]
+    claims = found[5000, 10000]
+    assert claims["breakout prediction_error: sticky / other reward"].estimate == pytest.approx(3.15)
+    assert claims["breakout prediction_error: sticky / other reward"].above(1.0) == "supported"
+    assert claims["breakout: PE ratio - D ratio"].estimate == pytest.approx(2.0)
+    assert claims["breakout: PE ratio - D ratio"].above() == "supported"
+
+
+def test_the_scale_claims_score_each_window_and_stop_at_the_shortest_run():
+    final = {
+        ("disagreement", True): 4,
+        ("prediction_error", True): 2,
+        ("disagreement", False): 5,
+        ("prediction_error", False): 5,
+    }
+    runs = [
+        _run(_rows([score + 0.1 * seed] * (10 if seed else 6)), reward=reward, sticky=sticky, seed=seed)
+        for (reward, sticky), score in final.items()
+        for seed in range(3)
+    ]
+    found = minatar.claims_by_window(runs, games=("breakout",), width=3000)
+    assert list(found) == [(0, 3000), (3000, 6000)]  # the seed-0 runs end at 6,000 steps
+    assert found[3000, 6000]["breakout sticky: D - PE, sticky on"].estimate == pytest.approx(2.0)
+    assert found[0, 3000]["breakout sticky hurts PE more"].estimate == pytest.approx(2.0)
+
+
+def test_the_action_effect_is_measured_in_the_grids_features_and_is_zero_where_no_action_matters(monkeypatch):
+    found = minatar.action_effect_on_features("breakout", n_states=15, budget="quick")
+    assert 0 < found["between_actions"] < found["over_a_step"]  # Breakout's paddle moves: the actions differ
+    # with every action played as the no-op, the outcomes of all actions are one
+    monkeypatch.setattr(minatar, "make_minatar", lambda game, sticky=0.0: _NoOpOnly(make_minatar(game, sticky=sticky)))
+    assert minatar.action_effect_on_features("breakout", n_states=15, budget="quick")["between_actions"] == 0.0
+
+
+class _NoOpOnly(gym.Wrapper):
+    def step(self, action):
+        return self.env.step(0)
+
+
+def test_runs_are_cut_after_the_first_row_that_reaches_the_grids_length():
+    run = _run(_rows([1.0] * 10))
+    (cut,) = minatar.first_steps([run], 3500)
+    assert [row["steps"] for row in cut.rows] == [1000, 2000, 3000, 4000] and len(run.rows) == 10
+    with pytest.raises(ValueError, match="before 20000"):
+        minatar.first_steps([run], 20_000)

@@ -132,3 +132,37 @@ def test_a_channels_last_trunk_converts_an_nchw_batch_once_for_both_passes_with_
     (out, grads), (out_before, grads_before) = forward_backward(trunk), forward_backward(unconverted)
     assert torch.equal(out, out_before) and all(torch.equal(g, h) for g, h in zip(grads, grads_before))
     assert _copies_of(batch, lambda: ConvTrunk((4, 84, 84), 32, ((8, 8, 4),))(batch)) == 0  # NCHW weights: nothing to convert
+
+
+@pytest.mark.parametrize("reward", ["disagreement", "prediction_error", "icm", "dropout_disagreement"])
+def test_the_experiments_forward_models_start_as_the_authors_dense_layers(reward):
+    # built the way the grid's runs build them (runs.reward_builder): every dense layer of the forward models, and
+    # ICM's inverse head, Glorot-uniform (U(-b, b), b = sqrt(6 / (fan_in + fan_out)), variance b^2 / 3) with zero
+    # biases, as tf.layers.dense in the authors' dynamics.py; the fixed feature CNN keeps its own init
+    from minilib.experiments.minatar import MinAtarConfig
+    from minilib.experiments.runs import reward_builder
+
+    torch.manual_seed(0)
+    config = MinAtarConfig.for_budget("course", game="breakout", reward=reward, forward_hidden=256)
+    module = reward_builder(config, (4, 10, 10), 3)(torch.zeros(4, 10, 10), 1.0, device="cpu")
+    heads = [module.ensemble] if reward == "disagreement" else [module.forward_model]
+    heads += [module.inverse_model] if reward == "icm" else []
+    layers = [m for head in heads for m in head.modules() if isinstance(m, torch.nn.Linear)]
+    assert len(layers) >= 4
+    for layer in layers:
+        bound = (6 / sum(layer.weight.shape)) ** 0.5
+        assert layer.weight.abs().max() <= bound
+        assert layer.weight.var().item() == pytest.approx(bound**2 / 3, rel=0.1)
+        assert torch.count_nonzero(layer.bias) == 0
+
+
+def test_the_runs_made_before_the_init_was_a_setting_read_back_as_pytorchs():
+    from minilib.experiments import results
+    from minilib.experiments.minatar import MinAtarConfig
+
+    made = results.plain(MinAtarConfig.for_budget("course", game="breakout"))
+    del made["forward_init"]  # a manifest written before the field existed
+    assert results._rebuilt(MinAtarConfig, made).forward_init == "pytorch"
+    assert not results.same_settings(made, MinAtarConfig.for_budget("course", game="breakout"))
+    with pytest.raises(ValueError, match="choose one of glorot, pytorch"):
+        MinAtarConfig.for_budget("course", game="breakout", forward_init="xavier")

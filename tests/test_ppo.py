@@ -328,3 +328,21 @@ def test_a_trainer_built_or_loaded_from_a_checkpoint_sets_the_allocator_to_reuse
     assert len(calls) == 1
     pickle.loads(pickle.dumps(trainer))  # what the command line's checkpoints do (torch.save / torch.load)
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize("target", ["final", "reset"])
+def test_where_an_episode_ends_the_reward_is_given_its_final_observation_or_as_the_authors_the_reset(target):
+    from minilib.envs.minatar import make_minatar
+
+    envs = make_vector_env(partial(make_minatar, "breakout", 0.25, episode_cap=5), 3)
+    config = ppo.PPOConfig.for_budget(
+        "quick", n_envs=3, n_steps=20, n_minibatches=2, total_steps=60, episode_end_target=target
+    )
+    rollout = ppo.PPOTrainer(envs, config).collect()
+    ends = rollout.done[:-1]
+    assert ends.sum() >= 6
+    next_is_reset = (rollout.next_obs[:-1] == rollout.obs[1:]).all(axis=(2, 3, 4))  # s' is the next step's s
+    assert next_is_reset[ends].all() if target == "reset" else not next_is_reset[ends].all()
+    assert next_is_reset[~ends].all()  # within an episode s' is always the next s
+    with pytest.raises(ValueError, match="choose one of final, reset"):
+        ppo.PPOConfig(episode_end_target="next")

@@ -11,9 +11,11 @@ check; Asterix and Seaquest spawn enemies at random on every step.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from dataclasses import dataclass
 from functools import partial
-from typing import ClassVar
+from typing import Callable, ClassVar
 
 import numpy as np
 
@@ -28,7 +30,9 @@ MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, st
 MINATAR_POLICY = dict(conv=MINATAR_CONV, hidden=128)  # and one hidden layer of 128 units (Young & Tian 2019)
 CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given their start (module docstring)
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
+GRID_STEPS = 300_000  # the length of every run of the grid (make minatar-results)
 SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs extended past the grid's length
+SCALE_WINDOW = 100_000  # agent steps of each window of the scale curve and of the mechanism's ratios (49 updates)
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
 # on fresh seeds of its own, every arm made at one commit (notebook 05)
 DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6, 7, 8, 9, 10)
@@ -91,29 +95,33 @@ def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, s
     return random_agent_scores(make_vector_env(partial(make_minatar, game, probability), n_episodes), seed)
 
 
-def final_score(rows: list[dict], share: float = FINAL_SHARE) -> float:
-    """The mean score of the episodes that ended in the last `share` of a run's steps (each update's mean
-    weighted by its episodes: Freeway's episodes all end together, every ~20 updates)."""
+def window_score(rows: list[dict], start: float, stop: float) -> float:
+    """The mean score of the episodes that ended in steps (start, stop] of a run, each update's mean weighted by
+    its episodes (Freeway's episodes all end together, every ~20 updates)."""
     steps, episodes, returns = (np.array([r[k] for r in rows], dtype=float) for k in ("steps", "episodes", "extrinsic_return"))
-    last = (steps > (1 - share) * steps[-1]) & (episodes > 0)
-    if not last.any():
-        raise ValueError(f"no episode ended in the last {share:.0%} of the run's {int(steps[-1])} steps: run it longer")
-    return float((returns[last] * episodes[last]).sum() / episodes[last].sum())
+    inside = (steps > start) & (steps <= stop) & (episodes > 0)
+    if not inside.any():
+        raise ValueError(f"no episode ended in steps ({start:.0f}, {stop:.0f}] of the run's {int(steps[-1])}: run it longer")
+    return float((returns[inside] * episodes[inside]).sum() / episodes[inside].sum())
 
 
-def _scores(runs: list[Run], game: str, reward: str, sticky: bool, share: float = FINAL_SHARE) -> list[float]:
-    """The final scores of the runs of one cell, in the order of their seeds."""
+def final_score(rows: list[dict], share: float = FINAL_SHARE) -> float:
+    """The mean score of the episodes that ended in the last `share` of a run's steps (`window_score`)."""
+    last = float(rows[-1]["steps"])
+    return window_score(rows, (1 - share) * last, last)
+
+
+def _scores(runs: list[Run], game: str, reward: str, sticky: bool, score: Callable[[list[dict]], float]) -> list[float]:
+    """`score(rows)` of the runs of one cell, in the order of their seeds."""
     cell = [run for run in runs if (run.config.game, run.config.reward, run.config.sticky) == (game, reward, sticky)]
-    return [final_score(run.rows, share) for run in sorted(cell, key=lambda run: run.config.seed)]
+    return [score(run.rows) for run in sorted(cell, key=lambda run: run.config.seed)]
 
 
-def _change_of_difference(d_sticky, p_sticky, d_plain, p_plain) -> float:
-    return statistics.difference_of_means(d_sticky, p_sticky) - statistics.difference_of_means(d_plain, p_plain)
-
-
-def claims(runs: list[Run], games: tuple[str, ...] = CLAIM_GAMES) -> dict[str, statistics.Interval]:
-    """The paper's two Atari claims on each game, as differences of final scores over seeds (bootstrap 95%),
-    from the runs of `results.load_runs("minatar")` (or of "atari"):
+def claims(
+    runs: list[Run], games: tuple[str, ...] = CLAIM_GAMES, score: Callable[[list[dict]], float] = final_score
+) -> dict[str, statistics.Interval]:
+    """The paper's two Atari claims on each game, as differences of final scores (or of `score(rows)`) over seeds
+    (Welch 95%, `statistics`), from the runs of `results.load_runs("minatar")` (or of "atari"):
 
     - "sanity": section 5.1, on the deterministic game (sticky off) disagreement scores as high as prediction
       error: D - PE (above 0: disagreement higher; an interval across 0 is what "comparable" looks like);
@@ -125,13 +133,11 @@ def claims(runs: list[Run], games: tuple[str, ...] = CLAIM_GAMES) -> dict[str, s
     found = {}
     for game in games:
         (d_sticky, p_sticky), (d_plain, p_plain) = (
-            [_scores(runs, game, r, s) for r in ("disagreement", "prediction_error")] for s in (True, False)
+            [_scores(runs, game, r, s, score) for r in ("disagreement", "prediction_error")] for s in (True, False)
         )
-        found[f"{game} sanity: D - PE, sticky off"] = statistics.bootstrap(statistics.difference_of_means, d_plain, p_plain)
-        found[f"{game} sticky: D - PE, sticky on"] = statistics.bootstrap(statistics.difference_of_means, d_sticky, p_sticky)
-        found[f"{game} sticky hurts PE more"] = statistics.bootstrap(
-            _change_of_difference, d_sticky, p_sticky, d_plain, p_plain
-        )
+        found[f"{game} sanity: D - PE, sticky off"] = statistics.difference(d_plain, p_plain)
+        found[f"{game} sticky: D - PE, sticky on"] = statistics.difference(d_sticky, p_sticky)
+        found[f"{game} sticky hurts PE more"] = statistics.change_of_difference(d_sticky, p_sticky, d_plain, p_plain)
     return found
 
 
@@ -139,7 +145,7 @@ def differentiable_claims(
     plain: list[Run], differentiable: list[Run], games: tuple[str, ...]
 ) -> dict[str, statistics.Interval]:
     """Section 5.3 A's claim, "differentiability helps the agent learn faster", on each game: PPO on disagreement
-    with the differentiable term against PPO alone (sticky actions), as bootstrap 95% intervals over seeds of
+    with the differentiable term against PPO alone (sticky actions), as Welch 95% intervals over seeds of
     - "learns faster": the difference of the mean score of every episode of a run (the area under its learning
       curve over its length);
     - "final": the difference of the final scores (`final_score`).
@@ -148,10 +154,9 @@ def differentiable_claims(
     found = {}
     for game in games:
         for name, share in (("learns faster", 1.0), ("final", FINAL_SHARE)):
-            found[f"{game}: PPO + term - PPO, {name}"] = statistics.bootstrap(
-                statistics.difference_of_means,
-                _scores(differentiable, game, "disagreement", True, share),
-                _scores(plain, game, "disagreement", True, share),
+            found[f"{game}: PPO + term - PPO, {name}"] = statistics.difference(
+                _scores(differentiable, game, "disagreement", True, partial(final_score, share=share)),
+                _scores(plain, game, "disagreement", True, partial(final_score, share=share)),
             )
     return found
 
@@ -174,3 +179,107 @@ def best_differentiable_coef(runs: list[Run], seeds: tuple[int, ...] = DIFFERENT
             )
         totals[coef] = sum(final_score(found[cell].rows, share=1.0) for cell in cells) / len(seeds)
     return max(totals, key=lambda coef: (totals[coef], -coef))
+
+
+def windows(runs: list[Run], width: int = SCALE_WINDOW) -> list[tuple[int, int]]:
+    """The consecutive windows (start, stop] of `width` steps that every run of `runs` has reached."""
+    shortest = min(int(run.rows[-1]["steps"]) for run in runs)
+    return [(stop - width, stop) for stop in range(width, shortest + 1, width)]
+
+
+def claims_by_window(
+    runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW
+) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
+    """The scale curve: `claims` on the scores of the episodes that ended in each window (start, stop] of `width`
+    steps, for every window all the runs reached: each claim's verdict at each budget. Written before the runs
+    were extended."""
+    return {
+        (start, stop): claims(runs, games, partial(window_score, start=start, stop=stop))
+        for start, stop in windows(runs, width)
+    }
+
+
+def sticky_reward_ratio(rows: list[dict], start: float, stop: float) -> float:
+    """The mean raw intrinsic reward of the transitions whose action sticky actions replaced over that of the others,
+    in steps (start, stop] (each row's two means weighted by its transitions of each kind)."""
+    inside = [r for r in rows if start < r["steps"] <= stop]
+    if not inside:
+        raise ValueError(f"no row in steps ({start:.0f}, {stop:.0f}]")
+    share = np.array([r["sticky_share"] for r in inside], dtype=float)
+    if share.sum() == 0:
+        raise ValueError("no transition was replaced by a sticky action: the mechanism needs sticky runs")
+    on, off = (np.array([r[f"intrinsic_reward_{kind}"] for r in inside], dtype=float) for kind in ("sticky", "not_sticky"))
+    return float(((np.nan_to_num(on) * share).sum() / share.sum()) / ((off * (1 - share)).sum() / (1 - share).sum()))
+
+
+def mechanism_claims(
+    runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW
+) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
+    """Where the paper's argument lives (section 3), on the sticky runs, at each window of `width` steps: the
+    ratio `sticky_reward_ratio` of each reward over seeds (Welch 95%; above 1: the reward pays more for a
+    transition whose outcome a sticky action made random), and the claim "prediction error pays more for the
+    sticky transitions than disagreement does": PE's ratio - D's ratio, above 0. Written before the grid's runs
+    that log the ratio were made."""
+    sticky = [run for run in runs if run.config.sticky and run.config.reward in ("disagreement", "prediction_error")]
+    found = {}
+    for start, stop in windows(sticky, width):
+        found[start, stop] = {}
+        for game in games:
+            ratios = {
+                reward: _scores(sticky, game, reward, True, partial(sticky_reward_ratio, start=start, stop=stop))
+                for reward in ("disagreement", "prediction_error")
+            }
+            for reward, values in ratios.items():
+                found[start, stop][f"{game} {reward}: sticky / other reward"] = statistics.mean(values)
+            found[start, stop][f"{game}: PE ratio - D ratio"] = statistics.difference(
+                ratios["prediction_error"], ratios["disagreement"]
+            )
+    return found
+
+
+def untrained_policy_rows(game: str, reward: str, steps: int, seed: int = 0, budget: str = "course") -> list[dict]:
+    """The rows of PPO on sticky `game` whose policy never learns (learning rate 0: its first, near-uniform policy
+    throughout) while the reward module learns as in the grid's runs: a random agent's stream of transitions, on
+    which each row's `intrinsic_reward_sticky` and `intrinsic_reward_not_sticky` show, in minutes, which
+    transitions a reward keeps paying for."""
+    config = MinAtarConfig.for_budget(
+        budget, game=game, reward=reward, sticky=True, seed=seed, total_steps=steps, ppo=dict(lr=0.0)
+    )
+    return MinAtarRun(config).train(desc=f"{reward}, untrained policy")
+
+
+def action_effect_on_features(game: str, n_states: int = 300, seed: int = 0, budget: str = "course") -> dict[str, float]:
+    """How much the action moves the random features phi of the grid's runs, against how much one step moves them,
+    on `n_states` states of a random agent's game (sticky off): for each state, the largest mean squared difference
+    of phi between the outcomes of two actions, and the mean squared change of phi over the step taken. A sticky
+    action that replaces the agent's changes the outcome by at most the first: what prediction error could be paid
+    for it once its model has learnt everything else."""
+    config = MinAtarConfig.for_budget(budget, game=game, reward="prediction_error", sticky=False, seed=seed)
+    envs = make_vector_env(partial(make_minatar, game, 0.0), config.ppo_config().n_envs)
+    obs_mean, obs_std = ppo.observation_stats(envs, config.ppo_config().obs_norm_steps, seed)
+    module = reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n)(obs_mean, obs_std)
+    env, rng = make_minatar(game, sticky=0.0), np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    between_actions, over_a_step = [], []
+    for _ in range(n_states):
+        outcomes = np.stack([copy.deepcopy(env).step(a)[0] for a in range(env.action_space.n)])
+        phi = module.features(outcomes).numpy()
+        between_actions.append(((phi[:, None] - phi[None]) ** 2).mean(-1).max())
+        before = module.features(obs[None]).numpy()
+        obs, _, terminated, truncated, _ = env.step(int(rng.integers(env.action_space.n)))
+        over_a_step.append(((module.features(obs[None]).numpy() - before) ** 2).mean())
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return {"between_actions": float(np.mean(between_actions)), "over_a_step": float(np.mean(over_a_step))}
+
+
+def first_steps(runs: list[Run], steps: int) -> list[Run]:
+    """The runs cut after their first row that reaches `steps` agent steps: the grid's length of a run extended since
+    (`make minatar-scale-results`), so that a verdict at that length stays the one the grid made."""
+    cut = []
+    for run in runs:
+        reached = next((i for i, row in enumerate(run.rows) if row["steps"] >= steps), None)
+        if reached is None:
+            raise ValueError(f"{run.name} ends at {run.rows[-1]['steps']} steps, before {steps}")
+        cut.append(dataclasses.replace(run, rows=run.rows[: reached + 1]))
+    return cut
