@@ -74,7 +74,8 @@ minatar-results: $(STAMP)
 	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
 
 # notebook 03's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, extended
-# from their checkpoints to SCALE_STEPS (about 1,000 s of one core per run and 1M steps here: 40 runs)
+# from their checkpoints to SCALE_STEPS (one core a run, two at a time on an AMD EPYC: about 38 s per 100,000 steps for
+# disagreement, 27 s for prediction error; 40 runs to 3M steps, about 10 core-hours)
 SCALE_STEPS ?= 3000000
 minatar-scale-results: $(STAMP)
 	$(SWEEP) minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)

@@ -60,20 +60,21 @@ def test_the_measured_stickiness_rate_is_a_quarter_of_raw_frames_and_zero_when_o
     assert _measured_stickiness(False) == 0.0
 
 
-def _replay_difference(game, sticky, n_steps=150, seeds=(0, 1)):
+def _replay_difference(game, sticky, n_steps=150, seeds=(0, 1), noop_starts=False):
     # two plays of one random action sequence from two reset seeds: the mean absolute difference of their newest frames
     actions = np.random.default_rng(0).integers(make_atari(game).action_space.n, size=n_steps)
     plays = []
     for seed in seeds:
-        env = make_atari(game, sticky=sticky, episode_cap=n_steps + 1)
+        env = make_atari(game, sticky=sticky, episode_cap=n_steps + 1, noop_starts=noop_starts)
         env.reset(seed=seed)
         plays.append(np.stack([env.step(int(a))[0][-1] for a in actions]).astype(np.int16))
     return np.abs(plays[0] - plays[1]).mean(axis=(1, 2))
 
 
-def test_without_sticky_actions_the_same_actions_replay_the_same_game_and_with_them_they_do_not():
+def test_without_sticky_actions_or_no_op_starts_the_same_actions_replay_the_same_game_and_with_either_they_do_not():
     assert (_replay_difference("Breakout", sticky=False) == 0).all()
     assert _replay_difference("Breakout", sticky=True).max() > 0
+    assert _replay_difference("Freeway", sticky=False, noop_starts=True).max() > 0
 
 
 def test_a_random_agent_scores_one_whole_episode_in_every_env():
@@ -177,7 +178,9 @@ def test_an_atari_run_resumed_from_its_checkpoint_continues_its_rows_in_new_epis
 
 
 def test_the_threaded_vector_env_gives_make_atari_pixels_after_the_first_stack():
-    vector, single = AtariVector("Breakout", 1, sticky=False), make_atari("Breakout", sticky=False)
+    # no-op starts off: the two draw their numbers of no-ops from generators of their own
+    vector = AtariVector("Breakout", 1, sticky=False, noop_starts=False)
+    single = make_atari("Breakout", sticky=False, noop_starts=False)
     vector.reset(seed=0)
     single.reset(seed=0)
     rng = np.random.default_rng(0)
