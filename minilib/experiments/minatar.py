@@ -32,6 +32,7 @@ CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given t
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
 GRID_STEPS = 300_000  # the length of every run of the grid (make minatar-results)
 SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs extended past the grid's length
+SCALE_STEPS = 3_000_000  # the length the scale curve's runs are extended to (the Makefile's SCALE_STEPS)
 SCALE_WINDOW = 100_000  # agent steps of each window of the scale curve and of the mechanism's ratios (49 updates)
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
 # on fresh seeds of its own, every arm made at one commit (notebook 05)
