@@ -36,18 +36,21 @@ def run_resumable(
     experiment: str, run_name: str, config, build: Callable[[object], ResumableRun], args: argparse.Namespace
 ) -> ResultsFile:
     """Start `build(config)`, or resume its checkpoint, and append its rows to the CSV until done,
-    checkpointing after each (one per PPO update, or per logged block of tabletop samples), holding the
-    run's lock throughout."""
+    checkpointing after each (one per PPO update, or per logged block of tabletop samples) and once before the
+    first, holding the run's lock throughout; a torn last row of an unfinished run is cut and made again."""
     results = ResultsFile(experiment, run_name, args.budget, args.results_dir, args.checkpoints_dir)
     with results.lock():
         if args.restart:
             results.restart()
+        if results.status() != "complete":
+            results.cut_torn_row()
         run = results.load_checkpoint()
         if run is None:
             if results.rows():
                 return _finished_without_checkpoint(results, config)
             results.restart()  # at most a manifest, of a run stopped before its first row: nothing to lose
             run = build(config)
+            results.save_checkpoint(run)  # row 0's: a run killed before its first row's checkpoint resumes from it
         else:
             results.agree_with_settings(run.config, run.LENGTH)
             _go_on_as_asked(results, run, config)

@@ -6,6 +6,11 @@ temporary file per process, then a rename). On resume the CSV's rows must be tho
 (one more is cut: a row written just before a stop), or the run is refused, naming the file and the
 mismatch; no row is deleted or overwritten except by an explicit `restart()`.
 
+Faults of the disk end a run with one line naming the file (`RunRefused`, exit status 2), never half a row: the
+folders are tried before the run is built (read-only, a file where a folder belongs, a name too long), a row
+is written in one piece and taken back if the disk fills during it, a torn last row that a killed process
+left is cut on resume and made again, and a full disk during a checkpoint leaves the last one in place.
+
 Checkpoints pickle whole runs (trainer, reward module, envs), so they are loaded with
 `torch.load(weights_only=False)`, which can run code: load only checkpoints you made.
 
@@ -18,8 +23,10 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import errno
 import fcntl
 import hashlib
+import io
 import json
 import os
 import platform
@@ -163,6 +170,36 @@ def _reading(path: Path):
         ) from None
 
 
+# what a write meets when the disk (or the process's file-size limit, or a quota) has no room for it
+_NO_SPACE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+
+
+@contextlib.contextmanager
+def _writing(path: Path):
+    """Turn what can go wrong writing a run's file or folder into one line naming it and what to do: a full disk
+    (free space, then the same command resumes), a read-only folder, a file where a folder belongs, a name too long
+    for the file system."""
+    try:
+        yield
+    except OSError as error:
+        reason = f"{error.strerror or error}"
+        if error.errno in _NO_SPACE:
+            raise RunRefused(
+                f"no space left writing {path} ({reason}); free space and run the same command to resume"
+            ) from None
+        if error.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+            hint = "it is read-only to this process"
+        elif error.errno in (errno.ENOTDIR, errno.EEXIST):
+            hint = "a part of the path is a file where a folder belongs"
+        elif error.errno == errno.ENAMETOOLONG:
+            hint = "a name in it is too long for the file system"
+        else:
+            hint = "it cannot be written"
+        raise RunRefused(
+            f"cannot write {path} ({reason}): {hint}; choose another --results-dir or --checkpoints-dir"
+        ) from None
+
+
 _JSON_KINDS = {dict: "an object", list: "an array", str: "a string", bool: "true or false", type(None): "null"}
 
 
@@ -182,13 +219,25 @@ class ResultsFile:
         self.checkpoint = Path(checkpoints_dir or CHECKPOINTS_DIR) / experiment / budget / f"{run}.pt"
         self.lock_file = self.checkpoint.with_suffix(".lock")
 
+    def check_writable(self) -> None:
+        """Make the run's two folders and try each file name it will write (its temporaries, the longest), refusing
+        with one line (`_writing`) a folder this process cannot write: before the run is built or a step spent."""
+        for folder, files in ((self.csv.parent, (self.csv, self.manifest)), (self.checkpoint.parent, (self.checkpoint,))):
+            with _writing(folder):
+                folder.mkdir(parents=True, exist_ok=True)
+            for path in files:
+                trial = self._temporary(path)
+                with _writing(trial):
+                    os.close(os.open(trial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC))
+                    trial.unlink()
+
     @contextlib.contextmanager
     def lock(self):
         """Hold the run's exclusive lock while the block runs: a second process on the same run is refused. Once
         it is held, the temporary files of this run that a killed process left behind are deleted: only the
         process holding the lock writes them, so none of them is being written."""
-        with _reading(self.lock_file):
-            self.lock_file.parent.mkdir(parents=True, exist_ok=True)
+        self.check_writable()
+        with _writing(self.lock_file):
             handle = self.lock_file.open("w")
         with handle:
             try:
@@ -323,26 +372,46 @@ class ResultsFile:
             self._write(written[: len(rows)], self.header())
 
     def append(self, row: dict) -> None:
-        self.csv.parent.mkdir(parents=True, exist_ok=True)
-        new = not self.csv.exists()
-        with self.csv.open("a", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=list(row))
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
-            handle.flush()
-            os.fsync(handle.fileno())
+        """Add one row (and the header, to a new file) in one write; if the disk fills during it, the file is cut
+        back to where it was, so that it still ends on a whole row."""
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=list(row))
+        if not self.csv.exists():
+            writer.writeheader()
+        writer.writerow(row)
+        with _writing(self.csv), self.csv.open("ab") as handle:
+            whole = handle.tell()
+            try:
+                handle.write(text.getvalue().encode())
+                handle.flush()
+                os.fsync(handle.fileno())
+            except OSError:
+                with contextlib.suppress(OSError):  # if even this fails, the next start cuts the torn row
+                    handle.truncate(whole)
+                raise
+
+    def cut_torn_row(self) -> None:
+        """Cut a last row without its line end: a process killed while it wrote the row (`append` writes the line
+        end last, and the checkpoint only after it, so the checkpoint does not hold that row and it is made again)."""
+        if not self.csv.exists():
+            return
+        with _reading(self.csv):
+            data = self.csv.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with _writing(self.csv), self.csv.open("r+b") as handle:
+                handle.truncate(data.rfind(b"\n") + 1)
 
     def _temporary(self, path: Path) -> Path:
         return path.with_name(f"{path.name}.{os.getpid()}.tmp")
 
     def _write(self, rows: list[dict], fields: list[str]) -> None:
         temporary = self._temporary(self.csv)
-        with temporary.open("w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=fields)
-            writer.writeheader()
-            writer.writerows(rows)
-        temporary.replace(self.csv)
+        with _writing(self.csv):
+            with temporary.open("w", newline="") as handle:
+                writer = csv.DictWriter(handle, fieldnames=fields)
+                writer.writeheader()
+                writer.writerows(rows)
+            temporary.replace(self.csv)
 
     def restart(self) -> None:
         """Delete the run's CSV, manifest and checkpoint: on an explicit --restart, or where no row would be lost
@@ -352,11 +421,17 @@ class ResultsFile:
 
     def save_checkpoint(self, state: object) -> None:
         """Pickle `state` with the Python, NumPy and torch generators, replacing the last checkpoint atomically."""
-        self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
         temporary = self._temporary(self.checkpoint)
         rngs = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
-        torch.save({"state": state, "rngs": rngs}, temporary)
-        temporary.replace(self.checkpoint)
+        pickled = io.BytesIO()  # pickled in memory, so that a full disk is Python's OSError, not torch's own error
+        torch.save({"state": state, "rngs": rngs}, pickled)
+        with _writing(self.checkpoint):
+            try:
+                temporary.write_bytes(pickled.getbuffer())
+            except OSError:
+                temporary.unlink(missing_ok=True)  # the last checkpoint stays in place, whole
+                raise
+            temporary.replace(self.checkpoint)
 
     def load_checkpoint(self) -> object | None:
         """The saved state with the generators restored, or None when there is no checkpoint. It unpickles
@@ -392,7 +467,11 @@ class ResultsFile:
             manifest["sessions"] = previous.get("sessions", []) + [session]
             manifest.setdefault("git_commit", session["git_commit"])
             manifest["command"] = session["command"]
-        self.manifest.parent.mkdir(parents=True, exist_ok=True)
         temporary = self._temporary(self.manifest)
-        temporary.write_text(json.dumps(manifest, indent=2, default=str) + "\n")
-        temporary.replace(self.manifest)
+        with _writing(self.manifest):
+            try:
+                temporary.write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+            except OSError:
+                temporary.unlink(missing_ok=True)  # the last manifest stays in place, whole
+                raise
+            temporary.replace(self.manifest)
