@@ -192,6 +192,8 @@ def main(argv: list[str] | None = None) -> ResultsFile | dict[str, tuple[int, st
         top.exit(2, f"{top.prog}: {error}\n")
     except Stopped as stop:
         top.exit(130, f"{top.prog}: {stop}\n")
+    except KeyboardInterrupt:  # a sweep: its runs stop with their Ray workers, each at a whole row
+        top.exit(130, f"{top.prog}: stopped; run the same command to resume\n")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ import csv
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -13,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from minilib.__main__ import main, parser
-from minilib.experiments.sweep import GRIDS, run_sweep
+from minilib.experiments.sweep import GRIDS, _take_own_options, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -145,3 +146,106 @@ def test_a_sweep_killed_mid_run_is_completed_by_the_next_with_no_row_lost_or_rep
     assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)] and manifest["status"] == "complete"
     assert len(manifest["sessions"]) == 2 and manifest["sessions"][1]["from_row"] >= killed_at - 1
     assert all(json.loads(p.read_text())["status"] == "complete" for p in (tmp_path / "r").rglob("*.json"))
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_head():
+    """A Ray head started apart from the sweeps, as the README's cluster section starts one (`ray start --head`),
+    on a free port of this machine, without a GPU; stopped by its process group at the end. -> its address."""
+    port = free_port()
+    head = subprocess.Popen(
+        [Path(sys.executable).parent / "ray", "start", "--head", "--block", "--port", str(port)]
+        + ["--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--num-gpus", "0"]
+        + ["--include-dashboard", "false", "--disable-usage-stats"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 120
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            break
+        except OSError:
+            assert time.time() < deadline and head.poll() is None, "the Ray head did not start"
+            time.sleep(0.5)
+    yield f"127.0.0.1:{port}"
+    os.killpg(head.pid, signal.SIGTERM)
+    head.wait(timeout=60)
+
+
+def sweep_command(tmp_path, *argv):
+    return [sys.executable, "-m", "minilib", "--budget", "quick", "--results-dir", str(tmp_path / "r")] + [
+        "--checkpoints-dir",
+        str(tmp_path / "c"),
+        "sweep",
+        *argv,
+    ]
+
+
+def test_a_sweep_runs_on_a_ray_head_at_its_address_written_after_the_grid_as_the_readme_does(ray_head, tmp_path):
+    done = subprocess.run(
+        sweep_command(tmp_path, "smoke", "--address", ray_head), cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "python -m minilib sweep smoke: 3 of 3 runs complete" in done.stderr
+    assert all(json.loads(p.read_text())["status"] == "complete" for p in (tmp_path / "r").rglob("*.json"))
+
+
+def test_a_plain_sweep_on_a_machine_where_a_ray_head_runs_starts_a_ray_of_its_own(ray_head, tmp_path):
+    options = ["--budget", "quick", f"--results-dir={tmp_path / 'r'}", f"--checkpoints-dir={tmp_path / 'c'}"]
+    outcomes = run_sweep([["tabletop", "--table", "2d", "--method", "random", "--seed", "0"]], options, progress=False)
+    assert [status for status, _ in outcomes.values()] == [0]
+
+
+def test_a_sweep_asking_for_gpus_of_a_cluster_without_one_is_one_line_not_a_wait(ray_head, tmp_path):
+    done = subprocess.run(
+        sweep_command(tmp_path, "smoke", "--address", ray_head, "--gpus-per-run", "1"),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"python -m minilib: the Ray cluster at {ray_head} has 0 GPUs, and each run asks for 1 (--gpus-per-run): "
+        "no run could start; add a node with one (ray start --address=<head>:<port>), or leave --gpus-per-run out "
+        "to run on CPUs"
+    )
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("given", ["host:port", "auto"])
+def test_an_address_where_nothing_answers_is_one_line_at_once(tmp_path, given):
+    address = f"127.0.0.1:{free_port()}"
+    started = time.time()
+    done = subprocess.run(
+        sweep_command(tmp_path, "smoke", "--address", address if given == "host:port" else "auto"),
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "RAY_ADDRESS": address},  # where auto looks first (a head stopped since, here)
+    )
+    assert done.returncode == 2 and time.time() - started < 30
+    assert done.stderr.strip().splitlines() == [
+        f"python -m minilib: nothing answers at {address} (Connection refused): start a Ray head there "
+        f"(ray start --head --port {address.split(':')[1]}), or leave --address out to run on this machine's cores"
+    ]
+
+
+@pytest.mark.parametrize("target", ["noisy-tv-results", "minatar-results"])
+def test_the_makefiles_cluster_line_gives_the_sweep_its_address_and_the_runs_their_options(target):
+    printed = subprocess.run(
+        ["make", "-n", target, "ADDRESS=10.0.0.1:6379", "STAMP=/dev/null"], cwd=ROOT, capture_output=True, text=True
+    ).stdout
+    (line,) = [line for line in printed.splitlines() if " sweep " in line]
+    args = parser().parse_args(line.split(" -m minilib ", 1)[1].split())
+    for_runs = _take_own_options(args)
+    assert args.address == "10.0.0.1:6379" and "--address" not in for_runs
+    assert for_runs == ([] if target == "noisy-tv-results" else ["--steps", "300000"])

@@ -8,7 +8,10 @@ from their checkpoints. A run that fails is reported, with its last line, and th
 On a cluster (`ray start --head` on one node, `ray start --address=<head>:6379` on the others, then
 `--address auto` or `<head>:6379` here), every node needs this checkout at the same path and the same
 `data/` (a shared filesystem, or point --results-dir and --checkpoints-dir at one); `--gpus-per-run 1` puts
-each run on a node with a free GPU (what the `paper` budget's runs want).
+each run on a node with a free GPU (what the `paper` budget's runs want). Without `--address` the sweep starts a
+Ray of its own on this machine's cores, even where a Ray head runs here. A sweep that could not run (nothing
+answers at the address, a cluster without the GPUs or CPUs a run asks for) ends with one line before any run is
+sent, and Ctrl-C stops it with one line; its runs resume with the same command.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import argparse
 import ctypes
 import os
 import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -168,13 +172,11 @@ def run_sweep(
     `gpus_per_run` GPUs), as many at once as the cluster allows; -> each run's command: (exit status, last line)."""
     import ray  # only the sweep needs it
 
-    if address:
-        ray.init(address=address, log_to_driver=False)
-    else:
-        ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
-    task = ray.remote(num_cpus=1, num_gpus=gpus_per_run, max_retries=0)(_run)
+    connect(address)
     outcomes = {}
     try:
+        check_resources(address, ray.cluster_resources(), gpus_per_run)
+        task = ray.remote(num_cpus=1, num_gpus=gpus_per_run, max_retries=0)(_run)
         pending = {task.remote([*options, *argv]): " ".join(argv) for argv in runs}
         with tqdm(total=len(runs), desc="sweep", unit="run", disable=not progress) as bar:
             while pending:
@@ -187,6 +189,58 @@ def run_sweep(
     finally:
         ray.shutdown()
     return outcomes
+
+
+def connect(address: str | None) -> None:
+    """Join the Ray cluster at `address` (auto, or <head>:<port>), or start a Ray of this machine's cores; refuse
+    with one line an address where nothing answers, before Ray's own waiting and warnings."""
+    import ray
+
+    if not address:  # "local": a Ray of its own, not a head that `ray start` left running here
+        ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+        return
+    head = _auto_address() if address == "auto" else address
+    host, _, port = head.rpartition(":")
+    if not host or not port.isdigit():
+        raise RunRefused(f"--address {address!r} is not auto or <host>:<port> (e.g. 10.0.0.1:6379)")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as error:
+        raise RunRefused(
+            f"nothing answers at {head} ({error.strerror or error}): start a Ray head there "
+            f"(ray start --head --port {port}), or leave --address out to run on this machine's cores"
+        ) from None
+    ray.init(address=head, log_to_driver=False)
+
+
+def _auto_address() -> str:
+    """The head `--address auto` means, as Ray finds it: $RAY_ADDRESS, else the one `ray start --head` on this
+    machine wrote down (a head since stopped leaves its address there: the caller tries it)."""
+    written = Path(os.environ.get("RAY_TMPDIR", "/tmp")) / "ray" / "ray_current_cluster"
+    head = os.environ.get("RAY_ADDRESS") or (written.read_text().strip() if written.exists() else "")
+    if not head:
+        raise RunRefused(
+            "--address auto finds no Ray head started on this machine: start one (ray start --head), give its "
+            "<host>:<port>, or leave --address out to run on this machine's cores"
+        )
+    return head
+
+
+def check_resources(address: str | None, resources: dict, gpus_per_run: float) -> None:
+    """Refuse a sweep whose runs could never start, rather than wait for ever at 0 runs: a cluster without a CPU,
+    or with fewer GPUs than one run asks for."""
+    where, more = (
+        (f"the Ray cluster at {address}", "add a node with one (ray start --address=<head>:<port>)")
+        if address
+        else ("this machine", "run it where there is one (--address of a cluster)")
+    )
+    if resources.get("CPU", 0) < 1:
+        raise RunRefused(f"{where} has no CPU for a run: {more}")
+    if gpus_per_run and resources.get("GPU", 0) < gpus_per_run:
+        raise RunRefused(
+            f"{where} has {resources.get('GPU', 0):g} GPUs, and each run asks for {gpus_per_run:g} (--gpus-per-run): "
+            f"no run could start; {more}, or leave --gpus-per-run out to run on CPUs"
+        )
 
 
 def add_flags(parser: argparse.ArgumentParser) -> None:
@@ -204,9 +258,26 @@ def add_flags(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(run=run_grid)
 
 
+def _take_own_options(args: argparse.Namespace) -> list[str]:
+    """The runs' options: those after `--`, and any others after the grid's name except the sweep's own
+    (`sweep noisy-tv --address auto` is `sweep --address auto noisy-tv`), which are set on `args`."""
+    cut = args.extra.index("--") if "--" in args.extra else len(args.extra)
+    own = argparse.ArgumentParser(add_help=False, exit_on_error=False)
+    own.add_argument("--address", default=None)
+    own.add_argument("--gpus-per-run", type=coefficient, default=None)
+    try:
+        found, for_runs = own.parse_known_args(args.extra[:cut])
+    except argparse.ArgumentError as error:
+        raise RunRefused(f"sweep: {error}") from None
+    for name, value in vars(found).items():
+        if value is not None:
+            setattr(args, name, value)
+    return for_runs + args.extra[cut + 1 :]
+
+
 def run_grid(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
     """A named grid of runs as Ray tasks, here or on a cluster; a rerun skips complete runs and resumes the rest."""
-    extra = args.extra[1:] if args.extra[:1] == ["--"] else args.extra
+    extra = _take_own_options(args)
     if {"-h", "--help"} & set(extra):
         raise RunRefused(
             f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help"
