@@ -83,8 +83,9 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     """A run with rows but no checkpoint (a fresh clone: checkpoints are not committed): done if it is complete
     with these arguments, else refused, since going on would mean deleting its rows."""
     manifest = results.read_manifest()
+    if manifest.get("status") == "complete":
+        results.verify_complete()  # a damaged file is named as such, whatever the settings asked
     if manifest.get("status") == "complete" and same_settings(manifest.get("config", {}), config):
-        results.verify_complete()
         print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
         return results
     state = "complete with other settings" if manifest.get("status") == "complete" else "unfinished"

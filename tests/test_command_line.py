@@ -15,7 +15,7 @@ import torch
 
 from minilib.__main__ import main
 from minilib.experiments import command
-from minilib.experiments.results import ResultsFile
+from minilib.experiments.results import ResultsFile, RunRefused, load_runs
 from minilib.experiments.runs import ResumableRun
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -385,3 +385,27 @@ def test_an_experiment_the_driver_has_never_heard_of_runs_resumes_and_is_read_ba
     (run,) = load_runs("count", "quick", tmp_path / "r")
     assert run.config == CountConfig(seed=2, rows=5) and [r["value"] for r in run.rows] == [2.5, 3.0, 3.5, 4.0, 4.5]
     assert [s["from_row"] for s in run.manifest["sessions"]] == [0, 3] and run.manifest["rows_made"] == 5
+
+
+def test_a_second_process_on_the_same_results_with_other_checkpoints_is_refused(cli, tmp_path):
+    """Two processes with one --results-dir and two --checkpoints-dir would append the same rows twice: the lock
+    beside the CSV refuses the second."""
+    holder = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "other-checkpoints")
+    with holder.lock():
+        status, results, err = cli(*RANDOM_RUN)
+    assert status == 2 and f"it holds {results.csv.with_suffix('.lock')}" in err and not results.csv.exists()
+
+
+def test_the_committed_noisy_tv_csv_cut_to_19_of_its_32_rows_is_refused_not_complete(cli, tmp_path):
+    """A run committed before manifests recorded their rows and checksum: its manifest's updates count them."""
+    committed = ROOT / "data" / "results" / "noisy_tv" / "course"
+    copy = tmp_path / "r" / "noisy_tv" / "course"
+    copy.mkdir(parents=True)
+    for suffix in (".csv", ".json"):
+        (copy / f"disagreement-tv-seed0{suffix}").write_bytes((committed / f"disagreement-tv-seed0{suffix}").read_bytes())
+    csv_file = copy / "disagreement-tv-seed0.csv"
+    csv_file.write_text("".join(csv_file.read_text().splitlines(keepends=True)[:20]))  # the header and 19 rows
+    status, _, err = cli("--budget", "course", "noisy_tv", "--reward", "disagreement", "--tv", "--seed", "0")
+    assert status == 2 and f"{csv_file} holds 19 rows, but its run ended with 32" in err
+    with pytest.raises(RunRefused, match="holds 19 rows, but its run ended with 32"):
+        load_runs("noisy_tv", budget="course", results_dir=tmp_path / "r")

@@ -249,3 +249,18 @@ def test_the_makefiles_cluster_line_gives_the_sweep_its_address_and_the_runs_the
     for_runs = _take_own_options(args)
     assert args.address == "10.0.0.1:6379" and "--address" not in for_runs
     assert for_runs == ([] if target == "noisy-tv-results" else ["--steps", "300000"])
+
+
+def test_ctrl_c_stops_a_sweep_with_one_line_and_the_same_command_completes_it(tmp_path):
+    command = sweep_command(tmp_path, "smoke")
+    maze_csv = tmp_path / "r" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
+    sweep = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 180
+    while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < 2):
+        time.sleep(0.05)
+    sweep.send_signal(signal.SIGINT)
+    err = sweep.communicate(timeout=120)[1]
+    assert sweep.returncode == 130 and "Traceback" not in err
+    assert err.strip().splitlines()[-1] == "python -m minilib: stopped; run the same command to resume"
+    subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)]

@@ -217,7 +217,8 @@ class ResultsFile:
         self.csv = Path(results_dir or RESULTS_DIR) / experiment / budget / f"{run}.csv"
         self.manifest = self.csv.with_suffix(".json")
         self.checkpoint = Path(checkpoints_dir or CHECKPOINTS_DIR) / experiment / budget / f"{run}.pt"
-        self.lock_file = self.checkpoint.with_suffix(".lock")
+        # one beside the results, one beside the checkpoint: two processes on one run are refused whichever they share
+        self.lock_files = (self.csv.with_suffix(".lock"), self.checkpoint.with_suffix(".lock"))
 
     def check_writable(self) -> None:
         """Make the run's two folders and try each file name it will write (its temporaries, the longest), refusing
@@ -233,20 +234,22 @@ class ResultsFile:
 
     @contextlib.contextmanager
     def lock(self):
-        """Hold the run's exclusive lock while the block runs: a second process on the same run is refused. Once
-        it is held, the temporary files of this run that a killed process left behind are deleted: only the
-        process holding the lock writes them, so none of them is being written."""
+        """Hold the run's exclusive locks while the block runs: a second process on the same results or the same
+        checkpoint is refused (with other --checkpoints-dir it would append the same rows again). Once they are
+        held, the temporary files of this run that a killed process left behind are deleted: only the process
+        holding the locks writes them, so none of them is being written."""
         self.check_writable()
-        with _writing(self.lock_file):
-            handle = self.lock_file.open("w")
-        with handle:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise RunRefused(
-                    f"{self.csv.stem} is being run by another process (it holds {self.lock_file}); "
-                    "wait for it, or stop it and run this command again"
-                ) from None
+        with contextlib.ExitStack() as held:
+            for lock_file in self.lock_files:
+                with _writing(lock_file):
+                    handle = held.enter_context(lock_file.open("w"))
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    raise RunRefused(
+                        f"{self.csv.stem} is being run by another process (it holds {lock_file}); "
+                        "wait for it, or stop it and run this command again"
+                    ) from None
             for path in (self.csv, self.manifest, self.checkpoint):
                 for left_behind in path.parent.glob(f"{path.name}.*.tmp"):
                     left_behind.unlink()
@@ -305,10 +308,17 @@ class ResultsFile:
     def verify_complete(self) -> None:
         """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
         its manifest records, or other bytes than its checksum (recorded since the checksum was added)."""
-        manifest, written = self.read_manifest(), len(self.rows())
-        if "rows" in manifest and written != manifest["rows"]:
+        manifest, rows = self.read_manifest(), self.rows()
+        # the rows the run ended with: recorded since `rows` was added; a PPO run's before it, one row an update
+        ended_with = manifest.get("rows", manifest.get("updates"))
+        # and a tabletop run's last row, made before either, counts the samples its manifest records
+        last_samples = _typed(rows[-1].get("samples", "")) if rows else None
+        if (ended_with is not None and len(rows) != ended_with) or (
+            "rows" not in manifest and "samples" in manifest and last_samples not in (None, manifest["samples"])
+        ):
             raise RunRefused(
-                f"{self.csv} holds {written} rows, but its run ended with {manifest['rows']} ({self.manifest}): "
+                f"{self.csv} holds {len(rows)} rows, but its run ended with "
+                f"{ended_with if ended_with is not None else str(manifest['samples']) + ' samples'} ({self.manifest}): "
                 "restore it from git or pass --restart"
             )
         if "csv_sha256" in manifest and self.checksum() != manifest["csv_sha256"]:
