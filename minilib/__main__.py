@@ -15,7 +15,6 @@ import signal
 import sys
 import threading
 from functools import partial
-from pathlib import Path
 from typing import Callable
 
 import torch
@@ -23,7 +22,7 @@ from tqdm.auto import tqdm
 
 from minilib import budget
 from minilib.experiments import sweep
-from minilib.experiments.command import Experiment, registry
+from minilib.experiments.command import Experiment, folder, registry
 from minilib.experiments.results import ResultsFile, RunRefused, same_settings
 from minilib.experiments.runs import ResumableRun
 
@@ -163,8 +162,8 @@ class _Parser(argparse.ArgumentParser):
 def parser() -> argparse.ArgumentParser:
     top = _Parser(prog="python -m minilib", description=__doc__)
     top.add_argument("--budget", choices=budget.BUDGETS, default=None, help="run sizes (default: $MINILIB_BUDGET or course)")
-    top.add_argument("--results-dir", type=Path, default=None, help="where the CSV and JSON go (default data/results)")
-    top.add_argument("--checkpoints-dir", type=Path, default=None, help="where checkpoints go (default data/checkpoints)")
+    top.add_argument("--results-dir", type=folder, default=None, help="where the CSV and JSON go (default data/results)")
+    top.add_argument("--checkpoints-dir", type=folder, default=None, help="where checkpoints go (default data/checkpoints)")
     top.add_argument(
         "--restart", action="store_true", help="delete the run's rows, manifest and checkpoint and run it again from its start"
     )

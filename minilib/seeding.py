@@ -11,10 +11,13 @@ DEVICES = ("auto", "cpu", "cuda")
 SEED_BOUND = 2**31  # environment seeds below this: ALE takes a signed 32-bit seed
 
 
+MAX_SEED = 2**64 - 1  # the largest seed torch.manual_seed takes
+
+
 def seed_everything(seed: int) -> np.random.Generator:
     """Seed Python, NumPy and torch; return a NumPy generator seeded the same way."""
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"seed must be a whole number from 0 to {MAX_SEED}, got {seed!r}")
     random.seed(int(seed))
     np.random.seed(int(seed) % 2**32)
     torch.manual_seed(int(seed))

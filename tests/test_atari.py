@@ -283,3 +283,15 @@ def test_the_atari_experiment_starts_its_sticky_off_episodes_with_no_ops_and_old
     made = results.plain(run.config)
     del made["noop_starts"]
     assert results._rebuilt(AtariConfig, made).noop_starts is False
+
+
+def test_a_game_named_any_way_ale_knows_is_one_run_in_one_folder():
+    """`ALE/Breakout-v5` would otherwise name a run inside a folder `ale/`, and `breakout` after `Breakout` would be
+    refused as other settings: the name is made ALE's own once, in the config."""
+    from minilib.experiments.atari import AtariConfig
+    from minilib.experiments.results import plain, same_settings
+
+    configs = [AtariConfig.for_budget("quick", game=name) for name in ("Breakout", "breakout", "ALE/Breakout-v5")]
+    assert {config.game for config in configs} == {"Breakout"}
+    assert {config.run_name for config in configs} == {"breakout-disagreement-sticky-seed0"}
+    assert all(same_settings(plain(configs[0]), config) for config in configs)

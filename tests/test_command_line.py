@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from minilib.__main__ import main
-from minilib.experiments import command
+from minilib.experiments import command, sweep
 from minilib.experiments.results import ResultsFile, RunRefused, load_runs
 from minilib.experiments.runs import ResumableRun
 
@@ -142,7 +142,13 @@ def test_a_second_process_on_the_same_run_is_refused(cli, tmp_path):
             ["tabletop", "--table", "2d", "--method", "random", "--rotations", "0"],
             "--rotations: must be a whole number of at least 1",
         ),
-        (["tabletop", "--table", "2d", "--method", "random", "--seed", "-1"], "--seed: must be a whole number of at least 0"),
+        (["tabletop", "--table", "2d", "--method", "random", "--seed", "-1"], "--seed: must be a whole number from 0 to"),
+        (
+            ["tabletop", "--table", "2d", "--method", "random", "--seed", str(2**64)],
+            f"--seed: must be a whole number from 0 to {2**64 - 1}",
+        ),
+        (["tabletop", "--table", "2d", "--method", "random", "--size", "16"], "size must be at least 32 pixels, got 16"),
+        (["--results-dir", "", "tabletop", "--table", "2d", "--method", "random"], "must name a folder, got an empty path"),
         (["noisy_tv", "--reward", "icm", "--steps", "0"], "--steps: must be a whole number of at least 1"),
         (["atari", "--game", "Pong", "--reward", "icm", "--frames", "0"], "--frames: must be a whole number of at least 1"),
         (
@@ -409,3 +415,27 @@ def test_the_committed_noisy_tv_csv_cut_to_19_of_its_32_rows_is_refused_not_comp
     assert status == 2 and f"{csv_file} holds 19 rows, but its run ended with 32" in err
     with pytest.raises(RunRefused, match="holds 19 rows, but its run ended with 32"):
         load_runs("noisy_tv", budget="course", results_dir=tmp_path / "r")
+
+
+def test_a_sweep_takes_a_relative_results_folder_from_where_it_was_started_as_a_single_run_does(tmp_path, monkeypatch):
+    started_in = tmp_path / "here"
+    started_in.mkdir()
+    monkeypatch.chdir(started_in)
+    sent = []
+    monkeypatch.setattr(sweep, "run_sweep", lambda runs, options, *rest: sent.extend(options) or {})
+    main(["--results-dir", "mine", "--checkpoints-dir", "../theirs", "sweep", "smoke"])
+    assert f"--results-dir={started_in / 'mine'}" in sent and f"--checkpoints-dir={tmp_path / 'theirs'}" in sent
+
+
+def test_every_replaced_file_is_synced_to_the_disk_and_so_is_its_folder_and_sessions_record_the_threads(
+    cli, tmp_path, monkeypatch
+):
+    synced, real_fsync = [], os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(Path(os.readlink(f"/proc/self/fd/{fd}"))) or real_fsync(fd))
+    _, results, _ = cli(*RANDOM_RUN)
+    for path in (results.checkpoint, results.manifest):
+        temporaries = [p for p in synced if p.name.startswith(path.name) and p.name.endswith(".tmp")]
+        assert temporaries and path.parent in synced  # the file before its rename, the folder after it
+    assert results.csv in synced  # each row as it is appended
+    session = json.loads(results.manifest.read_text())["sessions"][-1]
+    assert session["torch_threads"] == torch.get_num_threads()

@@ -43,8 +43,8 @@ class AtariConfig(GameExplorationConfig):
     noop_starts: bool = True  # up to 30 random no-ops start each episode where sticky actions are off (the authors')
 
     def __post_init__(self):
+        self.game = atari_id(self.game).removeprefix("ALE/").removesuffix("-v5")  # Breakout, breakout, ALE/Breakout-v5
         super().__post_init__()
-        atari_id(self.game)
 
     @property
     def frames(self) -> int:

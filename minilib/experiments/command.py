@@ -17,7 +17,10 @@ import importlib
 import math
 import pkgutil
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
+
+from minilib.seeding import MAX_SEED
 
 
 @dataclass(frozen=True)
@@ -51,16 +54,17 @@ def experiment(name: str) -> Experiment:
     return known[name]
 
 
-def at_least(low: int) -> Callable[[str], int]:
-    """An argparse type: a whole number of at least `low`."""
+def at_least(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: a whole number of at least `low` (and at most `high`)."""
 
     def whole_number(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             value = None
-        if value is None or value < low:
-            raise argparse.ArgumentTypeError(f"must be a whole number of at least {low}, got {text!r}")
+        if value is None or value < low or (high is not None and value > high):
+            span = f"of at least {low}" if high is None else f"from {low} to {high}"
+            raise argparse.ArgumentTypeError(f"must be a whole number {span}, got {text!r}")
         return value
 
     return whole_number
@@ -77,7 +81,14 @@ def coefficient(text: str) -> float:
     return value
 
 
-SEED, LENGTH = at_least(0), at_least(1)
+SEED, LENGTH = at_least(0, MAX_SEED), at_least(1)
+
+
+def folder(text: str) -> Path:
+    """An argparse type: a folder's path, not empty (an empty one would be the current folder, unasked)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty path")
+    return Path(text)
 
 
 def given(flags: argparse.Namespace, **fields: str) -> dict:

@@ -414,14 +414,33 @@ class ResultsFile:
     def _temporary(self, path: Path) -> Path:
         return path.with_name(f"{path.name}.{os.getpid()}.tmp")
 
+    def _replace(self, path: Path, data: bytes) -> None:
+        """Put `data` in the place of `path` whole or not at all: written to a temporary file and synced to the disk,
+        renamed into place and the rename synced too (a crash leaves the old file or the new, never a mix); on a
+        failed write the temporary file goes and the old file stays."""
+        temporary = self._temporary(path)
+        with _writing(path):
+            try:
+                with temporary.open("wb") as handle:
+                    handle.write(data)
+                    handle.flush()
+                    os.fsync(handle.fileno())
+            except OSError:
+                temporary.unlink(missing_ok=True)
+                raise
+            temporary.replace(path)
+            folder = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(folder)
+            finally:
+                os.close(folder)
+
     def _write(self, rows: list[dict], fields: list[str]) -> None:
-        temporary = self._temporary(self.csv)
-        with _writing(self.csv):
-            with temporary.open("w", newline="") as handle:
-                writer = csv.DictWriter(handle, fieldnames=fields)
-                writer.writeheader()
-                writer.writerows(rows)
-            temporary.replace(self.csv)
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+        self._replace(self.csv, text.getvalue().encode())
 
     def restart(self) -> None:
         """Delete the run's CSV, manifest and checkpoint: on an explicit --restart, or where no row would be lost
@@ -431,17 +450,10 @@ class ResultsFile:
 
     def save_checkpoint(self, state: object) -> None:
         """Pickle `state` with the Python, NumPy and torch generators, replacing the last checkpoint atomically."""
-        temporary = self._temporary(self.checkpoint)
         rngs = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
         pickled = io.BytesIO()  # pickled in memory, so that a full disk is Python's OSError, not torch's own error
         torch.save({"state": state, "rngs": rngs}, pickled)
-        with _writing(self.checkpoint):
-            try:
-                temporary.write_bytes(pickled.getbuffer())
-            except OSError:
-                temporary.unlink(missing_ok=True)  # the last checkpoint stays in place, whole
-                raise
-            temporary.replace(self.checkpoint)
+        self._replace(self.checkpoint, pickled.getvalue())
 
     def load_checkpoint(self) -> object | None:
         """The saved state with the generators restored, or None when there is no checkpoint. It unpickles
@@ -471,17 +483,12 @@ class ResultsFile:
                 "command": " ".join(["python -m minilib", *sys.argv[1:]]),
                 "git_commit": git_commit(),
                 "from_row": start_row,
+                # a run resumed under another thread count goes on with other rounding: not bit for bit
+                "torch_threads": torch.get_num_threads(),
             }
             if start_row and resumed:
                 session["resumed"] = resumed
             manifest["sessions"] = previous.get("sessions", []) + [session]
             manifest.setdefault("git_commit", session["git_commit"])
             manifest["command"] = session["command"]
-        temporary = self._temporary(self.manifest)
-        with _writing(self.manifest):
-            try:
-                temporary.write_text(json.dumps(manifest, indent=2, default=str) + "\n")
-            except OSError:
-                temporary.unlink(missing_ok=True)  # the last manifest stays in place, whole
-                raise
-            temporary.replace(self.manifest)
+        self._replace(self.manifest, (json.dumps(manifest, indent=2, default=str) + "\n").encode())

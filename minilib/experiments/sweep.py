@@ -282,8 +282,9 @@ def run_grid(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
         raise RunRefused(
             f"--help after the grid's name would reach every run; ask python -m minilib {GRIDS[args.grid][0][0]} --help"
         )
+    # a folder relative to where the sweep was started, as a single run takes it (the runs start in the checkout)
     options = ["--budget", args.budget] + [
-        f"--{name.replace('_', '-')}={getattr(args, name)}"
+        f"--{name.replace('_', '-')}={getattr(args, name).resolve()}"
         for name in ("results_dir", "checkpoints_dir")
         if getattr(args, name)
     ]

@@ -28,6 +28,7 @@ import torch
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
 from minilib import budget, explorers
 from minilib.ensemble import ForwardEnsemble
+from minilib.envs.tabletop import MIN_SIZE
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
 from minilib.experiments.results import Run
@@ -108,6 +109,8 @@ class TabletopConfig:
             raise ValueError(f"unknown method {self.method!r}: choose one of {', '.join(METHODS)}")
         if self.policy_steps is None:
             self.policy_steps = POLICY_STEPS[self.method]
+        if self.size < MIN_SIZE:
+            raise ValueError(f"size must be at least {MIN_SIZE} pixels, got {self.size}")
         if self.policy_steps < 1 or self.model_steps < 1:
             raise ValueError(
                 f"policy_steps and model_steps must be at least 1, got {self.policy_steps} and {self.model_steps}"
