@@ -192,11 +192,12 @@ def claims_by_window(
     runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW
 ) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     """The scale curve: `claims` on the scores of the episodes that ended in each window (start, stop] of `width`
-    steps, for every window all the runs reached: each claim's verdict at each budget. Written before the runs
-    were extended."""
+    steps, for every window all the runs of the two rewards reached (runs of other rewards, which the claims do
+    not read, do not shorten it): each claim's verdict at each budget. Written before the runs were extended."""
+    compared = [run for run in runs if run.config.reward in ("disagreement", "prediction_error")]
     return {
-        (start, stop): claims(runs, games, partial(window_score, start=start, stop=stop))
-        for start, stop in windows(runs, width)
+        (start, stop): claims(compared, games, partial(window_score, start=start, stop=stop))
+        for start, stop in windows(compared, width)
     }
 
 
