@@ -283,6 +283,9 @@ def test_the_scale_claims_score_each_window_and_stop_at_the_shortest_run():
     ]
     found = minatar.claims_by_window(runs, games=("breakout",), width=3000)
     assert list(found) == [(0, 3000), (3000, 6000)]  # the seed-0 runs end at 6,000 steps
+    # a shorter run of a reward the claims do not read (the grid's ICM runs) does not cut the curve short
+    icm = _run(_rows([1.0] * 2), reward="icm", sticky=True, seed=0)
+    assert list(minatar.claims_by_window([*runs, icm], games=("breakout",), width=3000)) == list(found)
     assert found[3000, 6000]["breakout sticky: D - PE, sticky on"].estimate == pytest.approx(2.0)
     assert found[0, 3000]["breakout sticky hurts PE more"].estimate == pytest.approx(2.0)
 
