@@ -74,8 +74,9 @@ minatar-results: $(STAMP)
 	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
 
 # notebook 03's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, extended
-# from their checkpoints to SCALE_STEPS (one core a run, two at a time on an AMD EPYC: about 38 s per 100,000 steps for
-# disagreement, 27 s for prediction error; 40 runs to 3M steps, about 10 core-hours)
+# from their checkpoints to SCALE_STEPS, in stages if need be (SCALE_STEPS=1000000 took 83 minutes on both cores of an
+# AMD EPYC, one core a run; from there to 3M about 7 core-hours: 38 s per 100,000 steps for disagreement, 27 s for
+# prediction error)
 SCALE_STEPS ?= 3000000
 minatar-scale-results: $(STAMP)
 	$(SWEEP) minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)
