@@ -20,9 +20,11 @@ def test_seed_everything_repeats_torch_and_numpy():
     assert isinstance(generator, np.random.Generator)
 
 
-def test_seed_must_be_a_non_negative_integer():
-    with pytest.raises(ValueError, match="non-negative integer"):
-        seeding.seed_everything(-1)
+@pytest.mark.parametrize("seed", [-1, seeding.MAX_SEED + 1])
+def test_seed_must_be_a_whole_number_that_torch_takes(seed):
+    with pytest.raises(ValueError, match=f"whole number from 0 to {seeding.MAX_SEED}, got {seed}"):
+        seeding.seed_everything(seed)
+    torch.manual_seed(seeding.MAX_SEED)  # the largest is torch's own bound
 
 
 def test_device_auto_is_the_cpu_without_cuda_and_unknown_names_fail():
