@@ -439,3 +439,18 @@ def test_every_replaced_file_is_synced_to_the_disk_and_so_is_its_folder_and_sess
     assert results.csv in synced  # each row as it is appended
     session = json.loads(results.manifest.read_text())["sessions"][-1]
     assert session["torch_threads"] == torch.get_num_threads()
+
+
+def test_a_committed_tabletop_csv_that_lost_its_last_row_is_refused_by_its_samples(tmp_path):
+    """A tabletop run committed before manifests recorded their rows: its last row counts the samples made."""
+    committed = ROOT / "data" / "results" / "tabletop" / "course"
+    copy = tmp_path / "r" / "tabletop" / "course"
+    copy.mkdir(parents=True)
+    for suffix in (".csv", ".json"):
+        name = f"2d-differentiable-16steps-seed0{suffix}"
+        (copy / name).write_bytes((committed / name).read_bytes())
+    csv_file = copy / "2d-differentiable-16steps-seed0.csv"
+    assert "rows" not in json.loads(csv_file.with_suffix(".json").read_text())
+    csv_file.write_text("".join(csv_file.read_text().splitlines(keepends=True)[:-1]))
+    with pytest.raises(RunRefused, match="ends at 960 samples, but its run ended at 1000"):
+        load_runs("tabletop", budget="course", results_dir=tmp_path / "r")

@@ -30,6 +30,7 @@ MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, st
 MINATAR_POLICY = dict(conv=MINATAR_CONV, hidden=128)  # and one hidden layer of 128 units (Young & Tian 2019)
 CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given their start (module docstring)
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
+COMPARED_REWARDS = ("disagreement", "prediction_error")  # the two rewards the paper's claims compare
 GRID_STEPS = 300_000  # the length of every run of the grid (make minatar-results)
 SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs extended past the grid's length
 SCALE_STEPS = 3_000_000  # the length the scale curve's runs are extended to (the Makefile's SCALE_STEPS)
@@ -134,7 +135,7 @@ def claims(
     found = {}
     for game in games:
         (d_sticky, p_sticky), (d_plain, p_plain) = (
-            [_scores(runs, game, r, s, score) for r in ("disagreement", "prediction_error")] for s in (True, False)
+            [_scores(runs, game, r, s, score) for r in COMPARED_REWARDS] for s in (True, False)
         )
         found[f"{game} sanity: D - PE, sticky off"] = statistics.difference(d_plain, p_plain)
         found[f"{game} sticky: D - PE, sticky on"] = statistics.difference(d_sticky, p_sticky)
@@ -194,7 +195,7 @@ def claims_by_window(
     """The scale curve: `claims` on the scores of the episodes that ended in each window (start, stop] of `width`
     steps, for every window all the runs of the two rewards reached (runs of other rewards, which the claims do
     not read, do not shorten it): each claim's verdict at each budget. Written before the runs were extended."""
-    compared = [run for run in runs if run.config.reward in ("disagreement", "prediction_error")]
+    compared = [run for run in runs if run.config.reward in COMPARED_REWARDS]
     return {
         (start, stop): claims(compared, games, partial(window_score, start=start, stop=stop))
         for start, stop in windows(compared, width)
@@ -222,14 +223,14 @@ def mechanism_claims(
     transition whose outcome a sticky action made random), and the claim "prediction error pays more for the
     sticky transitions than disagreement does": PE's ratio - D's ratio, above 0. Written before the grid's runs
     that log the ratio were made."""
-    sticky = [run for run in runs if run.config.sticky and run.config.reward in ("disagreement", "prediction_error")]
+    sticky = [run for run in runs if run.config.sticky and run.config.reward in COMPARED_REWARDS]
     found = {}
     for start, stop in windows(sticky, width):
         found[start, stop] = {}
         for game in games:
             ratios = {
                 reward: _scores(sticky, game, reward, True, partial(sticky_reward_ratio, start=start, stop=stop))
-                for reward in ("disagreement", "prediction_error")
+                for reward in COMPARED_REWARDS
             }
             for reward, values in ratios.items():
                 found[start, stop][f"{game} {reward}: sticky / other reward"] = statistics.mean(values)

@@ -311,15 +311,17 @@ class ResultsFile:
         manifest, rows = self.read_manifest(), self.rows()
         # the rows the run ended with: recorded since `rows` was added; a PPO run's before it, one row an update
         ended_with = manifest.get("rows", manifest.get("updates"))
-        # and a tabletop run's last row, made before either, counts the samples its manifest records
-        last_samples = _typed(rows[-1].get("samples", "")) if rows else None
-        if (ended_with is not None and len(rows) != ended_with) or (
-            "rows" not in manifest and "samples" in manifest and last_samples not in (None, manifest["samples"])
-        ):
+        if ended_with is not None and len(rows) != ended_with:
             raise RunRefused(
-                f"{self.csv} holds {len(rows)} rows, but its run ended with "
-                f"{ended_with if ended_with is not None else str(manifest['samples']) + ' samples'} ({self.manifest}): "
+                f"{self.csv} holds {len(rows)} rows, but its run ended with {ended_with} ({self.manifest}): "
                 "restore it from git or pass --restart"
+            )
+        # a tabletop run made before `rows` was recorded: its last row counts the samples its manifest records
+        last_samples = _typed(rows[-1].get("samples", "")) if rows else None
+        if ended_with is None and "samples" in manifest and last_samples != manifest["samples"]:
+            raise RunRefused(
+                f"{self.csv} ends at {last_samples} samples, but its run ended at {manifest['samples']} "
+                f"({self.manifest}): restore it from git or pass --restart"
             )
         if "csv_sha256" in manifest and self.checksum() != manifest["csv_sha256"]:
             raise RunRefused(

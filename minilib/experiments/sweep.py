@@ -246,16 +246,21 @@ def check_resources(address: str | None, resources: dict, gpus_per_run: float) -
 def add_flags(parser: argparse.ArgumentParser) -> None:
     """The command line of `python -m minilib sweep`."""
     parser.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (see minilib/experiments/sweep.py)")
+    _add_own_options(parser)
+    parser.add_argument(
+        "extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000"
+    )
+    parser.set_defaults(run=run_grid)
+
+
+def _add_own_options(parser: argparse.ArgumentParser) -> None:
+    """The sweep's own options, before or after the grid's name."""
     parser.add_argument(
         "--address",
         default=None,
         help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores",
     )
     parser.add_argument("--gpus-per-run", type=coefficient, default=0, help="GPUs each run asks of the cluster (default 0)")
-    parser.add_argument(
-        "extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000"
-    )
-    parser.set_defaults(run=run_grid)
 
 
 def _take_own_options(args: argparse.Namespace) -> list[str]:
@@ -263,15 +268,11 @@ def _take_own_options(args: argparse.Namespace) -> list[str]:
     (`sweep noisy-tv --address auto` is `sweep --address auto noisy-tv`), which are set on `args`."""
     cut = args.extra.index("--") if "--" in args.extra else len(args.extra)
     own = argparse.ArgumentParser(add_help=False, exit_on_error=False)
-    own.add_argument("--address", default=None)
-    own.add_argument("--gpus-per-run", type=coefficient, default=None)
-    try:
-        found, for_runs = own.parse_known_args(args.extra[:cut])
+    _add_own_options(own)
+    try:  # into `args`, whose values given before the grid stand unless given again here
+        _, for_runs = own.parse_known_args(args.extra[:cut], namespace=args)
     except argparse.ArgumentError as error:
         raise RunRefused(f"sweep: {error}") from None
-    for name, value in vars(found).items():
-        if value is not None:
-            setattr(args, name, value)
     return for_runs + args.extra[cut + 1 :]
 
 
