@@ -3,7 +3,8 @@
 `DifferentiableDisagreement` is eq. 2's alternation (a model step on observed transitions, then policy steps
 through the frozen ensemble, with an objective of `minilib.differentiable`); `Reinforce` is the baseline, the
 same policy trained by REINFORCE on one scalar reward per sample; `RandomExplorer` is the floor. They share a
-replay buffer of uint8 images and `image_change`, the outcome their forward models predict.
+replay buffer of uint8 images and an outcome that their forward models predict: `image_change`, or
+`RandomFeatureChange`, fixed random CNN features of the (noisy) camera images.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from torch.nn import functional as F
 
 from minilib.differentiable import disagreement_map, expected_disagreement, outcome_maps, straight_through_disagreement
 from minilib.ensemble import ForwardEnsemble
+from minilib.nets import random_feature_encoder
 from minilib.normalize import RunningMeanStd
 from minilib.rewards import disagreement, prediction_error
 
@@ -44,6 +46,32 @@ def image_change(obs: np.ndarray, next_obs: np.ndarray, scale: float = 256.0) ->
     """
     change = (torch.as_tensor(next_obs).float() - torch.as_tensor(obs).float()) / 255.0
     return scale * torch.cat([change.abs().mean(dim=(2, 3)), change.mean(dim=(2, 3))], dim=1)
+
+
+class RandomFeatureChange:
+    """What a tabletop action did as fixed random CNN features: phi(x') - phi(x), [B, D], with phi the
+    random feature encoder of the Atari experiments (`nets.random_feature_encoder`: per-channel standardised
+    pixels, the small conv trunk, the reference's init, no gradient).
+
+    The paper's outcome is an embedding of the next camera image, phi(x'). Predicting the change instead is
+    the same forward model written residually, f(x, a) = phi(x) + g(x, a): the fully convolutional models
+    see a patch around each action, not the whole image whose embedding phi(x) is, so phi(x) is added outside
+    them. Prediction error ||phi(x) + g - phi(x')||^2 and disagreement Var_k(phi(x) + g_k) are the same either
+    way. Unlike `image_change`, it is not 0 for an action that touched nothing where the camera is noisy.
+    """
+
+    def __init__(self, images: np.ndarray, feat_dim: int, seed: int):
+        """`images`: uint8 [N, C, H, W] whose per-channel mean and std standardise the pixels (the run's
+        first tables); the encoder's weights come from `seed`."""
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            pixels = torch.as_tensor(images).float()
+            mean, std = pixels.mean(dim=(0, 2, 3))[:, None, None], pixels.std(dim=(0, 2, 3))[:, None, None]
+            self.encoder = random_feature_encoder(tuple(images.shape[1:]), feat_dim, mean, std)
+
+    def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> torch.Tensor:
+        with torch.no_grad():
+            return self.encoder(torch.as_tensor(next_obs)) - self.encoder(torch.as_tensor(obs))
 
 
 class ReplayBuffer:
@@ -204,23 +232,28 @@ class Reinforce(ModelExplorer):
     """The baseline: the same policy trained by REINFORCE on one scalar intrinsic reward per sample,
     prediction error (curiosity, the paper's baseline, with a `ForwardModel`) or disagreement (an ensemble).
 
-    The policy's loss is -(r - mean) / std * log pi(a | x) over the latest transitions, with the running
-    mean and std of r as the baseline; r is computed before the models learn from those transitions.
-    REINFORCE's gradient is an expectation under the policy that drew the samples: `policy_steps` > 1 reuses
-    them after the policy has moved, which the gradient does not license but which may still pay (the
-    tabletop experiment tunes the number of steps for every method alike).
+    Each sample is a one-step episode whose return is r. With `baseline="mean_std"` the policy's loss is
+    -(r - mean) / std * log pi(a | x) over the latest transitions, the running mean and std of r its baseline
+    and scale; with `baseline="mean"` it is -(r - mean) * log pi(a | x), the running mean alone (the plain
+    REINFORCE of Williams 1992 that the paper's text names). r is computed before the models learn from
+    those transitions. REINFORCE's gradient is an expectation under the policy that drew the samples:
+    `policy_steps` > 1 reuses them after the policy has moved, which the gradient does not license but which
+    may still pay (the tabletop experiment tunes the number of steps for every method alike).
     """
 
     OUTCOME_REWARDS = ("prediction_error", "disagreement")
+    BASELINES = ("mean_std", "mean")
 
-    def __init__(self, *args, reward: str = "prediction_error", **kwargs):
+    def __init__(self, *args, reward: str = "prediction_error", baseline: str = "mean_std", **kwargs):
         super().__init__(*args, **kwargs)
         if reward not in self.OUTCOME_REWARDS:
             raise ValueError(f"unknown REINFORCE reward {reward!r}: choose one of {', '.join(self.OUTCOME_REWARDS)}")
+        if baseline not in self.BASELINES:
+            raise ValueError(f"unknown REINFORCE baseline {baseline!r}: choose one of {', '.join(self.BASELINES)}")
         needs = ForwardEnsemble if reward == "disagreement" else ForwardModel
         if not isinstance(self.models, needs):
             raise ValueError(f"REINFORCE on {reward} takes its models as a {needs.__name__}, got {type(self.models).__name__}")
-        self.reward = reward
+        self.reward, self.baseline = reward, baseline
         self.reward_stats = RunningMeanStd(shape=())
 
     def intrinsic_reward(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray) -> torch.Tensor:
@@ -230,10 +263,18 @@ class Reinforce(ModelExplorer):
                 return disagreement(preds)
             return prediction_error(preds[0], self.outcome(obs, next_obs))
 
+    def advantage(self, reward: torch.Tensor) -> torch.Tensor:
+        """Each one-step episode's return less the running mean of the returns so far (these included), divided
+        by their running std where the baseline is "mean_std"."""
+        self.reward_stats.update(reward.numpy())
+        advantage = reward - float(self.reward_stats.mean)
+        if self.baseline == "mean_std":
+            advantage = advantage / (float(np.sqrt(self.reward_stats.var)) + 1e-8)
+        return advantage
+
     def learn(self, obs, actions, next_obs) -> dict[str, float]:
         reward = self.intrinsic_reward(obs, actions, next_obs)
-        self.reward_stats.update(reward.numpy())
-        advantage = (reward - float(self.reward_stats.mean)) / (float(np.sqrt(self.reward_stats.var)) + 1e-8)
+        advantage = self.advantage(reward)
         for _ in range(self.policy_steps):
             logits = self.policy(self.scaled(obs))
             log_prob = F.log_softmax(logits, dim=-1).gather(-1, torch.as_tensor(actions)[:, None]).squeeze(-1)

@@ -276,6 +276,14 @@ class RotatedFCN(nn.Module):
             nn.Conv2d(width, 2 * outputs, 1),
         )
         self.register_buffer("angles", torch.arange(rotations) * (2 * math.pi / rotations))
+        # channels-last kernels and images: mkldnn's convolutions of these few channels run about 2.5x faster
+        # so on a CPU (measured at 64 px: 65 ms against 26 ms for 32 images), the same numbers up to rounding
+        self.fcn.to(memory_format=torch.channels_last)
+
+    def _maps(self, images: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+        """The FCN's maps [N, 2 * outputs, H, W] of each image turned by its angle, turned back."""
+        turned = rotate(images, angles, "border").contiguous(memory_format=torch.channels_last)
+        return rotate(self.fcn(turned), -angles).contiguous()
 
     def check(self, obs: torch.Tensor) -> None:
         if obs.dim() != 4 or tuple(obs.shape[1:]) != self.obs_shape:
@@ -289,7 +297,7 @@ class RotatedFCN(nn.Module):
         copies = obs.repeat_interleave(R, dim=0)  # [B * R, C, H, W], rotation fastest
         angles = self.angles.repeat(batch)
         # turning the image anticlockwise by angle r brings orientation r (clockwise from +x) onto +x
-        maps = rotate(self.fcn(rotate(copies, angles, "border")), -angles)  # [B * R, 2 * outputs, H, W]
+        maps = self._maps(copies, angles)  # [B * R, 2 * outputs, H, W]
         maps = maps.view(batch, R, 2, self.outputs, H, W).permute(0, 2, 1, 4, 5, 3)  # [B, 2, R, H, W, outputs]
         return maps.reshape(batch, -1, self.outputs)
 
@@ -306,7 +314,7 @@ class RotatedFCN(nn.Module):
         channel, pixel = actions.long() // (H * W), actions.long() % (H * W)  # the flat order's (primitive * R + r, y * W + x)
         primitive, rotation, y, x = channel // self.rotations, channel % self.rotations, pixel // W, pixel % W
         angles = self.angles[rotation]
-        maps = rotate(self.fcn(rotate(obs, angles, "border")), -angles).view(obs.shape[0], 2, self.outputs, H, W)
+        maps = self._maps(obs, angles).view(obs.shape[0], 2, self.outputs, H, W)
         return maps[torch.arange(obs.shape[0]), primitive, :, y, x]
 
 

@@ -156,6 +156,17 @@ def test_a_second_process_on_the_same_run_is_refused(cli, tmp_path):
             "must be a finite number of at least 0",
         ),
         (["tabletop", "--table", "2d", "--method", "random", "--samples", "50"], "must be a multiple of log_every"),
+        (["tabletop", "--table", "2d", "--method", "random", "--camera-noise", "-1"], "must be a finite number of at least 0"),
+        (["tabletop", "--table", "2d", "--method", "reinforce_plain", "--lr-policy", "0"], "must be a finite number above 0"),
+        (["tabletop", "--table", "2d", "--method", "random", "--camera-shift", "8"], "camera_shift must lie in [0, 7] pixels"),
+        (
+            ["tabletop", "--table", "2d", "--method", "random", "--outcome", "pixels"],
+            "choose from 'image_change', 'random_features'",
+        ),
+        (
+            ["tabletop", "--table", "2d", "--method", "reinforce_plain", "--policy-steps", "4"],
+            "reinforce_plain takes one policy step a round and no entropy bonus",
+        ),
     ],
 )
 def test_every_bad_argument_ends_with_one_line_naming_the_valid_range(cli, argv, message):

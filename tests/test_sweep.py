@@ -35,7 +35,9 @@ def rows(path):
         ("minatar-differentiable", 30),
         ("minatar-differentiable-tuning", 6),
         ("tabletop-tuning", 39),
-        ("tabletop-results", 50),
+        ("tabletop-results", 60),
+        ("tabletop-factors-tuning", 36),
+        ("tabletop-factors", 25),
         ("smoke", 3),
     ],
 )
@@ -44,6 +46,25 @@ def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, si
     assert len(runs) == size and len({tuple(argv) for argv in runs}) == size
     for argv in runs:
         parser().parse_args(["--budget", "quick", *argv])  # exits on a bad argument
+
+
+def test_the_tabletop_factors_tune_on_the_tuning_seeds_and_report_fresh_ones_each_run_in_its_setup():
+    from minilib.experiments import tabletop
+    from minilib.experiments.results import Run
+
+    def configs(grid):
+        return [tabletop.TabletopConfig.from_flags(parser().parse_args(argv), "course") for argv in GRIDS[grid]]
+
+    tuning, reported = configs("tabletop-factors-tuning"), configs("tabletop-factors")
+    assert {c.seed for c in tuning} == set(tabletop.TUNING_SEEDS) and {c.seed for c in reported} == set(
+        tabletop.REPORTED_SEEDS
+    )
+    for setup in ("random_features", "large_actions"):
+        made = tabletop.in_setup([Run("", c, [], {}) for c in reported], setup)
+        assert {run.config.method for run in made} == set(tabletop.SETUP_METHODS[setup])
+        assert all(run.config.policy_steps == tabletop.setup_policy_steps(setup, run.config.method) for run in made)
+    plain = [c for c in tuning if c.method == "reinforce_plain"]
+    assert sorted({c.lr_policy for c in plain}) == list(tabletop.LR_POLICY_GRID) and len(plain) == 9
 
 
 # the commits of the ALE runs made before the fidelity fixes (b7e6482), kept in data/results/atari/course/

@@ -197,6 +197,46 @@ def test_bad_arguments_name_the_valid_choices(name):
         cls(render_mode="human")
     with pytest.raises(ValueError, match="rotations must be at least 1"):
         cls(rotations=0)
+    with pytest.raises(ValueError, match="camera_noise must be a standard deviation of 0 or more"):
+        cls(size=32, camera_noise=-1.0)
+    with pytest.raises(ValueError, match=r"camera_shift must lie in \[0, 7\] pixels for a 32-pixel image, got 8"):
+        cls(size=32, camera_shift=8)
+
+
+@pytest.mark.parametrize("name", sorted(ENVS))
+def test_a_noisy_camera_adds_fresh_noise_of_its_size_and_leaves_the_tables_as_they_were(name):
+    clean, noisy = ENVS[name](size=32, rotations=4), ENVS[name](size=32, rotations=4, camera_noise=8.0)
+    first, _ = clean.reset(seed=5)
+    seen, info = noisy.reset(seed=5)
+    assert np.array_equal(info["poses"], clean.poses())  # the camera's draws do not move the tables' layouts
+    step = encode_action(PUSH, 0, *empty_pixel(noisy, PUSH, 0), 4, 32)  # touches nothing: only the noise differs
+    again, *_ = noisy.step(step)
+    rgb = (seen.astype(float) - first)[:3]  # the colour channels: far from 0 and 255, so hardly clipped
+    assert rgb.mean() == pytest.approx(0.0, abs=0.5) and rgb.std() == pytest.approx(8.0, rel=0.1)
+    assert not np.array_equal(again, seen)  # fresh noise in every image
+    replay = ENVS[name](size=32, rotations=4, camera_noise=8.0)
+    assert np.array_equal(replay.reset(seed=5)[0], seen)  # from the seed
+    for env in (clean, noisy, replay):
+        env.close()
+
+
+def test_a_shaken_camera_moves_the_whole_image_by_whole_pixels_within_its_bound():
+    still, shaken = Tabletop2D(size=32, rotations=4), Tabletop2D(size=32, rotations=4, camera_shift=2)
+    image, _ = still.reset(seed=1)
+    shifts = set()
+    for seed in range(30):
+        still_image, _ = still.reset(seed=seed)
+        moved, _ = shaken.reset(seed=seed)
+        inner = still_image[:, 2:-2, 2:-2]
+        found = [
+            (dy, dx)
+            for dy in range(-2, 3)
+            for dx in range(-2, 3)
+            if np.array_equal(moved[:, 2 + dy : 30 + dy, 2 + dx : 30 + dx], inner)
+        ]
+        assert found, "the shaken image is not the still one moved by at most 2 pixels"
+        shifts.add(found[0])
+    assert len(shifts) > 5  # it moves, and not always the same way
 
 
 def test_bad_actions_and_options_name_the_valid_choices(env):

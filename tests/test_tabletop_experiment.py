@@ -44,9 +44,12 @@ def test_every_method_takes_its_tuned_policy_steps_a_round_unless_told():
 
 def test_every_learning_method_gets_the_same_entropy_bonus_and_the_bonus_spreads_a_policy():
     configs = {
-        m: tabletop.TabletopConfig.for_budget("quick", method=m, entropy_coef=0.3) for m in tabletop.METHODS if m != "random"
+        m: tabletop.TabletopConfig.for_budget("quick", method=m, entropy_coef=0.3)
+        for m in tabletop.METHODS
+        if m not in ("random", "reinforce_plain")  # the plain REINFORCE has no bonus by its definition
     }
-    made = {m: tabletop.make_explorer(config, (4, 32, 32), 2 * 4 * 32 * 32) for m, config in configs.items()}
+    first_images = np.zeros((4, 4, 32, 32), np.uint8)
+    made = {m: tabletop.make_explorer(config, first_images, 2 * 4 * 32 * 32) for m, config in configs.items()}
     assert {type(e).__name__ for e in made.values()} == {"DifferentiableDisagreement", "Reinforce"}
     assert {m: e.entropy_coef for m, e in made.items()} == dict.fromkeys(made, 0.3)
     explorer = made["reinforce_curiosity"]
@@ -140,12 +143,12 @@ def test_the_tuned_steps_are_those_of_the_highest_mean_rate_so_a_collapse_after_
     assert tabletop.mean_interaction_rate(steady) == pytest.approx(0.525)
     curves = {1: slow, 4: steady, 16: fast_then_collapsed}
     runs = [
-        Run("", tabletop.TabletopConfig.for_budget("quick", method=m, policy_steps=steps, seed=seed), rows, {})
-        for m in tabletop.METHODS[:-1]
+        Run("", tabletop.TabletopConfig.for_budget("course", method=m, policy_steps=steps, seed=seed), rows, {})
+        for m in tabletop.STEPS_TUNED_METHODS
         for steps, rows in curves.items()
         for seed in (0, 1, 2)
     ]
-    assert tabletop.best_policy_steps(runs) == dict.fromkeys(tabletop.METHODS[:-1], 4)
+    assert tabletop.best_policy_steps(runs) == dict.fromkeys(tabletop.STEPS_TUNED_METHODS, 4)
     missing = [
         run for run in runs if not run.matches(method="differentiable", policy_steps=4, seed=2)
     ]  # a method without a full sweep
@@ -187,3 +190,77 @@ def test_it_learns_the_policy_of_eq_2_moves_onto_the_pixels_where_the_members_di
     for _ in range(100):
         explorer.policy_step()
     assert before < 0.1 and share() > 0.8, (before, share())
+
+
+def test_the_plain_reinforce_is_one_policy_step_a_round_without_bonus_and_its_advantage_keeps_the_rewards_scale():
+    plain = tabletop.TabletopConfig.for_budget("course", method="reinforce_plain")
+    assert (plain.policy_steps, plain.entropy_coef, plain.lr_policy) == (1, 0.0, tabletop.LR_POLICY["reinforce_plain"])
+    assert tabletop.TabletopConfig.for_budget("course", method="reinforce_curiosity").entropy_coef == tabletop.ENTROPY_COEF
+    with pytest.raises(ValueError, match="reinforce_plain takes one policy step a round and no entropy bonus"):
+        tabletop.TabletopConfig.for_budget("course", method="reinforce_plain", policy_steps=4)
+    with pytest.raises(ValueError, match="reinforce_plain takes one policy step a round and no entropy bonus"):
+        tabletop.TabletopConfig.for_budget("course", method="reinforce_plain", entropy_coef=0.1)
+    first_images = np.zeros((4, 4, 32, 32), np.uint8)
+    made = {
+        m: tabletop.make_explorer(tabletop.TabletopConfig.for_budget("quick", method=m), first_images, 2 * 4 * 32 * 32)
+        for m in ("reinforce_plain", "reinforce_curiosity")
+    }
+    assert (made["reinforce_plain"].baseline, made["reinforce_curiosity"].baseline) == ("mean", "mean_std")
+    rewards = torch.tensor([0.0, 1.0, 2.0, 5.0])
+    first = {m: explorer.advantage(rewards) for m, explorer in made.items()}
+    assert torch.allclose(first["reinforce_plain"], rewards - rewards.mean(), atol=1e-3)  # the running mean alone
+    assert first["reinforce_curiosity"].std().item() == pytest.approx(1.0, rel=0.2)  # standardised
+    # a second batch ten times the first: the plain advantage keeps the rewards' scale, the standardised one does not
+    second = {m: explorer.advantage(10 * rewards) for m, explorer in made.items()}
+    assert second["reinforce_plain"].std().item() == pytest.approx(10 * rewards.std().item(), rel=1e-3)
+    assert second["reinforce_curiosity"].std().item() < 2.0
+
+
+def test_the_random_features_outcome_is_the_change_of_fixed_features_zero_without_change_and_seeded():
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (4, 4, 32, 32), dtype=np.uint8)
+    outcome = explorers.RandomFeatureChange(images, 8, seed=3)
+    assert not any(p.requires_grad for p in outcome.encoder.parameters())
+    assert torch.count_nonzero(outcome(images, images)) == 0  # nothing changed, nothing to predict
+    changed = images.copy()
+    changed[:, :, 10:16, 10:16] = 255
+    change = outcome(images, changed)
+    assert change.shape == (4, 8) and torch.all(change.abs().sum(1) > 0)
+    again = explorers.RandomFeatureChange(images, 8, seed=3)
+    assert torch.equal(again(images, changed), change)
+    assert not torch.equal(explorers.RandomFeatureChange(images, 8, seed=4)(images, changed), change)
+
+
+def test_a_run_of_the_random_features_setup_sees_a_noisy_camera_and_predicts_the_feature_change():
+    flags = dict(zip(tabletop.setup_flags("random_features")[::2], tabletop.setup_flags("random_features")[1::2]))
+    assert flags == {"--outcome": "random_features", "--camera-noise": f"{tabletop.CAMERA_NOISE:g}"}
+    config = tabletop.TabletopConfig.for_budget("quick", method="differentiable", **tabletop.SETUPS["random_features"])
+    run = tabletop.TabletopRun(config)
+    assert isinstance(run.explorer.outcome, explorers.RandomFeatureChange)
+    assert {env.unwrapped.camera_noise for env in run.tables.envs} == {tabletop.CAMERA_NOISE}
+    rows = run.train(progress=False)
+    assert rows[-1]["samples"] == config.samples and np.isfinite(rows[-1]["model_loss"])
+    assert run.config.run_name == "2d-differentiable-features-noise8-16steps-seed0"
+
+
+def test_new_settings_leave_the_names_and_settings_of_the_runs_made_before_them_as_they_were():
+    course = tabletop.TabletopConfig.for_budget("course", method="reinforce_curiosity", seed=3)
+    assert course.run_name == "2d-reinforce_curiosity-4steps-seed3"
+    made_before = {k: v for k, v in results_plain(course).items() if k not in ("outcome", "camera_noise", "camera_shift")}
+    made_before.update(lr_policy=0.003, entropy_coef=0.1)  # as the manifests of those runs hold them
+    from minilib.experiments.results import same_settings
+
+    assert same_settings(made_before, course)
+    large = tabletop.TabletopConfig.for_budget(
+        "course", method="reinforce_plain", lr_policy=0.01, **tabletop.SETUPS["large_actions"]
+    )
+    assert large.run_name == "2d-reinforce_plain-64px-r8-lr0.01-1steps-seed0"
+    assert [r.name for r in tabletop.in_setup([Run("a", course, [], {}), Run("b", large, [], {})], "large_actions")] == ["b"]
+    with pytest.raises(ValueError, match="unknown setup 'huge': choose one of course, random_features, large_actions"):
+        tabletop.setup_settings("huge")
+
+
+def results_plain(config):
+    from minilib.experiments.results import plain
+
+    return plain(config)

@@ -48,6 +48,7 @@ HEIGHT_PER_LEVEL = 0.0005  # table units per level of the height channel: 0.08 t
 TABLE_RGB, BORDER_RGB = (205, 195, 175), (110, 90, 70)
 PLACEMENT_MARGIN = 0.03  # free space kept between objects, and between an object and the border
 KNOCK_DISTANCE = 0.04  # how far an object slides when the end-effector comes down on it
+CAMERA_STREAM = 1  # the camera's noise is drawn from the stream [seed, CAMERA_STREAM], apart from the tables' layouts
 
 
 @dataclass(frozen=True)
@@ -227,6 +228,12 @@ class TabletopEnv(gym.Env):
     (see `encode_action`). Reward 0; truncated after `max_steps` actions. `info`: interaction, primitive,
     rotation, pixel (y, x), moved (sum of the objects' centre displacements), grasped, respawned (names),
     objects (names) and poses ([n, 3]: x, y, angle).
+
+    The camera is noise-free by default. `camera_noise` > 0 adds to every image it returns fresh Gaussian
+    pixel noise of that standard deviation (intensity levels of 255, every channel, rounded and clipped),
+    as a real RGB-D camera's sensor noise; `camera_shift` > 0 moves every image by a random whole number of
+    pixels, up to that many each way (edges repeated), as a camera that is not held still. Both are drawn
+    from a stream of the env's seed that no other draw uses, so the tables' layouts do not change with them.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -238,6 +245,8 @@ class TabletopEnv(gym.Env):
         n_objects: int = 1,
         object_set: str = "train",
         max_steps: int = 10,
+        camera_noise: float = 0.0,
+        camera_shift: int = 0,
         render_mode: str | None = None,
     ):
         shapes = shapes_of(object_set)
@@ -252,6 +261,14 @@ class TabletopEnv(gym.Env):
             raise ValueError(f"n_objects must lie in [1, {most}] for set {object_set!r}, got {n_objects}")
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
+        if not (camera_noise >= 0 and np.isfinite(camera_noise)):
+            raise ValueError(f"camera_noise must be a standard deviation of 0 or more (intensity levels), got {camera_noise}")
+        if not 0 <= camera_shift < size // 4:
+            raise ValueError(
+                f"camera_shift must lie in [0, {size // 4 - 1}] pixels for a {size}-pixel image, got {camera_shift}"
+            )
+        self.camera_noise, self.camera_shift = float(camera_noise), int(camera_shift)
+        self._camera_rng: np.random.Generator | None = None
         self.size, self.rotations, self.n_objects, self.max_steps = size, rotations, n_objects, max_steps
         self.object_set, self.shapes, self.render_mode = object_set, shapes, render_mode
         self.by_name = {shape.name: shape for shape in shapes}
@@ -287,7 +304,9 @@ class TabletopEnv(gym.Env):
         self._build(self.objects, np.asarray(poses, dtype=float))
         self.steps = 0
         self._obs = self._observation()
-        return self._obs.copy(), self._info(False, None, None, None, 0.0, False, ())
+        if seed is not None or self._camera_rng is None:
+            self._camera_rng = np.random.default_rng(None if seed is None else [seed, CAMERA_STREAM])
+        return self._camera(self._obs), self._info(False, None, None, None, 0.0, False, ())
 
     def step(self, action):
         if self._obs is None:
@@ -307,10 +326,22 @@ class TabletopEnv(gym.Env):
         if respawned or not np.array_equal(after, before):
             self._obs = self._observation()
         info = self._info(bool(touched), PRIMITIVES[primitive], rotation, (y, x), moved, grasped is not None, respawned)
-        return self._obs.copy(), 0.0, False, self.steps >= self.max_steps, info
+        return self._camera(self._obs), 0.0, False, self.steps >= self.max_steps, info
+
+    def _camera(self, image: np.ndarray) -> np.ndarray:
+        """What the camera returns of the drawn image: a copy, with its noise and shift if it has them."""
+        if self.camera_shift:
+            s = self.camera_shift
+            dy, dx = self._camera_rng.integers(-s, s + 1, size=2)
+            padded = np.pad(image, ((0, 0), (s, s), (s, s)), mode="edge")
+            image = padded[:, s - dy : s - dy + self.size, s - dx : s - dx + self.size]
+        if not self.camera_noise:
+            return image.copy()
+        noisy = image + self._camera_rng.normal(0.0, self.camera_noise, size=image.shape)
+        return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
 
     def render(self):
-        """The RGB part of the current observation, [size, size, 3]."""
+        """The RGB part of the current observation (noise-free), [size, size, 3]."""
         if self.render_mode != "rgb_array" or self._obs is None:
             return None
         return np.ascontiguousarray(self._obs[:3].transpose(1, 2, 0))

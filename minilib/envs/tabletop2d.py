@@ -41,7 +41,7 @@ class Tabletop2D(TabletopEnv):
     """Push and grasp convex prisms on a table: pymunk physics, OpenCV rasterisation (see TabletopEnv)."""
 
     def __init__(self, **settings):
-        """`settings`: TabletopEnv's (size, rotations, n_objects, object_set, max_steps, render_mode)."""
+        """`settings`: those of TabletopEnv (size, rotations, objects, steps, camera, render mode)."""
         super().__init__(**settings)
         self.background = np.zeros((self.size, self.size), np.int32)  # label image: 0 table, 1 border, 2 + i object i
         rim = round(BORDER * self.size)  # pixels whose centre lies on the border

@@ -117,7 +117,7 @@ class Tabletop3D(TabletopEnv):
     """Push and grasp convex prisms on a table: MuJoCo physics, a top-down RGB-D camera (see TabletopEnv)."""
 
     def __init__(self, **settings):
-        """`settings`: TabletopEnv's (size, rotations, n_objects, object_set, max_steps, render_mode)."""
+        """`settings`: those of TabletopEnv (size, rotations, objects, steps, camera, render mode)."""
         super().__init__(**settings)
         self.model = mujoco.MjModel.from_xml_string(tabletop_mjcf(self.shapes))
         self.data = mujoco.MjData(self.model)

@@ -70,15 +70,24 @@ def at_least(low: int, high: int | None = None) -> Callable[[str], int]:
     return whole_number
 
 
-def coefficient(text: str) -> float:
-    """An argparse type: a finite number of at least 0."""
+def _finite(text: str, admits: Callable[[float], bool], wanted: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number of at least 0, got {text!r}")
+    if not math.isfinite(value) or not admits(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number {wanted}, got {text!r}")
     return value
+
+
+def coefficient(text: str) -> float:
+    """An argparse type: a finite number of at least 0."""
+    return _finite(text, lambda value: value >= 0, "of at least 0")
+
+
+def step_size(text: str) -> float:
+    """An argparse type: a finite number above 0 (a learning rate)."""
+    return _finite(text, lambda value: value > 0, "above 0")
 
 
 SEED, LENGTH = at_least(0, MAX_SEED), at_least(1)

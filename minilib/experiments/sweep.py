@@ -28,13 +28,19 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from minilib import rewards
-from minilib.experiments import minatar
+from minilib.experiments import minatar, tabletop
 from minilib.experiments.command import coefficient
 from minilib.experiments.results import RunRefused
 from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SEEDS, TUNING_SEEDS
 
 ROOT = Path(__file__).resolve().parents[2]
-LEARNING_METHODS = [m for m in METHODS if m != "random"]
+
+
+def _tabletop(table: str, method: str, seed: int, *flags: str) -> list[str]:
+    """One tabletop run of the sweeps: 1,000 samples, as every committed tabletop run."""
+    return ["tabletop", "--table", table, "--method", method, "--seed", str(seed), "--samples", "1000", *flags]
+
+
 # seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept
 ATARI_SEEDS, ENDURO_SEEDS = (2, 3, 4), (1, 2)
 ATARI_RUNS = [
@@ -120,20 +126,32 @@ GRIDS: dict[str, list[list[str]]] = {
     ],
     # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
     "tabletop-tuning": [
-        ["tabletop", "--table", "2d", "--method", m, "--seed", str(s), "--policy-steps", str(n), "--samples", "1000"]
+        _tabletop("2d", m, s, "--policy-steps", str(n))
         for n in sorted(POLICY_STEPS_GRID, reverse=True)
-        for m in LEARNING_METHODS
+        for m in tabletop.STEPS_TUNED_METHODS
+        for s in TUNING_SEEDS
+    ]
+    + [_tabletop("2d", "random", s, "--policy-steps", "1") for s in TUNING_SEEDS],
+    # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
+    "tabletop-results": [_tabletop(t, m, s) for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
+    # notebook 04, is the verdict the method or the setup: on seeds 0-2 of the 2D table, each new setup's policy steps
+    # (tabletop.SETUP_POLICY_STEPS), the costliest first, and the plain REINFORCE's learning rate (tabletop.LR_POLICY)
+    "tabletop-factors-tuning": [
+        _tabletop("2d", m, s, *tabletop.setup_flags(setup), "--policy-steps", str(n))
+        for setup in ("large_actions", "random_features")
+        for m in tabletop.SETUP_TUNED[setup]
+        for n in sorted(POLICY_STEPS_GRID, reverse=True)
         for s in TUNING_SEEDS
     ]
     + [
-        ["tabletop", "--table", "2d", "--method", "random", "--seed", str(s), "--policy-steps", "1", "--samples", "1000"]
-        for s in TUNING_SEEDS
+        _tabletop("2d", "reinforce_plain", s, "--lr-policy", f"{lr:g}") for lr in tabletop.LR_POLICY_GRID for s in TUNING_SEEDS
     ],
-    # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
-    "tabletop-results": [
-        ["tabletop", "--table", t, "--method", m, "--seed", str(s), "--samples", "1000"]
-        for t in ("3d", "2d")
-        for m in METHODS
+    # ... and on the fresh seeds 3-7 each new setup's methods at their tuned steps (the plain REINFORCE's fresh seeds,
+    # a method of the course's setup, are tabletop-results' on both tables)
+    "tabletop-factors": [
+        _tabletop("2d", m, s, *tabletop.setup_flags(setup), "--policy-steps", str(tabletop.setup_policy_steps(setup, m)))
+        for setup in ("large_actions", "random_features")
+        for m in tabletop.SETUP_METHODS[setup]
         for s in REPORTED_SEEDS
     ],
     # a few short runs, to try a machine or a cluster before a long sweep

@@ -3,14 +3,19 @@ against REINFORCE on curiosity or disagreement, and random actions.
 
 Every method sees the RGB-D image and picks one of 2 x R x H x W actions (push or grasp, orientation,
 pixel) with the same rotated fully convolutional policy; the learning ones predict what each action does
-to the image (`explorers.image_change`) with forward models that score every action in one pass.
-The metric is the paper's: the share of actions that touch an object, which no method is rewarded for.
+to the image (the outcome: `explorers.image_change`, or with `outcome="random_features"` fixed random CNN
+features of camera images that may be noisy, `explorers.RandomFeatureChange`) with forward models that score
+every action in one pass. The metric is the paper's: the share of actions that touch an object, which no
+method is rewarded for.
 
 The methods: `differentiable`, the paper's eq. 2 with straight-through actions; `differentiable_exact`, the
 same objective in exact expectation over every action (this project's addition: the models score every
 action, so the expectation needs no sampling); REINFORCE on curiosity (the paper's baseline) or on
-disagreement; random actions. Every method gets the same models, model steps, learning rates and entropy
-bonus; the policy's steps a round were tuned for each alike (`POLICY_STEPS`).
+disagreement, with a running mean/std baseline, an entropy bonus and tuned policy steps; `reinforce_plain`,
+curiosity's REINFORCE as the paper's text describes it (each sample a one-step episode, a running-mean
+baseline only, one policy step a round, no entropy bonus); random actions. Every method gets the same
+models, model steps and outcome; the policy's steps a round (`POLICY_STEPS`) and, for `reinforce_plain`,
+which has none to tune, the learning rate (`LR_POLICY`) were tuned for each alike.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import copy
 import time
 from dataclasses import dataclass
 from functools import partial
+from typing import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -37,7 +43,16 @@ from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import derived_seeds, seed_everything
 
 TABLES = {"2d": "minilib/Tabletop2D-v0", "3d": "minilib/Tabletop3D-v0"}
-METHODS = ("differentiable", "differentiable_exact", "reinforce_curiosity", "reinforce_disagreement", "random")  # random last
+METHODS = (
+    "differentiable",
+    "differentiable_exact",
+    "reinforce_curiosity",
+    "reinforce_disagreement",
+    "reinforce_plain",
+    "random",  # random last
+)
+STEPS_TUNED_METHODS = METHODS[:4]  # the methods whose policy steps a round were tuned over POLICY_STEPS_GRID
+OUTCOMES = ("image_change", "random_features")  # what the forward models predict (explorers.image_change, RandomFeatureChange)
 TUNING_SEEDS = (0, 1, 2)  # the seeds settings are chosen on
 REPORTED_SEEDS = (3, 4, 5, 6, 7)  # the fresh seeds every reported number comes from
 POLICY_STEPS_GRID = (1, 4, 16)  # the policy's steps a round that each method was tuned over
@@ -50,7 +65,43 @@ POLICY_STEPS = {
     "differentiable_exact": 16,
     "reinforce_curiosity": 4,
     "reinforce_disagreement": 1,
+    "reinforce_plain": 1,  # by its definition
     "random": 1,
+}
+LR_POLICY_DEFAULT = 3e-3  # every policy's Adam learning rate: the better of 1e-3 and 3e-3 on the tuning seeds
+LR_POLICY_GRID = (1e-3, 3e-3, 1e-2)  # the learning rates reinforce_plain, with no policy steps to tune, was tuned over
+# reinforce_plain's learning rate: the best of LR_POLICY_GRID on the tuning seeds of the 2D table (`make
+# tabletop-factors-tuning`, `best_learning_rate`): its advantage is not scaled by the rewards' std, so the size of
+# its step follows the rewards' scale, and the one setting it has is tuned as the others' policy steps were
+LR_POLICY = {"reinforce_plain": 3e-3}
+ENTROPY_COEF = 0.1  # every learning policy's entropy bonus (in units of its maximum), but reinforce_plain's (0)
+FEATURE_DIM = 8  # random features of the "random_features" outcome: as many numbers as image_change's 2 x 4
+CAMERA_NOISE = 8.0  # the camera noise of the random-features setup: intensity levels of 255, about 3%
+# The setups the methods are compared in, each a departure from the course's (the outcome image_change, a
+# noise-free camera, 32 px and 8 orientations: 16,384 actions): what the forward models predict (fixed random
+# features of a noisy camera's images, as the paper's robot predicts an image embedding), and a larger action space.
+SETUPS = {
+    "course": {},
+    "random_features": {"outcome": "random_features", "camera_noise": CAMERA_NOISE},
+    # 65,536 actions, 4 times the course's; 64 px x 16 orientations (131,072) costs about 2.4 hours a
+    # straight-through run of 1,000 samples on one core here (a policy step 2.0 s, 16 a round of 4 samples)
+    "large_actions": {"size": 64, "rotations": 8},
+}
+# In each new setup, the methods whose policy steps a round are tuned there over POLICY_STEPS_GRID as POLICY_STEPS
+# was (seeds 0-2 of the 2D table, `make tabletop-factors-tuning`), and the steps chosen (`best_policy_steps`
+# with the setup; notebook 04 checks them against the runs). In the large action space the straight-through
+# policy keeps the course's 16 untuned (a tuning run costs about half an hour there), so REINFORCE alone is
+# tuned: a choice that can only favour REINFORCE.
+SETUP_TUNED = {"random_features": ("differentiable", "reinforce_curiosity"), "large_actions": ("reinforce_curiosity",)}
+SETUP_POLICY_STEPS = {
+    "random_features": {"differentiable": 16, "reinforce_curiosity": 4},
+    "large_actions": {"differentiable": 16, "reinforce_curiosity": 4},
+}
+# the methods compared in each new setup: the paper's straight-through policy and the stronger REINFORCE, and in the
+# larger action space the floor (random actions do not see the outcome or the camera)
+SETUP_METHODS = {
+    "random_features": ("differentiable", "reinforce_curiosity"),
+    "large_actions": ("differentiable", "reinforce_curiosity", "random"),
 }
 # each budget's departures from TabletopConfig's defaults (the paper's sizes)
 SIZES = {
@@ -76,6 +127,9 @@ class TabletopConfig:
 
     table: str = "2d"  # "2d" (pymunk) or "3d" (MuJoCo)
     method: str = "differentiable"  # one of METHODS
+    outcome: str = "image_change"  # what the forward models predict, one of OUTCOMES
+    camera_noise: float = 0.0  # std of the camera's pixel noise, intensity levels of 255 (TabletopEnv)
+    camera_shift: int = 0  # the most pixels the camera's image moves each way at random (TabletopEnv)
     samples: int = 10_000  # actions taken on the table in all (the x axis of the paper's figure)
     seed: int = 0
     size: int = 224  # pixels a side of the image and of the action grid (the paper's 224)
@@ -87,14 +141,14 @@ class TabletopConfig:
     k: int = 5  # ensemble members (disagreement)
     model_width: int = 32  # channels of each forward model
     policy_width: int = 16  # channels of the policy's FCN
-    lr_policy: float = 3e-3  # every policy's Adam learning rate, chosen alike for every method on the tuning seeds
+    lr_policy: float | None = None  # the policy's Adam learning rate; None: the method's own (LR_POLICY)
     lr_model: float = 1e-3
     batch_size: int = 32  # minibatch of the models' steps, drawn from the replay buffer
     model_steps: int = 4  # the models' minibatch steps after each round of n_envs samples, for every method
     policy_steps: int | None = None  # the policy's steps after each round; None: the method's own (`POLICY_STEPS`)
     policy_batch: int = 8  # states of the differentiable policy's steps, drawn from the replay buffer
     policy_samples: int = 16  # straight-through samples per state of "differentiable" (eq. 2's estimate, averaged)
-    entropy_coef: float = 0.1  # weight of every learning policy's entropy bonus (in units of its maximum)
+    entropy_coef: float | None = None  # weight of the policy's entropy bonus; None: ENTROPY_COEF, 0 for reinforce_plain
     log_every: int = 100  # samples per logged row
     evaluate_after: int = 700  # samples after which the policy is kept for the held-out test (the paper's 700)
     # the budget whose sizes the run was given (its name says where they differ); default course, as the committed
@@ -107,8 +161,25 @@ class TabletopConfig:
             raise ValueError(f"unknown table {self.table!r}: choose one of {', '.join(TABLES)}")
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}: choose one of {', '.join(METHODS)}")
+        if self.outcome not in OUTCOMES:
+            raise ValueError(f"unknown outcome {self.outcome!r}: choose one of {', '.join(OUTCOMES)}")
         if self.policy_steps is None:
             self.policy_steps = POLICY_STEPS[self.method]
+        if self.lr_policy is None:
+            self.lr_policy = LR_POLICY.get(self.method, LR_POLICY_DEFAULT)
+        if self.entropy_coef is None:
+            self.entropy_coef = 0.0 if self.method == "reinforce_plain" else ENTROPY_COEF
+        if self.method == "reinforce_plain" and (self.policy_steps, self.entropy_coef) != (1, 0.0):
+            raise ValueError(
+                f"reinforce_plain takes one policy step a round and no entropy bonus by its definition, "
+                f"got policy_steps {self.policy_steps} and entropy_coef {self.entropy_coef}: use reinforce_curiosity for those"
+            )
+        if not 0 <= self.camera_shift < self.size // 4:
+            raise ValueError(
+                f"camera_shift must lie in [0, {self.size // 4 - 1}] pixels at size {self.size}, got {self.camera_shift}"
+            )
+        if not self.lr_policy > 0:
+            raise ValueError(f"lr_policy must be above 0, got {self.lr_policy}")
         if self.size < MIN_SIZE:
             raise ValueError(f"size must be at least {MIN_SIZE} pixels, got {self.size}")
         if self.policy_steps < 1 or self.model_steps < 1:
@@ -128,14 +199,19 @@ class TabletopConfig:
 
     @property
     def run_name(self) -> str:
-        """Table, method, the image's size and orientations where they are not the budget's, policy steps, seed."""
+        """Table, method, then where they are not the defaults the image's size and orientations, the outcome,
+        the camera's noise and shift and the learning rate; policy steps, seed."""
         sized = SIZES[self.budget]
-        resized = (
-            ""
-            if (self.size, self.rotations) == (sized.get("size", 224), sized.get("rotations", 16))
-            else f"-{self.size}px-r{self.rotations}"
-        )
-        return f"{self.table}-{self.method}{resized}-{self.policy_steps}steps-seed{self.seed}"
+        departures = [
+            f"{self.size}px-r{self.rotations}"
+            if (self.size, self.rotations) != (sized.get("size", 224), sized.get("rotations", 16))
+            else "",
+            "features" if self.outcome == "random_features" else "",
+            f"noise{self.camera_noise:g}" if self.camera_noise else "",
+            f"shift{self.camera_shift}" if self.camera_shift else "",
+            f"lr{self.lr_policy:g}" if self.lr_policy != LR_POLICY_DEFAULT else "",
+        ]
+        return "-".join([self.table, self.method, *filter(None, departures), f"{self.policy_steps}steps", f"seed{self.seed}"])
 
     @classmethod
     def add_flags(cls, parser: argparse.ArgumentParser) -> None:
@@ -155,6 +231,28 @@ class TabletopConfig:
             "--rotations", type=command.LENGTH, default=None, help="orientations of each primitive (default: the budget's)"
         )
         parser.add_argument(
+            "--outcome", choices=OUTCOMES, default=None, help="what the forward models predict (default: image_change)"
+        )
+        parser.add_argument(
+            "--camera-noise",
+            type=command.coefficient,
+            default=None,
+            help="std of the camera's pixel noise, intensity levels of 255 (default: 0)",
+        )
+        parser.add_argument(
+            "--camera-shift",
+            type=command.at_least(0),
+            default=None,
+            help="the most pixels the camera's image moves each way at random (default: 0)",
+        )
+        parser.add_argument(
+            "--lr-policy",
+            type=command.step_size,
+            default=None,
+            help=f"the policy's Adam learning rate (default: {LR_POLICY_DEFAULT:g}; reinforce_plain's tuned "
+            f"{LR_POLICY['reinforce_plain']:g})",
+        )
+        parser.add_argument(
             "--policy-steps",
             type=command.LENGTH,
             default=None,
@@ -170,7 +268,17 @@ class TabletopConfig:
             table=flags.table,
             method=flags.method,
             seed=flags.seed,
-            **command.given(flags, samples="samples", size="size", rotations="rotations", policy_steps="policy_steps"),
+            **command.given(
+                flags,
+                samples="samples",
+                size="size",
+                rotations="rotations",
+                policy_steps="policy_steps",
+                outcome="outcome",
+                camera_noise="camera_noise",
+                camera_shift="camera_shift",
+                lr_policy="lr_policy",
+            ),
         )
 
     def env_kwargs(self, **overrides) -> dict:
@@ -180,17 +288,30 @@ class TabletopConfig:
             "n_objects": self.n_objects,
             "object_set": self.object_set,
             "max_steps": self.episode_steps,
+            "camera_noise": self.camera_noise,
+            "camera_shift": self.camera_shift,
             **overrides,
         }
 
 
-def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_actions: int) -> explorers.Explorer:
-    """The method's explorer: its policy and forward models at the config's sizes, predicting `explorers.image_change`."""
+def make_outcome(config: TabletopConfig, first_images: np.ndarray) -> tuple[Callable, int]:
+    """What the forward models predict, and its size: `explorers.image_change`, or the change of fixed random
+    features (`explorers.RandomFeatureChange`, standardised by the run's first images, weights from its seed)."""
+    if config.outcome == "image_change":
+        return explorers.image_change, 2 * first_images.shape[1]
+    (seed,) = derived_seeds(config.seed, 1, "outcome features")
+    return explorers.RandomFeatureChange(first_images, FEATURE_DIM, seed), FEATURE_DIM
+
+
+def make_explorer(config: TabletopConfig, first_images: np.ndarray, n_actions: int) -> explorers.Explorer:
+    """The method's explorer: its policy and forward models at the config's sizes, predicting `make_outcome`'s
+    outcome; `first_images` uint8 [N, C, H, W], the run's first observations."""
     if config.method == "random":
         return explorers.RandomExplorer(n_actions, config.seed)
-    outcome_dim = 2 * obs_shape[0]  # explorers.image_change's
+    obs_shape = tuple(first_images.shape[1:])
+    outcome, outcome_dim = make_outcome(config, first_images)
     member = lambda: ActionMapForwardNet(obs_shape, config.rotations, config.model_width, outputs=outcome_dim)
-    if config.method == "reinforce_curiosity":
+    if config.method in ("reinforce_curiosity", "reinforce_plain"):
         models = explorers.ForwardModel(member())
     else:
         models = ForwardEnsemble(config.k, outcome_dim, n_actions, member=member)
@@ -208,10 +329,11 @@ def make_explorer(config: TabletopConfig, obs_shape: tuple[int, int, int], n_act
     if config.method.startswith("differentiable"):
         samples = None if config.method == "differentiable_exact" else config.policy_samples
         return explorers.DifferentiableDisagreement(
-            policy, models, explorers.image_change, policy_batch=config.policy_batch, policy_samples=samples, **common
+            policy, models, outcome, policy_batch=config.policy_batch, policy_samples=samples, **common
         )
-    reward = "prediction_error" if config.method == "reinforce_curiosity" else "disagreement"
-    return explorers.Reinforce(policy, models, explorers.image_change, reward=reward, **common)
+    reward = "disagreement" if config.method == "reinforce_disagreement" else "prediction_error"
+    baseline = "mean" if config.method == "reinforce_plain" else "mean_std"
+    return explorers.Reinforce(policy, models, outcome, reward=reward, baseline=baseline, **common)
 
 
 def make_tables(config: TabletopConfig, **env_overrides) -> gym.vector.SyncVectorEnv:
@@ -248,9 +370,7 @@ class TabletopRun(ResumableRun):
         self.samples_done, self.interactions, self.rows = 0, 0, []
         self.wall_seconds, self.kept_policy, self.kept_at = 0.0, None, None
         self._set_tables()
-        self.explorer = make_explorer(
-            config, self.tables.single_observation_space.shape, int(self.tables.single_action_space.n)
-        )
+        self.explorer = make_explorer(config, self.obs, int(self.tables.single_action_space.n))
 
     def _set_tables(self) -> None:
         self.tables = make_tables(self.config)
@@ -353,19 +473,67 @@ def mean_interaction_rate(rows: list[dict]) -> float:
     return rows[-1]["interactions"] / rows[-1]["samples"]
 
 
-def best_policy_steps(runs: list[Run], table: str = "2d", seeds: tuple[int, ...] = TUNING_SEEDS) -> dict[str, int]:
-    """Each learning method's policy steps a round, of POLICY_STEPS_GRID, with the highest mean interaction rate
-    over `seeds` on `table` (ties to the fewer steps), from `results.load_runs("tabletop")`; how POLICY_STEPS was chosen."""
+def setup_settings(setup: str) -> dict:
+    """The config fields that make a setup of SETUPS, all of them (the course's values where it keeps them)."""
+    if setup not in SETUPS:
+        raise ValueError(f"unknown setup {setup!r}: choose one of {', '.join(SETUPS)}")
+    course = SIZES["course"]
+    return {
+        "outcome": "image_change",
+        "camera_noise": 0.0,
+        "camera_shift": 0,
+        "size": course["size"],
+        "rotations": course["rotations"],
+        **SETUPS[setup],
+    }
+
+
+def setup_flags(setup: str) -> list[str]:
+    """The command-line flags that make a run of the setup (`python -m minilib tabletop ...`)."""
+    setup_settings(setup)  # an unknown setup is refused there
+    text = lambda value: f"{value:g}" if isinstance(value, float) else str(value)  # noqa: E731
+    return [part for field, value in SETUPS[setup].items() for part in (f"--{field.replace('_', '-')}", text(value))]
+
+
+def setup_policy_steps(setup: str, method: str) -> int:
+    """A method's policy steps a round in a setup: tuned there (SETUP_POLICY_STEPS), else the course's."""
+    return SETUP_POLICY_STEPS.get(setup, {}).get(method, POLICY_STEPS[method])
+
+
+def in_setup(runs: list[Run], setup: str = "course", **where) -> list[Run]:
+    """The runs made in a setup of SETUPS (and matching `where`, `Run.matches`)."""
+    settings = {**setup_settings(setup), **where}
+    return [run for run in runs if run.matches(**settings)]
+
+
+def _best(runs: list[Run], field: str, grid: tuple, methods: tuple[str, ...], seeds: tuple[int, ...], **where) -> dict:
+    """For each method, the value of `field` of `grid` with the highest mean interaction rate over `seeds`, of
+    the runs that match `where` (ties to the earlier value of the grid); a method that lacks a run is left out."""
     best = {}
-    for method in METHODS[:-1]:  # all but random
+    for method in methods:
         scores = {}
-        for steps in POLICY_STEPS_GRID:
-            found = [run.rows for run in runs if run.matches(table=table, method=method, policy_steps=steps, seed=seeds)]
+        for value in grid:
+            found = [run.rows for run in runs if run.matches(method=method, seed=seeds, **{field: value}, **where)]
             if len(found) == len(seeds):
-                scores[steps] = np.mean([mean_interaction_rate(rows) for rows in found])
-        if len(scores) == len(POLICY_STEPS_GRID):
-            best[method] = max(scores, key=lambda steps: (scores[steps], -steps))
+                scores[value] = np.mean([mean_interaction_rate(rows) for rows in found])
+        if len(scores) == len(grid):
+            best[method] = max(grid, key=lambda value: (scores[value], -grid.index(value)))
     return best
+
+
+def best_policy_steps(
+    runs: list[Run], table: str = "2d", seeds: tuple[int, ...] = TUNING_SEEDS, setup: str = "course"
+) -> dict[str, int]:
+    """Each steps-tuned method's policy steps a round, of POLICY_STEPS_GRID, with the highest mean interaction rate
+    over `seeds` on `table` in `setup` (ties to the fewer steps), from `results.load_runs("tabletop")`; how
+    POLICY_STEPS was chosen."""
+    return _best(in_setup(runs, setup), "policy_steps", POLICY_STEPS_GRID, STEPS_TUNED_METHODS, seeds, table=table)
+
+
+def best_learning_rate(runs: list[Run], table: str = "2d", seeds: tuple[int, ...] = TUNING_SEEDS) -> dict[str, float]:
+    """reinforce_plain's learning rate, of LR_POLICY_GRID, with the highest mean interaction rate over `seeds` on
+    `table` (ties to the smaller rate): how LR_POLICY was chosen."""
+    return _best(in_setup(runs), "lr_policy", LR_POLICY_GRID, ("reinforce_plain",), seeds, table=table)
 
 
 EXPERIMENT = command.Experiment(
