@@ -96,14 +96,29 @@ def ratio(a, b, censored_at: float | None = None, level: float = 0.95) -> Interv
     least what it needed: where a holds one, the ratio is at least the interval's low end and its high end is
     inf; where b holds one, its low end is 0.
     """
-    a, b = (np.asarray(g, dtype=float) for g in (a, b))
-    if (a <= 0).any() or (b <= 0).any():
+    return ratio_contrast((1, -1), a, b, censored_at=censored_at, level=level)
+
+
+def change_of_ratio(a, b, c, d, censored_at: float | None = None, level: float = 0.95) -> Interval:
+    """(a / b) / (c / d) of geometric means: how many times a setting multiplies a ratio, Welch's interval on the
+    log scale, censored runs as in `ratio`."""
+    return ratio_contrast((1, -1, -1, 1), a, b, c, d, censored_at=censored_at, level=level)
+
+
+def ratio_contrast(weights: Sequence[float], *groups, censored_at: float | None = None, level: float = 0.95) -> Interval:
+    """prod_i gm(group_i)^w_i, exp of `contrast` on the logs, for positive values. A group holding a run that never
+    reached the goal (inf, counted at `censored_at`) makes the product a lower bound where its weight is positive
+    (the interval's high end inf) and an upper bound where it is negative (its low end 0)."""
+    groups = [np.asarray(g, dtype=float) for g in groups]
+    if any((g <= 0).any() for g in groups):
         raise ValueError("a ratio of geometric means needs positive values")
-    censored = [np.isinf(g).any() for g in (a, b)]
+    censored = [bool(np.isinf(g).any()) for g in groups]
     if any(censored):
         if censored_at is None:
             raise ValueError("a group holds a run that never reached the goal (inf): give the runs' length as censored_at")
-        a, b = (np.where(np.isinf(g), censored_at, g) for g in (a, b))
-    logs = difference(np.log(a), np.log(b), level)
-    low, high = (0.0 if censored[1] else np.exp(logs.low)), (np.inf if censored[0] else np.exp(logs.high))
+        groups = [np.where(np.isinf(g), censored_at, g) for g in groups]
+    logs = contrast(weights, *(np.log(g) for g in groups), level=level)
+    lower_bound = any(c and w > 0 for c, w in zip(censored, weights))
+    upper_bound = any(c and w < 0 for c, w in zip(censored, weights))
+    low, high = (0.0 if upper_bound else np.exp(logs.low)), (np.inf if lower_bound else np.exp(logs.high))
     return Interval(float(np.exp(logs.estimate)), float(low), float(high), level)

@@ -62,6 +62,19 @@ def test_a_ratio_is_of_geometric_means_and_a_run_that_never_reached_the_goal_lea
     assert statistics.ratio(fast, [400.0, np.inf, 600.0, np.inf, 500.0], censored_at=1000.0).low == 0.0
 
 
+def test_a_change_of_ratio_is_the_ratio_of_two_ratios_and_its_censored_groups_bound_it_on_their_side():
+    slow, fast = [400.0, 600.0, 500.0, 450.0, 550.0], [100.0, 120.0, 80.0, 100.0, 90.0]
+    even = [100.0, 130.0, 90.0, 110.0, 95.0]
+    grown = statistics.change_of_ratio(slow, fast, even, fast)
+    expected = statistics.ratio(slow, fast).estimate / statistics.ratio(even, fast).estimate
+    assert grown.estimate == pytest.approx(expected) and grown.above(1.0) == "supported"
+    assert statistics.change_of_ratio(even, fast, slow, fast).above(1.0) == "reversed"
+    never = [400.0, np.inf, 600.0, np.inf, 500.0]
+    assert statistics.change_of_ratio(never, fast, even, fast, censored_at=1000.0).high == np.inf  # at least
+    assert statistics.change_of_ratio(slow, fast, never, fast, censored_at=1000.0).low == 0.0  # at most
+    assert statistics.change_of_ratio(slow, never, even, fast, censored_at=1000.0).low == 0.0
+
+
 def test_bad_groups_are_refused_with_the_reason():
     with pytest.raises(ValueError, match="at least 2 seeds"):
         statistics.difference([1.0], [2.0, 3.0])

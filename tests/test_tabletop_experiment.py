@@ -264,3 +264,45 @@ def results_plain(config):
     from minilib.experiments.results import plain
 
     return plain(config)
+
+
+def test_the_factor_claims_compare_each_setup_to_the_course_and_name_a_missing_run():
+    def crossing_at(samples):  # rows of a 1,000-sample run that first reaches the rate at `samples` (None: never)
+        rates = [0.6 if samples is not None and block >= samples else 0.1 for block in range(40, 1001, 40)]
+        return _rows(rates)
+
+    def runs_of(table, method, setup, reached):
+        settings = {**tabletop.SETUPS[setup], "policy_steps": tabletop.setup_policy_steps(setup, method)}
+        return [
+            Run(
+                "",
+                tabletop.TabletopConfig.for_budget("course", table=table, method=method, seed=seed, **settings),
+                crossing_at(at),
+                {},
+            )
+            for seed, at in zip(tabletop.REPORTED_SEEDS, reached)
+        ]
+
+    even, slow, never = [200, 240, 160, 200, 200], [800, 920, 760, 840, 880], [None] * 5
+    runs = [
+        *runs_of("2d", "differentiable", "course", even),
+        *runs_of("2d", "reinforce_curiosity", "course", even),
+        *runs_of("2d", "differentiable", "random_features", [80, 120, 80, 80, 120]),
+        *runs_of("2d", "reinforce_curiosity", "random_features", slow),
+        *runs_of("2d", "differentiable", "large_actions", even),
+        *runs_of("2d", "reinforce_curiosity", "large_actions", even),
+    ]
+    with pytest.raises(ValueError, match="no course run of reinforce_plain on the 3d table for seeds .*make tabletop-results"):
+        tabletop.factor_claims(runs)
+    for table in ("3d", "2d"):
+        runs += runs_of(table, "differentiable", "course", even) if table == "3d" else []
+        runs += runs_of(table, "reinforce_curiosity", "course", even) if table == "3d" else []
+        runs += runs_of(table, "reinforce_plain", "course", never)
+    verdicts = {key: verdict for key, (_, verdict) in tabletop.factor_claims(runs).items()}
+    faster = f"the straight-through policy reaches {tabletop.RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"
+    widens = "the setup widens the gap: the ratio over the course setup's (x, vs 1)"
+    assert verdicts["random_features", faster] == "supported" and verdicts["random_features", widens] == "supported"
+    assert verdicts["large_actions", faster] == "undecided" and verdicts["large_actions", widens] == "undecided"
+    assert verdicts["random_features", "... an order of magnitude fewer (the same ratio, vs 10)"] != "supported"
+    stronger = "the tuned REINFORCE curiosity is the stronger baseline: fewer samples (x, vs 1)"
+    assert verdicts["plain REINFORCE, 2d", stronger] == "supported"  # the plain one never got there: a bound, above 1

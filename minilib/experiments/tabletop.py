@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 import minilib.envs  # noqa: F401  (registers the tabletop environments)
-from minilib import budget, explorers
+from minilib import budget, explorers, statistics
 from minilib.ensemble import ForwardEnsemble
 from minilib.envs.tabletop import MIN_SIZE
 from minilib.envs.vector import make_vector_env
@@ -473,6 +473,10 @@ def mean_interaction_rate(rows: list[dict]) -> float:
     return rows[-1]["interactions"] / rows[-1]["samples"]
 
 
+RATE = 0.5  # the interaction rate whose first crossing the comparisons count samples to
+REPORTED_SAMPLES = 1000  # the length of every run of the sweeps
+
+
 def setup_settings(setup: str) -> dict:
     """The config fields that make a setup of SETUPS, all of them (the course's values where it keeps them)."""
     if setup not in SETUPS:
@@ -534,6 +538,68 @@ def best_learning_rate(runs: list[Run], table: str = "2d", seeds: tuple[int, ...
     """reinforce_plain's learning rate, of LR_POLICY_GRID, with the highest mean interaction rate over `seeds` on
     `table` (ties to the smaller rate): how LR_POLICY was chosen."""
     return _best(in_setup(runs), "lr_policy", LR_POLICY_GRID, ("reinforce_plain",), seeds, table=table)
+
+
+def samples_to_rate(
+    runs: list[Run], table: str, method: str, setup: str = "course", seeds: tuple[int, ...] = REPORTED_SEEDS
+) -> np.ndarray:
+    """Samples to RATE of each seed's run of a method in a setup (at its tuned steps and learning rate), inf for
+    a run that never got there; a missing or short run is refused, naming the sweep that makes it."""
+    tuned = dict(policy_steps=setup_policy_steps(setup, method), lr_policy=LR_POLICY.get(method, LR_POLICY_DEFAULT))
+    found = {run.config.seed: run for run in in_setup(runs, setup, table=table, method=method, seed=seeds, **tuned)}
+    missing = [seed for seed in seeds if seed not in found]
+    if missing:
+        grid = "tabletop-results" if setup == "course" else "tabletop-factors"
+        raise ValueError(f"no {setup} run of {method} on the {table} table for seeds {missing}: make {grid} first")
+    short = [seed for seed in seeds if found[seed].rows[-1]["samples"] != REPORTED_SAMPLES]
+    if short:
+        raise ValueError(
+            f"the {setup} runs of {method} on the {table} table for seeds {short} are not {REPORTED_SAMPLES:,} samples long"
+        )
+    return np.array([samples_to_reach(found[seed].rows, RATE) for seed in seeds])
+
+
+def factor_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
+    """Whether the tabletop's verdict is the method's or the setup's: for each new setup (on the 2D table) and for
+    the plain REINFORCE (on both tables), the ratio of the samples REINFORCE needs to RATE over those the
+    straight-through policy needs, a ratio of geometric means over the fresh seeds (`statistics.ratio`; a run that
+    never got there counts at one logged block past the end, a bound), and whether a setup widens the gap
+    (`statistics.change_of_ratio` against the course's setup). Keys (setup or table, claim); values (interval, verdict)."""
+    never = REPORTED_SAMPLES + SIZES["course"]["log_every"]
+    ratio = partial(statistics.ratio, censored_at=never)
+    claims = {}
+    course = [samples_to_rate(runs, "2d", m) for m in ("reinforce_curiosity", "differentiable")]
+    for setup in ("random_features", "large_actions"):
+        against = [samples_to_rate(runs, "2d", m, setup) for m in ("reinforce_curiosity", "differentiable")]
+        faster = ratio(*against)
+        claims[
+            setup, f"the straight-through policy reaches {RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"
+        ] = (
+            faster,
+            faster.above(1),
+        )
+        claims[setup, "... an order of magnitude fewer (the same ratio, vs 10)"] = (faster, faster.above(10))
+        wider = statistics.change_of_ratio(*against, *course, censored_at=never)
+        claims[setup, "the setup widens the gap: the ratio over the course setup's (x, vs 1)"] = (wider, wider.above(1))
+    for table in ("3d", "2d"):
+        plain = samples_to_rate(runs, table, "reinforce_plain")
+        faster = ratio(plain, samples_to_rate(runs, table, "differentiable"))
+        claims[f"plain REINFORCE, {table}", f"the straight-through policy reaches {RATE:.0%} in fewer samples (x, vs 1)"] = (
+            faster,
+            faster.above(1),
+        )
+        claims[f"plain REINFORCE, {table}", "... an order of magnitude fewer (the same ratio, vs 10)"] = (
+            faster,
+            faster.above(10),
+        )
+        stronger = ratio(plain, samples_to_rate(runs, table, "reinforce_curiosity"))
+        claims[
+            f"plain REINFORCE, {table}", "the tuned REINFORCE curiosity is the stronger baseline: fewer samples (x, vs 1)"
+        ] = (
+            stronger,
+            stronger.above(1),
+        )
+    return claims
 
 
 EXPERIMENT = command.Experiment(
