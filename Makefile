@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test lint unit notebooks site lab benchmark noisy-tv-results minatar-results minatar-scale-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-factors-tuning tabletop-factors clean
+.PHONY: setup run test lint unit notebooks site lab benchmark noisy-tv-results minatar-results minatar-scale-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
@@ -107,15 +107,17 @@ tabletop-tuning: $(STAMP)
 tabletop-results: $(STAMP)
 	$(SWEEP) tabletop-results $(SWEEP_WHERE)
 
-# notebook 04, is the tabletop's verdict the method or the setup: on seeds 0-2 of the 2D table the plain REINFORCE's
-# learning rate and the policy steps in each new setup (random features of a noisy camera; 64 px x 8 orientations),
-# then on the fresh seeds 3-7 each setup's methods at their tuned steps (tabletop.SETUP_POLICY_STEPS); the plain
-# REINFORCE's fresh seeds are in tabletop-results
-tabletop-factors-tuning: $(STAMP)
-	$(SWEEP) tabletop-factors-tuning $(SWEEP_WHERE)
+# notebook 04, is the tabletop's verdict the method or the setup: the plain REINFORCE's learning rate on seeds 0-2 of
+# the 2D table (its fresh seeds are tabletop-results'); the policy steps in each new setup (random features of a noisy
+# camera; 64 px x 8 orientations) on seeds 0-2, then each setup's methods at their tuned steps on the fresh seeds 3-7
+tabletop-plain-tuning: $(STAMP)
+	$(SWEEP) tabletop-plain-tuning $(SWEEP_WHERE)
 
-tabletop-factors: $(STAMP)
-	$(SWEEP) tabletop-factors $(SWEEP_WHERE)
+tabletop-setups-tuning: $(STAMP)
+	$(SWEEP) tabletop-setups-tuning $(SWEEP_WHERE)
+
+tabletop-setups: $(STAMP)
+	$(SWEEP) tabletop-setups $(SWEEP_WHERE)
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

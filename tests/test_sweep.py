@@ -36,8 +36,9 @@ def rows(path):
         ("minatar-differentiable-tuning", 6),
         ("tabletop-tuning", 39),
         ("tabletop-results", 60),
-        ("tabletop-factors-tuning", 36),
-        ("tabletop-factors", 25),
+        ("tabletop-plain-tuning", 9),
+        ("tabletop-setups-tuning", 27),
+        ("tabletop-setups", 25),
         ("smoke", 3),
     ],
 )
@@ -55,7 +56,7 @@ def test_the_tabletop_factors_tune_on_the_tuning_seeds_and_report_fresh_ones_eac
     def configs(grid):
         return [tabletop.TabletopConfig.from_flags(parser().parse_args(argv), "course") for argv in GRIDS[grid]]
 
-    tuning, reported = configs("tabletop-factors-tuning"), configs("tabletop-factors")
+    tuning, reported = configs("tabletop-setups-tuning") + configs("tabletop-plain-tuning"), configs("tabletop-setups")
     assert {c.seed for c in tuning} == set(tabletop.TUNING_SEEDS) and {c.seed for c in reported} == set(
         tabletop.REPORTED_SEEDS
     )

@@ -134,21 +134,21 @@ GRIDS: dict[str, list[list[str]]] = {
     + [_tabletop("2d", "random", s, "--policy-steps", "1") for s in TUNING_SEEDS],
     # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
     "tabletop-results": [_tabletop(t, m, s) for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
-    # notebook 04, is the verdict the method or the setup: on seeds 0-2 of the 2D table, each new setup's policy steps
-    # (tabletop.SETUP_POLICY_STEPS), the costliest first, and the plain REINFORCE's learning rate (tabletop.LR_POLICY)
-    "tabletop-factors-tuning": [
+    # notebook 04, is the verdict the method or the setup: the plain REINFORCE's learning rate (tabletop.LR_POLICY) on
+    # seeds 0-2 of the 2D table; its fresh seeds, a method of the course's setup, are tabletop-results' on both tables
+    "tabletop-plain-tuning": [
+        _tabletop("2d", "reinforce_plain", s, "--lr-policy", f"{lr:g}") for lr in tabletop.LR_POLICY_GRID for s in TUNING_SEEDS
+    ],
+    # ... each new setup's policy steps (tabletop.SETUP_POLICY_STEPS) on seeds 0-2 of the 2D table, the costliest first
+    "tabletop-setups-tuning": [
         _tabletop("2d", m, s, *tabletop.setup_flags(setup), "--policy-steps", str(n))
         for setup in ("large_actions", "random_features")
         for m in tabletop.SETUP_TUNED[setup]
         for n in sorted(POLICY_STEPS_GRID, reverse=True)
         for s in TUNING_SEEDS
-    ]
-    + [
-        _tabletop("2d", "reinforce_plain", s, "--lr-policy", f"{lr:g}") for lr in tabletop.LR_POLICY_GRID for s in TUNING_SEEDS
     ],
-    # ... and on the fresh seeds 3-7 each new setup's methods at their tuned steps (the plain REINFORCE's fresh seeds,
-    # a method of the course's setup, are tabletop-results' on both tables)
-    "tabletop-factors": [
+    # ... and on the fresh seeds 3-7 each new setup's methods at their tuned steps
+    "tabletop-setups": [
         _tabletop("2d", m, s, *tabletop.setup_flags(setup), "--policy-steps", str(tabletop.setup_policy_steps(setup, m)))
         for setup in ("large_actions", "random_features")
         for m in tabletop.SETUP_METHODS[setup]

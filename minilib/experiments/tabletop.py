@@ -71,7 +71,7 @@ POLICY_STEPS = {
 LR_POLICY_DEFAULT = 3e-3  # every policy's Adam learning rate: the better of 1e-3 and 3e-3 on the tuning seeds
 LR_POLICY_GRID = (1e-3, 3e-3, 1e-2)  # the learning rates reinforce_plain, with no policy steps to tune, was tuned over
 # reinforce_plain's learning rate: the best of LR_POLICY_GRID on the tuning seeds of the 2D table (`make
-# tabletop-factors-tuning`, `best_learning_rate`): its advantage is not scaled by the rewards' std, so the size of
+# tabletop-plain-tuning`, `best_learning_rate`): its advantage is not scaled by the rewards' std, so the size of
 # its step follows the rewards' scale, and the one setting it has is tuned as the others' policy steps were
 LR_POLICY = {"reinforce_plain": 3e-3}
 ENTROPY_COEF = 0.1  # every learning policy's entropy bonus (in units of its maximum), but reinforce_plain's (0)
@@ -88,7 +88,7 @@ SETUPS = {
     "large_actions": {"size": 64, "rotations": 8},
 }
 # In each new setup, the methods whose policy steps a round are tuned there over POLICY_STEPS_GRID as POLICY_STEPS
-# was (seeds 0-2 of the 2D table, `make tabletop-factors-tuning`), and the steps chosen (`best_policy_steps`
+# was (seeds 0-2 of the 2D table, `make tabletop-setups-tuning`), and the steps chosen (`best_policy_steps`
 # with the setup; notebook 04 checks them against the runs). In the large action space the straight-through
 # policy keeps the course's 16 untuned (a tuning run costs about half an hour there), so REINFORCE alone is
 # tuned: a choice that can only favour REINFORCE.
@@ -549,7 +549,7 @@ def samples_to_rate(
     found = {run.config.seed: run for run in in_setup(runs, setup, table=table, method=method, seed=seeds, **tuned)}
     missing = [seed for seed in seeds if seed not in found]
     if missing:
-        grid = "tabletop-results" if setup == "course" else "tabletop-factors"
+        grid = "tabletop-results" if setup == "course" else "tabletop-setups"
         raise ValueError(f"no {setup} run of {method} on the {table} table for seeds {missing}: make {grid} first")
     short = [seed for seed in seeds if found[seed].rows[-1]["samples"] != REPORTED_SAMPLES]
     if short:
