@@ -266,7 +266,7 @@ def results_plain(config):
     return plain(config)
 
 
-def test_the_factor_claims_compare_each_setup_to_the_course_and_name_a_missing_run():
+def test_the_setup_and_plain_claims_compare_with_the_course_setup_and_name_a_missing_run():
     def crossing_at(samples):  # rows of a 1,000-sample run that first reaches the rate at `samples` (None: never)
         rates = [0.6 if samples is not None and block >= samples else 0.1 for block in range(40, 1001, 40)]
         return _rows(rates)
@@ -292,17 +292,18 @@ def test_the_factor_claims_compare_each_setup_to_the_course_and_name_a_missing_r
         *runs_of("2d", "differentiable", "large_actions", even),
         *runs_of("2d", "reinforce_curiosity", "large_actions", even),
     ]
-    with pytest.raises(ValueError, match="no course run of reinforce_plain on the 3d table for seeds .*make tabletop-results"):
-        tabletop.factor_claims(runs)
-    for table in ("3d", "2d"):
-        runs += runs_of(table, "differentiable", "course", even) if table == "3d" else []
-        runs += runs_of(table, "reinforce_curiosity", "course", even) if table == "3d" else []
-        runs += runs_of(table, "reinforce_plain", "course", never)
-    verdicts = {key: verdict for key, (_, verdict) in tabletop.factor_claims(runs).items()}
+    setups = {key: verdict for key, (_, verdict) in tabletop.setup_claims(runs).items()}
     faster = f"the straight-through policy reaches {tabletop.RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"
     widens = "the setup widens the gap: the ratio over the course setup's (x, vs 1)"
-    assert verdicts["random_features", faster] == "supported" and verdicts["random_features", widens] == "supported"
-    assert verdicts["large_actions", faster] == "undecided" and verdicts["large_actions", widens] == "undecided"
-    assert verdicts["random_features", "... an order of magnitude fewer (the same ratio, vs 10)"] != "supported"
-    stronger = "the tuned REINFORCE curiosity is the stronger baseline: fewer samples (x, vs 1)"
-    assert verdicts["plain REINFORCE, 2d", stronger] == "supported"  # the plain one never got there: a bound, above 1
+    assert setups["random_features", faster] == "supported" and setups["random_features", widens] == "supported"
+    assert setups["large_actions", faster] == "undecided" and setups["large_actions", widens] == "undecided"
+    assert setups["random_features", "... an order of magnitude fewer (the same ratio, vs 10)"] != "supported"
+    with pytest.raises(ValueError, match="no course run of reinforce_plain on the 3d table for seeds .*make tabletop-results"):
+        tabletop.plain_claims(runs)
+    runs += runs_of("3d", "differentiable", "course", even) + runs_of("3d", "reinforce_curiosity", "course", even)
+    runs += runs_of("3d", "reinforce_plain", "course", never) + runs_of("2d", "reinforce_plain", "course", never)
+    plain = {key: verdict for key, (_, verdict) in tabletop.plain_claims(runs).items()}
+    stronger = "the tuned REINFORCE curiosity is the stronger baseline: fewer samples than the plain one (x, vs 1)"
+    assert plain["2d", stronger] == "supported"  # the plain one never got there: a bound, above 1
+    with pytest.raises(ValueError, match="no large_actions run of random .*make tabletop-setups"):
+        tabletop.samples_to_rate(runs, "2d", "random", "large_actions")

@@ -559,19 +559,23 @@ def samples_to_rate(
     return np.array([samples_to_reach(found[seed].rows, RATE) for seed in seeds])
 
 
-def factor_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
-    """Whether the tabletop's verdict is the method's or the setup's: for each new setup (on the 2D table) and for
-    the plain REINFORCE (on both tables), the ratio of the samples REINFORCE needs to RATE over those the
-    straight-through policy needs, a ratio of geometric means over the fresh seeds (`statistics.ratio`; a run that
-    never got there counts at one logged block past the end, a bound), and whether a setup widens the gap
-    (`statistics.change_of_ratio` against the course's setup). Keys (setup or table, claim); values (interval, verdict)."""
-    never = REPORTED_SAMPLES + SIZES["course"]["log_every"]
-    ratio = partial(statistics.ratio, censored_at=never)
+def _censored_ratio(a: np.ndarray, b: np.ndarray) -> statistics.Interval:
+    """`statistics.ratio` of samples to RATE, a run that never got there counted one logged block past the end."""
+    return statistics.ratio(a, b, censored_at=REPORTED_SAMPLES + SIZES["course"]["log_every"])
+
+
+def setup_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
+    """Whether a setup that may favour REINFORCE made the tabletop's verdict: in each new setup of the 2D table,
+    the ratio of the samples REINFORCE curiosity needs to RATE over those the straight-through policy needs, a
+    ratio of geometric means over the fresh seeds (a run that never got there a bound), and whether the setup
+    widens the gap (`statistics.change_of_ratio` over the course setup's). Keys (setup, claim); values
+    (interval, verdict)."""
+    pair = ("reinforce_curiosity", "differentiable")
+    course = [samples_to_rate(runs, "2d", m) for m in pair]
     claims = {}
-    course = [samples_to_rate(runs, "2d", m) for m in ("reinforce_curiosity", "differentiable")]
     for setup in ("random_features", "large_actions"):
-        against = [samples_to_rate(runs, "2d", m, setup) for m in ("reinforce_curiosity", "differentiable")]
-        faster = ratio(*against)
+        against = [samples_to_rate(runs, "2d", m, setup) for m in pair]
+        faster = _censored_ratio(*against)
         claims[
             setup, f"the straight-through policy reaches {RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"
         ] = (
@@ -579,23 +583,26 @@ def factor_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Int
             faster.above(1),
         )
         claims[setup, "... an order of magnitude fewer (the same ratio, vs 10)"] = (faster, faster.above(10))
-        wider = statistics.change_of_ratio(*against, *course, censored_at=never)
+        wider = statistics.change_of_ratio(*against, *course, censored_at=REPORTED_SAMPLES + SIZES["course"]["log_every"])
         claims[setup, "the setup widens the gap: the ratio over the course setup's (x, vs 1)"] = (wider, wider.above(1))
+    return claims
+
+
+def plain_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
+    """The plain REINFORCE of the paper's text against the straight-through policy and against the tuned REINFORCE
+    curiosity, on the fresh seeds of both tables: ratios of samples to RATE as in `setup_claims`. Keys (table,
+    claim); values (interval, verdict)."""
+    claims = {}
     for table in ("3d", "2d"):
         plain = samples_to_rate(runs, table, "reinforce_plain")
-        faster = ratio(plain, samples_to_rate(runs, table, "differentiable"))
-        claims[f"plain REINFORCE, {table}", f"the straight-through policy reaches {RATE:.0%} in fewer samples (x, vs 1)"] = (
+        faster = _censored_ratio(plain, samples_to_rate(runs, table, "differentiable"))
+        claims[table, f"the straight-through policy reaches {RATE:.0%} in fewer samples than plain REINFORCE (x, vs 1)"] = (
             faster,
             faster.above(1),
         )
-        claims[f"plain REINFORCE, {table}", "... an order of magnitude fewer (the same ratio, vs 10)"] = (
-            faster,
-            faster.above(10),
-        )
-        stronger = ratio(plain, samples_to_rate(runs, table, "reinforce_curiosity"))
-        claims[
-            f"plain REINFORCE, {table}", "the tuned REINFORCE curiosity is the stronger baseline: fewer samples (x, vs 1)"
-        ] = (
+        claims[table, "... an order of magnitude fewer (the same ratio, vs 10)"] = (faster, faster.above(10))
+        stronger = _censored_ratio(plain, samples_to_rate(runs, table, "reinforce_curiosity"))
+        claims[table, "the tuned REINFORCE curiosity is the stronger baseline: fewer samples than the plain one (x, vs 1)"] = (
             stronger,
             stronger.above(1),
         )
