@@ -72,8 +72,9 @@ LR_POLICY_DEFAULT = 3e-3  # every policy's Adam learning rate: the better of 1e-
 LR_POLICY_GRID = (1e-3, 3e-3, 1e-2)  # the learning rates reinforce_plain, with no policy steps to tune, was tuned over
 # reinforce_plain's learning rate: the best of LR_POLICY_GRID on the tuning seeds of the 2D table (`make
 # tabletop-plain-tuning`, `best_learning_rate`): its advantage is not scaled by the rewards' std, so the size of
-# its step follows the rewards' scale, and the one setting it has is tuned as the others' policy steps were
-LR_POLICY = {"reinforce_plain": 3e-3}
+# its step follows the rewards' scale, and the one setting it has is tuned as the others' policy steps were (the
+# best, 1e-2, is the grid's largest: a larger one might serve it better still, which could only favour REINFORCE)
+LR_POLICY = {"reinforce_plain": 1e-2}
 ENTROPY_COEF = 0.1  # every learning policy's entropy bonus (in units of its maximum), but reinforce_plain's (0)
 FEATURE_DIM = 8  # random features of the "random_features" outcome: as many numbers as image_change's 2 x 4
 CAMERA_NOISE = 8.0  # the camera noise of the random-features setup: intensity levels of 255, about 3%
@@ -538,6 +539,12 @@ def best_learning_rate(runs: list[Run], table: str = "2d", seeds: tuple[int, ...
     """reinforce_plain's learning rate, of LR_POLICY_GRID, with the highest mean interaction rate over `seeds` on
     `table` (ties to the smaller rate): how LR_POLICY was chosen."""
     return _best(in_setup(runs), "lr_policy", LR_POLICY_GRID, ("reinforce_plain",), seeds, table=table)
+
+
+def course_runs(runs: list[Run]) -> list[Run]:
+    """The runs of the course's setup, each method at its own learning rate (LR_POLICY): the plain REINFORCE's
+    runs at the other rates of its tuning left out."""
+    return [run for run in in_setup(runs) if run.config.lr_policy == LR_POLICY.get(run.config.method, LR_POLICY_DEFAULT)]
 
 
 def samples_to_rate(
