@@ -276,8 +276,9 @@ class RotatedFCN(nn.Module):
             nn.Conv2d(width, 2 * outputs, 1),
         )
         self.register_buffer("angles", torch.arange(rotations) * (2 * math.pi / rotations))
-        # channels-last kernels and images: mkldnn's convolutions of these few channels run about 2.5x faster
-        # so on a CPU (measured at 64 px: 65 ms against 26 ms for 32 images), the same numbers up to rounding
+        # channels-last kernels and images, the same numbers up to rounding: on one thread (as every run of a sweep)
+        # an outcome map is 1.1x to 1.25x faster so at 32 and 64 px (benchmarks/rotated_fcn_layout.py); on two threads
+        # at 32 px its forward pass alone was slower (0.54x) and forward + backward faster (1.17x)
         self.fcn.to(memory_format=torch.channels_last)
 
     def _maps(self, images: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
