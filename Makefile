@@ -45,7 +45,8 @@ notebooks: $(STAMP)
 	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
 
 # The course as a static HTML site in build/site/ (open build/site/index.html): the committed, executed notebooks
-# (nothing re-executed), the README as the front page, a page of the results; any Sphinx warning is an error.
+# (nothing re-executed), the README as the front page, a page of the results, the engineering page (docs/engineering.md);
+# any Sphinx warning is an error.
 site: $(STAMP)
 	rm -rf build/site
 	$(PYTHON) -m sphinx -W --keep-going -q -b html -c docs . build/site

@@ -1,5 +1,5 @@
 """Each committed notebook's execution time, read from its own record (the cells' execution timestamps, from the
-first cell's start to the last cell's end): the times that the README quotes, made by the execution, not typed.
+first cell's start to the last cell's end): the times that the engineering page quotes, made by the execution, not typed.
 
 .venv/bin/python benchmarks/notebook_times.py (writes benchmarks/results/notebook_times.json)
 """

@@ -178,7 +178,7 @@ def free_port() -> int:
 
 @pytest.fixture(scope="module")
 def ray_head():
-    """A Ray head started apart from the sweeps, as the README's cluster section starts one (`ray start --head`),
+    """A Ray head started apart from the sweeps, as the engineering page's cluster section starts one (`ray start --head`),
     on a free port of this machine, without a GPU; stopped by its process group at the end. -> its address."""
     port = free_port()
     head = subprocess.Popen(
