@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test lint unit notebooks site lab benchmark noisy-tv-results minatar-results minatar-scale-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
+.PHONY: setup run test lint unit notebooks site student lab benchmark noisy-tv-results minatar-results minatar-scale-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
@@ -50,6 +50,19 @@ notebooks: $(STAMP)
 site: $(STAMP)
 	rm -rf build/site
 	$(PYTHON) -m sphinx -W --keep-going -q -b html -c docs . build/site
+
+# Student copies of the notebooks in build/student/, made by nbgrader's generate_assignment: each exercise's solution
+# (between ### BEGIN SOLUTION and ### END SOLUTION, or a markdown cell marked as a written answer) replaced by a stub,
+# every output cleared, the checks kept. They run from build/student/ as the notebooks do from notebooks/.
+STUDENT_DIR ?= build/student
+STUDENT_COURSE ?= build/nbgrader
+student: $(STAMP)
+	rm -rf $(STUDENT_DIR) $(STUDENT_COURSE)
+	mkdir -p $(STUDENT_COURSE)/source/course $(STUDENT_DIR)
+	cp $(NOTEBOOKS) $(STUDENT_COURSE)/source/course/
+	cd $(STUDENT_COURSE) && PATH="$(abspath $(VENV))/bin:$$PATH" nbgrader generate_assignment course \
+	  --CourseDirectory.root=. --ClearSolutions.text_stub="*Your answer here: why does it come out so?*" --log-level=WARN
+	cp $(STUDENT_COURSE)/release/course/*.ipynb $(STUDENT_DIR)/
 
 lab: $(STAMP)
 	$(PYTHON) -m jupyter lab notebooks/

@@ -177,13 +177,15 @@ TV_NOISE_HINTS = {
 }
 
 
-def check_tv_noise_answer(answer: str | None, pulls: dict[str, float]) -> CheckResult:
+def check_tv_noise_answer(prediction: Callable[[], str], pulls: dict[str, float]) -> CheckResult:
     """Check a learner's answer to: which reward's pull towards the remote grows more as the TV gets noisier?
 
-    `pulls[reward]` is the measured noisy-TV over quiet-TV ratio of that reward's press-over-move ratio.
+    `prediction()` returns the learner's answer, a reward's name; `pulls[reward]` is the measured noisy-TV over
+    quiet-TV ratio of that reward's press-over-move ratio.
     """
-    if answer is None:
-        return _report(CheckResult(False, f"Not attempted yet: set `answer` to one of {', '.join(sorted(pulls))}."))
+    answer, failed = _attempt(prediction, what=f"a return of one of {', '.join(sorted(pulls))}")
+    if failed is not None:
+        return _report(failed)
     if answer not in pulls:
         return _report(CheckResult(False, f"answer must be one of {', '.join(sorted(pulls))}, got {answer!r}"))
     grows_most = max(pulls, key=pulls.get)

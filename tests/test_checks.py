@@ -38,12 +38,16 @@ PULLS = {"prediction_error": 30.0, "disagreement": 1.5}
 
 
 def test_tv_noise_answer_right_wrong_and_malformed():
-    right = checks.check_tv_noise_answer("prediction_error", PULLS)
+    right = checks.check_tv_noise_answer(lambda: "prediction_error", PULLS)
     assert right.passed and "x30.0" in right.message
-    wrong = checks.check_tv_noise_answer("disagreement", PULLS)
+    wrong = checks.check_tv_noise_answer(lambda: "disagreement", PULLS)
     assert not wrong.passed and "same mean image" in wrong.message
-    assert "Not attempted" in checks.check_tv_noise_answer(None, PULLS).message
-    assert "must be one of disagreement, prediction_error" in checks.check_tv_noise_answer("icm", PULLS).message
+
+    def not_yet():
+        raise NotImplementedError()  # nbgrader's stub in a student copy
+
+    assert "Not attempted" in checks.check_tv_noise_answer(not_yet, PULLS).message
+    assert "must be one of disagreement, prediction_error" in checks.check_tv_noise_answer(lambda: "icm", PULLS).message
 
 
 def test_the_irreducible_error_check_passes_the_right_formula_and_names_each_mistake():

@@ -1,0 +1,59 @@
+"""The student copies that `make student` writes with nbgrader: no solution left in them, and at the quick budget
+every exercise's check answers "not attempted yet" (no traceback) while every other cell runs."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted(p.name for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+
+
+@pytest.fixture(scope="module")
+def student_dir(tmp_path_factory):
+    made = tmp_path_factory.mktemp("student")
+    course = tmp_path_factory.mktemp("nbgrader")
+    subprocess.run(
+        ["make", "--no-print-directory", "student", f"STUDENT_DIR={made}", f"STUDENT_COURSE={course}"],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
+    return made
+
+
+def solutions(notebook: dict) -> list[tuple[int, str, str]]:
+    """(index, cell type, source) of each cell that nbgrader marks as a solution."""
+    return [
+        (i, cell["cell_type"], "".join(cell["source"]))
+        for i, cell in enumerate(notebook["cells"])
+        if cell["metadata"].get("nbgrader", {}).get("solution")
+    ]
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_a_student_copy_holds_no_solution_and_its_checks_say_not_yet(student_dir, name, monkeypatch):
+    teacher = json.loads((ROOT / "notebooks" / name).read_text())
+    student = nbformat.read(student_dir / name, as_version=4)
+    assert solutions(teacher), f"{name} marks no exercise's solution for nbgrader"
+    for i, kind, source in solutions(teacher):
+        copied = "".join(student.cells[i].source)
+        if kind == "code":
+            answer = source.split("### BEGIN SOLUTION")[1].split("### END SOLUTION")[0].strip()
+            assert answer not in copied and "raise NotImplementedError()" in copied, (name, i)
+        else:
+            assert source.strip() not in copied and "Your answer here" in copied, (name, i)
+    assert not any(cell.get("outputs") for cell in student.cells if cell.cell_type == "code")  # outputs cleared
+
+    for variable, value in (("MINILIB_BUDGET", "quick"), ("OMP_NUM_THREADS", "1"), ("MKL_NUM_THREADS", "1")):
+        monkeypatch.setenv(variable, value)  # the kernel inherits the budget and the thread count
+    NotebookClient(student, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(student_dir)}}).execute()
+    for i, kind, _ in solutions(teacher):
+        if kind == "code":  # its check: in the exercise's cell, or the first cell after it that calls one
+            check = next(k for k in range(i, len(student.cells)) if "checks.check_" in "".join(student.cells[k].source))
+            said = "".join(out.get("text", "") for out in student.cells[check].outputs)
+            assert "TRY AGAIN: Not attempted yet" in said, (name, check, said)
