@@ -32,7 +32,8 @@ def execution_seconds(notebook: Path) -> float:
 def main() -> None:
     times = {notebook.stem: execution_seconds(notebook) for notebook in sorted(NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))}
     for name, seconds in times.items():
-        print(f"{name:36s} {int(seconds // 60)} min {seconds % 60:4.1f} s")
+        minutes, rest = divmod(round(seconds, 1), 60)
+        print(f"{name:36s} {int(minutes)} min {rest:4.1f} s")
     write_results(__file__, {"execution_seconds": times}, {"budget": "as committed (course)"})
 
 
