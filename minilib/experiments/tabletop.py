@@ -220,66 +220,43 @@ class TabletopConfig:
         parser.add_argument("--method", choices=METHODS, required=True)
         parser.add_argument("--seed", type=command.SEED, default=0)
         parser.add_argument(
-            "--samples", type=command.LENGTH, default=None, help="actions on the table in all (default: the budget's)"
-        )
-        parser.add_argument(
-            "--size",
-            type=command.LENGTH,
-            default=None,
-            help="pixels a side of the image and the action grid (default: the budget's)",
-        )
-        parser.add_argument(
-            "--rotations", type=command.LENGTH, default=None, help="orientations of each primitive (default: the budget's)"
-        )
-        parser.add_argument(
             "--outcome", choices=OUTCOMES, default=None, help="what the forward models predict (default: image_change)"
         )
-        parser.add_argument(
-            "--camera-noise",
-            type=command.coefficient,
-            default=None,
-            help="std of the camera's pixel noise, intensity levels of 255 (default: 0)",
-        )
-        parser.add_argument(
-            "--camera-shift",
-            type=command.at_least(0),
-            default=None,
-            help="the most pixels the camera's image moves each way at random (default: 0)",
-        )
-        parser.add_argument(
-            "--lr-policy",
-            type=command.step_size,
-            default=None,
-            help=f"the policy's Adam learning rate (default: {LR_POLICY_DEFAULT:g}; reinforce_plain's tuned "
-            f"{LR_POLICY['reinforce_plain']:g})",
-        )
-        parser.add_argument(
-            "--policy-steps",
-            type=command.LENGTH,
-            default=None,
-            help="the policy's steps after each round of samples (default: the method's tuned ones, "
-            + ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random")
-            + ")",
+        for field, kind, help_text in cls._optional_flags():
+            parser.add_argument(f"--{field.replace('_', '-')}", type=kind, default=None, help=help_text)
+
+    @staticmethod
+    def _optional_flags() -> tuple[tuple[str, Callable, str], ...]:
+        """(field, argparse type, help) of each flag that, left out, keeps the budget's (or the method's) value."""
+        steps = ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random")
+        return (
+            ("samples", command.LENGTH, "actions on the table in all (default: the budget's)"),
+            ("size", command.LENGTH, "pixels a side of the image and the action grid (default: the budget's)"),
+            ("rotations", command.LENGTH, "orientations of each primitive (default: the budget's)"),
+            ("camera_noise", command.coefficient, "std of the camera's pixel noise, intensity levels of 255 (default: 0)"),
+            ("camera_shift", command.at_least(0), "the most pixels the camera's image moves each way at random (default: 0)"),
+            (
+                "lr_policy",
+                command.step_size,
+                f"the policy's Adam learning rate (default: {LR_POLICY_DEFAULT:g}; "
+                f"reinforce_plain's tuned {LR_POLICY['reinforce_plain']:g})",
+            ),
+            (
+                "policy_steps",
+                command.LENGTH,
+                f"the policy's steps after each round of samples (default: the method's tuned ones, {steps})",
+            ),
         )
 
     @classmethod
     def from_flags(cls, flags: argparse.Namespace, budget_name: str) -> "TabletopConfig":
+        optional = ["outcome", *(field for field, _, _ in cls._optional_flags())]
         return cls.for_budget(
             budget_name,
             table=flags.table,
             method=flags.method,
             seed=flags.seed,
-            **command.given(
-                flags,
-                samples="samples",
-                size="size",
-                rotations="rotations",
-                policy_steps="policy_steps",
-                outcome="outcome",
-                camera_noise="camera_noise",
-                camera_shift="camera_shift",
-                lr_policy="lr_policy",
-            ),
+            **command.given(flags, **{field: field for field in optional}),
         )
 
     def env_kwargs(self, **overrides) -> dict:
