@@ -83,10 +83,8 @@ def test_the_policy_is_kept_for_the_held_out_test_after_its_samples():
     run = tabletop.TabletopRun(config)
     run.train(progress=False)
     assert run.kept_at == 40 and run.summary()["evaluated_after_samples"] == 40
-    kept, last = (
-        torch.nn.utils.parameters_to_vector(run.kept_policy.parameters()),
-        torch.nn.utils.parameters_to_vector(run.explorer.policy.parameters()),
-    )
+    # reshape, not parameters_to_vector's view: the rotated nets keep their kernels channels-last
+    kept, last = (torch.cat([p.reshape(-1) for p in policy.parameters()]) for policy in (run.kept_policy, run.explorer.policy))
     assert run.kept_policy is not run.explorer.policy and not torch.equal(kept, last)  # the copy stopped learning
     never = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=40, log_every=40, evaluate_after=10**6))
     never.train(progress=False)
