@@ -7,7 +7,7 @@ import torch
 from minilib import explorers
 from minilib.__main__ import main
 from minilib.experiments import tabletop
-from minilib.experiments.results import Run, load_runs
+from minilib.experiments.results import Run, load_runs, plain, same_settings
 
 
 def test_bad_tabletop_configs_name_the_valid_choices():
@@ -244,10 +244,8 @@ def test_a_run_of_the_random_features_setup_sees_a_noisy_camera_and_predicts_the
 def test_new_settings_leave_the_names_and_settings_of_the_runs_made_before_them_as_they_were():
     course = tabletop.TabletopConfig.for_budget("course", method="reinforce_curiosity", seed=3)
     assert course.run_name == "2d-reinforce_curiosity-4steps-seed3"
-    made_before = {k: v for k, v in results_plain(course).items() if k not in ("outcome", "camera_noise", "camera_shift")}
+    made_before = {k: v for k, v in plain(course).items() if k not in ("outcome", "camera_noise", "camera_shift")}
     made_before.update(lr_policy=0.003, entropy_coef=0.1)  # as the manifests of those runs hold them
-    from minilib.experiments.results import same_settings
-
     assert same_settings(made_before, course)
     large = tabletop.TabletopConfig.for_budget(
         "course", method="reinforce_plain", lr_policy=0.01, **tabletop.SETUPS["large_actions"]
@@ -256,12 +254,6 @@ def test_new_settings_leave_the_names_and_settings_of_the_runs_made_before_them_
     assert [r.name for r in tabletop.in_setup([Run("a", course, [], {}), Run("b", large, [], {})], "large_actions")] == ["b"]
     with pytest.raises(ValueError, match="unknown setup 'huge': choose one of course, random_features, large_actions"):
         tabletop.setup_settings("huge")
-
-
-def results_plain(config):
-    from minilib.experiments.results import plain
-
-    return plain(config)
 
 
 def test_the_setup_and_plain_claims_compare_with_the_course_setup_and_name_a_missing_run():

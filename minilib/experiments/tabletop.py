@@ -453,6 +453,7 @@ def mean_interaction_rate(rows: list[dict]) -> float:
 
 RATE = 0.5  # the interaction rate whose first crossing the comparisons count samples to
 REPORTED_SAMPLES = 1000  # the length of every run of the sweeps
+NEVER = REPORTED_SAMPLES + SIZES["course"]["log_every"]  # where a run that never reached RATE is counted: a bound
 
 
 def setup_settings(setup: str) -> dict:
@@ -545,7 +546,7 @@ def samples_to_rate(
 
 def _censored_ratio(a: np.ndarray, b: np.ndarray) -> statistics.Interval:
     """`statistics.ratio` of samples to RATE, a run that never got there counted one logged block past the end."""
-    return statistics.ratio(a, b, censored_at=REPORTED_SAMPLES + SIZES["course"]["log_every"])
+    return statistics.ratio(a, b, censored_at=NEVER)
 
 
 def setup_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
@@ -567,7 +568,7 @@ def setup_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Inte
             faster.above(1),
         )
         claims[setup, "... an order of magnitude fewer (the same ratio, vs 10)"] = (faster, faster.above(10))
-        wider = statistics.change_of_ratio(*against, *course, censored_at=REPORTED_SAMPLES + SIZES["course"]["log_every"])
+        wider = statistics.change_of_ratio(*against, *course, censored_at=NEVER)
         claims[setup, "the setup widens the gap: the ratio over the course setup's (x, vs 1)"] = (wider, wider.above(1))
     return claims
 
