@@ -10,6 +10,7 @@ import torch
 
 from minilib.ppo import clipped_surrogate_loss, gae
 from minilib.rewards import disagreement
+from minilib.statistics import Interval
 
 
 # --- shared helpers ---
@@ -64,6 +65,37 @@ def _check_formula(
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
         return _report(CheckResult(False, not_yet(answer, *case)))
     return _report(CheckResult(True, correct))
+
+
+VERDICTS = ("supported", "reversed", "undecided")
+
+
+def check_verdict_reading(reading: Callable[[], str], interval: Interval, claim: str, null: float = 0.0) -> CheckResult:
+    """Check a learner's reading of an interval: `reading()` returns the verdict on `claim`, "the statistic exceeds
+    `null`", that `interval` gives (one of VERDICTS), as every notebook's claim cells read theirs."""
+    answer, failed = _attempt(reading, what=f"a return of one of {', '.join(VERDICTS)}")
+    if failed is not None:
+        return _report(failed)
+    if answer not in VERDICTS:
+        return _report(CheckResult(False, f"answer must be one of {', '.join(VERDICTS)}, got {answer!r}"))
+    verdict = interval.above(null)
+    where = f"the interval [{interval.low:.3g}, {interval.high:.3g}] for {claim!r}"
+    if answer == verdict:
+        return _report(CheckResult(True, f"Correct: {where} gives {verdict}. {READING_NOTES[verdict]}"))
+    if verdict == "undecided":
+        hint = f"it holds {null:g}, so the seeds cannot tell which side is true, whatever the estimate's sign"
+    elif answer == "undecided":
+        hint = f"it lies wholly on one side of {null:g}: which side does the claim need?"
+    else:
+        hint = f"it lies wholly on one side of {null:g}, but the other one: read which side the claim needs"
+    return _report(CheckResult(False, f"Not yet: look at {where}; {hint}."))
+
+
+READING_NOTES = {
+    "supported": "The runs back the claim at this number of seeds.",
+    "reversed": "The runs show the opposite of the claim, at this number of seeds.",
+    "undecided": "Not a finding that the claim is false: more seeds (or a larger effect) could decide it.",
+}
 
 
 # --- notebook 01: noisy MNIST ---
@@ -324,10 +356,10 @@ def check_clipped_surrogate(candidate: Callable[[torch.Tensor, torch.Tensor, flo
 
 
 STICKY_ERROR_MISTAKES: dict[str, tuple[Callable[[float], float], str]] = {
-    "one coordinate": (
-        lambda p: p * (1 - p),
-        "that is the error on one of the two cells; the one-hot outcome errs on both, the cell it left "
-        "and the cell it went to: sum over the cells of p_i (1 - p_i).",
+    "summed over the cells": (
+        lambda p: 2 * p * (1 - p),
+        "that is the error summed over the two cells; minilib's rewards average over the feature dims, as "
+        "notebook 01's eq. 1 does: the mean over the cells of p_i (1 - p_i).",
     ),
     "the probability": (
         lambda p: p,
@@ -345,7 +377,8 @@ STICKY_ERROR_MISTAKES: dict[str, tuple[Callable[[float], float], str]] = {
 def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> CheckResult:
     """Check a learner's `candidate(p) -> (prediction error, disagreement)`: the two rewards of a transition whose
     next state is one of two one-hot cells ("the new action ran", chance 1 - p; "the old one repeated", chance p),
-    once every forward model has converged to the squared-error optimum."""
+    once every forward model has converged to the squared-error optimum; both averaged over the two cells, as
+    `minilib.rewards` averages over feature dims."""
     for p in (0.25, 0.1, 0.5):
         answer, failed = _attempt(candidate, p, what="your two formulas")
         if failed is not None:
@@ -360,7 +393,7 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
                     "prediction; what is left between members is their spread, and it goes to 0.",
                 )
             )
-        if abs(prediction_error - 2 * p * (1 - p)) < 1e-9:
+        if abs(prediction_error - p * (1 - p)) < 1e-9:
             continue
         for name, (mistake, hint) in STICKY_ERROR_MISTAKES.items():
             if abs(prediction_error - mistake(p)) < 1e-9:
@@ -375,7 +408,7 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
     return _report(
         CheckResult(
             True,
-            "Correct: prediction error 2p(1 - p) (0.375 at p = 0.25), for ever, wherever a new action "
+            "Correct: prediction error p(1 - p) (0.1875 at p = 0.25), for ever, wherever a new action "
             "is taken; disagreement 0 once the members have seen enough. Sticky actions pay the "
             "prediction-error agent for changing its mind, and the disagreement agent nothing.",
         )

@@ -20,6 +20,8 @@ from typing import Sequence
 import numpy as np
 from scipy import stats
 
+VERDICT_LETTERS = {"supported": "S", "reversed": "R", "undecided": "u"}  # a verdict in one letter, for verdicts in time
+
 
 @dataclass(frozen=True)
 class Interval:

@@ -82,11 +82,11 @@ def test_the_returns_check_passes_a_right_loop_and_names_each_mistake():
 def test_the_sticky_rewards_check_passes_the_right_formulas_and_names_each_mistake():
     from minilib.checks import STICKY_ERROR_MISTAKES, check_sticky_rewards
 
-    assert check_sticky_rewards(lambda p: (2 * p * (1 - p), 0.0))
+    assert check_sticky_rewards(lambda p: (p * (1 - p), 0.0))
     for name, (mistake, _) in STICKY_ERROR_MISTAKES.items():
         result = check_sticky_rewards(lambda p, mistake=mistake: (mistake(p), 0.0))
         assert not result and name in result.message
-    assert "converges to the same mean" in check_sticky_rewards(lambda p: (2 * p * (1 - p), 2 * p * (1 - p))).message
+    assert "converges to the same mean" in check_sticky_rewards(lambda p: (p * (1 - p), p * (1 - p))).message
     assert "Not attempted" in check_sticky_rewards(lambda p: (_ for _ in ()).throw(NotImplementedError)).message
 
 
@@ -165,3 +165,20 @@ def test_the_two_step_check_passes_minilibs_objective_and_catches_a_detached_ima
         assert not result and name in result.message
     one_step = checks.check_two_step_disagreement(lambda e, p, f, g: multi_step_disagreement(e, p, f, horizon=1))
     assert not one_step and "values differ" in one_step.message
+
+
+def test_the_verdict_reading_check_passes_the_interval_s_verdict_and_says_why_another_is_wrong():
+    from minilib.checks import check_verdict_reading
+    from minilib.statistics import Interval
+
+    above, across, below = Interval(2.0, 0.5, 3.5), Interval(0.4, -0.6, 1.4), Interval(-2.0, -3.5, -0.5)
+    assert check_verdict_reading(lambda: "supported", above, "a > b")
+    assert check_verdict_reading(lambda: "undecided", across, "a > b")
+    assert check_verdict_reading(lambda: "reversed", below, "a > b")
+    assert check_verdict_reading(lambda: "supported", Interval(1.5, 1.1, 1.9), "ratio > 1", null=1.0)
+    assert not check_verdict_reading(lambda: "supported", Interval(1.5, 0.9, 1.9), "ratio > 1", null=1.0)
+    assert "holds 0" in check_verdict_reading(lambda: "supported", across, "a > b").message
+    assert "one side" in check_verdict_reading(lambda: "undecided", above, "a > b").message
+    assert "the other one" in check_verdict_reading(lambda: "supported", below, "a > b").message
+    assert "must be one of" in check_verdict_reading(lambda: "yes", above, "a > b").message
+    assert "Not attempted" in check_verdict_reading(lambda: (_ for _ in ()).throw(NotImplementedError), above, "x").message

@@ -309,3 +309,20 @@ def test_runs_are_cut_after_the_first_row_that_reaches_the_grids_length():
     assert [row["steps"] for row in cut.rows] == [1000, 2000, 3000, 4000] and len(run.rows) == 10
     with pytest.raises(ValueError, match="before 20000"):
         minatar.first_steps([run], 20_000)
+
+
+def test_the_reported_runs_are_the_grids_seeds_of_ppo_alone_whole_and_cut_at_the_grids_length(monkeypatch):
+    asked = {}
+
+    def load_runs(experiment, **where):
+        asked.update(where, experiment=experiment)
+        return [_run(_rows([1.0] * 10), seed=seed) for seed in where["seed"]]
+
+    monkeypatch.setattr(minatar, "load_runs", load_runs)
+    monkeypatch.setattr(minatar, "GRID_STEPS", 3500)
+    extended, grid = minatar.reported_runs()
+    assert asked == dict(
+        experiment="minatar", seed=minatar.REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final"
+    )
+    assert [len(run.rows) for run in extended] == [10] * 5 and [run.rows[-1]["steps"] for run in grid] == [4000] * 5
+    assert [minatar.cell_scores(grid, "breakout", "disagreement", True)] == [[1.0] * 5]

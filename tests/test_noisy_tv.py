@@ -11,6 +11,7 @@ import pytest
 
 from minilib.envs.noisy_tv_maze import ACTIONS, AGENT, REMOTE, NoisyTVMaze
 from minilib.experiments import noisy_tv
+from minilib.experiments.results import Run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -214,3 +215,34 @@ def test_a_larger_steps_extends_a_finished_run_and_other_changes_are_refused(tmp
     longer = main(base + ["--steps", "2048"])
     assert [r["update"] for r in longer.rows()] == ["1", "2", "3", "4"]
     assert longer.csv.parent.name == "quick"  # the budget is part of where a run lives: another budget, another run
+
+
+def _ended_run(reward, tv, seed, remote_share, success_rate):
+    config = noisy_tv.NoisyTVConfig.for_budget("quick", reward=reward, tv=tv, seed=seed)
+    rows = [{"remote_share": remote_share, "success_rate": success_rate} for _ in range(noisy_tv.FINAL_UPDATES)]
+    return Run(config.run_name, config, [{"remote_share": 1.0, "success_rate": 0.0}] + rows, {})
+
+
+def test_the_noisy_tv_claims_are_end_of_training_differences_over_the_seeds_and_name_a_missing_run():
+    wobble = (-0.02, 0.01, 0.0, 0.02, -0.01)  # seed to seed, so that every interval has a width
+    trapped = {
+        "prediction_error": (0.6, 0.5),
+        "icm": (0.7, 0.4),
+        "disagreement": (0.2, 0.9),
+        "dropout_disagreement": (0.1, 0.9),
+    }
+    runs = [
+        _ended_run(reward, tv, seed, (share if tv else 0.1) + w, (success if tv else 0.95) + w)
+        for reward, (share, success) in {**trapped, "pred_error_variance": (0.2, 0.9)}.items()
+        for tv in (True, False)
+        for seed, w in zip(noisy_tv.REPORTED_SEEDS, wobble)
+    ]
+    verdicts = {name: verdict for name, (_, verdict) in noisy_tv.claims(runs).items()}
+    assert verdicts["with the TV, prediction error presses the remote more than disagreement"] == "supported"
+    assert verdicts["the TV raises prediction error's remote share more than disagreement's"] == "supported"
+    assert verdicts["with the TV, disagreement reaches the goal more often than prediction error"] == "supported"
+    assert verdicts["without the TV, the two reach the goal about as often (within 0.1)"] == "supported"
+    assert verdicts["with the TV, dropout disagreement presses the remote more than the ensemble"] == "reversed"
+    assert verdicts["with the TV, the ensemble reaches the goal more often than dropout disagreement"] == "undecided"
+    with pytest.raises(ValueError, match="no noisy_tv run of icm with the TV for seeds \\[4\\]: make noisy-tv-results"):
+        noisy_tv.claims([run for run in runs if not run.matches(reward="icm", tv=True, seed=4)])

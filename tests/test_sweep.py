@@ -108,7 +108,7 @@ def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and
     committed = load_runs("minatar", seed=minatar.REPORTED_SEEDS)
     assert committed, "the MinAtar grid's runs are committed in data/results/minatar/course/"
     assert all(run.config.differentiable_coef == 0.0 for run in committed)
-    # notebook 05's runs were made before MinAtarConfig had forward_init: they read back as PyTorch's init, complete
+    # notebook 06's runs were made before MinAtarConfig had forward_init: they read back as PyTorch's init, complete
     for run in load_runs("minatar", seed=minatar.DIFFERENTIABLE_SEEDS):
         assert "forward_init" not in run.manifest["config"] and run.config.forward_init == "pytorch"
     for run in committed + load_runs("minatar", seed=minatar.DIFFERENTIABLE_SEEDS):

@@ -297,3 +297,43 @@ def test_the_setup_and_plain_claims_compare_with_the_course_setup_and_name_a_mis
     assert plain["2d", stronger] == "supported"  # the plain one never got there: a bound, above 1
     with pytest.raises(ValueError, match="no large_actions run of random .*make tabletop-setups"):
         tabletop.samples_to_rate(runs, "2d", "random", "large_actions")
+
+
+def test_the_tabletop_claims_compare_the_fresh_seeds_at_each_methods_tuned_steps():
+    def runs_of(table, method, first_at, held_out):  # crossing the rate at `first_at` samples (None: never)
+        rates = [0.6 if first_at is not None and block >= first_at else 0.02 for block in range(40, 1001, 40)]
+        return [
+            Run(
+                "",
+                tabletop.TabletopConfig.for_budget(
+                    "course", table=table, method=method, seed=seed, policy_steps=tabletop.POLICY_STEPS[method]
+                ),
+                _rows(rates),
+                {"held_out_rate": held_out + 0.01 * k},
+            )
+            for k, seed in enumerate(tabletop.REPORTED_SEEDS)
+        ]
+
+    runs = [
+        run
+        for table in ("3d", "2d")
+        for method, first_at, held_out in (
+            ("differentiable", 120, 0.9),
+            ("reinforce_curiosity", 800, 0.02),
+            ("differentiable_exact", 120, 0.9),
+            ("random", None, 0.15),
+        )
+        for run in runs_of(table, method, first_at, held_out)
+    ]
+    verdicts = {key: verdict for key, (_, verdict) in tabletop.claims(runs).items()}
+    faster = f"the differentiable policy reaches {tabletop.RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"
+    assert (
+        verdicts["2d", faster] == "supported"
+        and verdicts["3d", "... an order of magnitude fewer (the same ratio, vs 10)"] == "reversed"
+    )
+    assert verdicts["3d", "held out, REINFORCE curiosity touches less often than random (the paper's collapse)"] == "supported"
+    assert verdicts["2d", "held out, the differentiable policy touches more often than random"] == "supported"
+    exact = f"the exact expectation reaches {tabletop.RATE:.0%} in fewer samples than the straight-through estimate (x, vs 1)"
+    assert verdicts["3d", exact] == "undecided"  # the same samples on every seed: a ratio of 1
+    with pytest.raises(ValueError, match="no course run of random on the 3d table"):
+        tabletop.claims([run for run in runs if not run.matches(method="random", table="3d")])

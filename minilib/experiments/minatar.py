@@ -23,7 +23,7 @@ from minilib import ppo, statistics
 from minilib.envs.minatar import GAMES, STICKY_PROBABILITY, make_minatar, minatar_game
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
-from minilib.experiments.results import Run
+from minilib.experiments.results import Run, load_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
@@ -36,12 +36,12 @@ SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their r
 SCALE_STEPS = 3_000_000  # the length the scale curve's runs are extended to (the Makefile's SCALE_STEPS)
 SCALE_WINDOW = 100_000  # agent steps of each window of the scale curve and of the mechanism's ratios (49 updates)
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
-# on fresh seeds of its own, every arm made at one commit (notebook 05)
+# on fresh seeds of its own, every arm made at one commit (notebook 06)
 DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6, 7, 8, 9, 10)
 # its weight, tuned after the runs at weight 1 (the surrogate's gradient norm) collapsed the policy: the best of
 # DIFFERENTIABLE_WEIGHTS on seed 0 of both games (`best_differentiable_coef`), then reported on seeds 6-10 like weight 1
 DIFFERENTIABLE_WEIGHTS, DIFFERENTIABLE_TUNING_SEEDS = (0.01, 0.1, 1.0), (0,)
-TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose on the committed tuning runs (notebook 05 prints them)
+TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose on the committed tuning runs (notebook 06 prints them)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
 
 
@@ -113,8 +113,10 @@ def final_score(rows: list[dict], share: float = FINAL_SHARE) -> float:
     return window_score(rows, (1 - share) * last, last)
 
 
-def _scores(runs: list[Run], game: str, reward: str, sticky: bool, score: Callable[[list[dict]], float]) -> list[float]:
-    """`score(rows)` of the runs of one cell, in the order of their seeds."""
+def cell_scores(
+    runs: list[Run], game: str, reward: str, sticky: bool, score: Callable[[list[dict]], float] = final_score
+) -> list[float]:
+    """`score(rows)` (the final score unless told) of the runs of one cell, in the order of their seeds."""
     cell = [run for run in runs if (run.config.game, run.config.reward, run.config.sticky) == (game, reward, sticky)]
     return [score(run.rows) for run in sorted(cell, key=lambda run: run.config.seed)]
 
@@ -135,7 +137,7 @@ def claims(
     found = {}
     for game in games:
         (d_sticky, p_sticky), (d_plain, p_plain) = (
-            [_scores(runs, game, r, s, score) for r in COMPARED_REWARDS] for s in (True, False)
+            [cell_scores(runs, game, r, s, score) for r in COMPARED_REWARDS] for s in (True, False)
         )
         found[f"{game} sanity: D - PE, sticky off"] = statistics.difference(d_plain, p_plain)
         found[f"{game} sticky: D - PE, sticky on"] = statistics.difference(d_sticky, p_sticky)
@@ -157,8 +159,8 @@ def differentiable_claims(
     for game in games:
         for name, share in (("learns faster", 1.0), ("final", FINAL_SHARE)):
             found[f"{game}: PPO + term - PPO, {name}"] = statistics.difference(
-                _scores(differentiable, game, "disagreement", True, partial(final_score, share=share)),
-                _scores(plain, game, "disagreement", True, partial(final_score, share=share)),
+                cell_scores(differentiable, game, "disagreement", True, partial(final_score, share=share)),
+                cell_scores(plain, game, "disagreement", True, partial(final_score, share=share)),
             )
     return found
 
@@ -229,7 +231,7 @@ def mechanism_claims(
         found[start, stop] = {}
         for game in games:
             ratios = {
-                reward: _scores(sticky, game, reward, True, partial(sticky_reward_ratio, start=start, stop=stop))
+                reward: cell_scores(sticky, game, reward, True, partial(sticky_reward_ratio, start=start, stop=stop))
                 for reward in COMPARED_REWARDS
             }
             for reward, values in ratios.items():
@@ -286,3 +288,11 @@ def first_steps(runs: list[Run], steps: int) -> list[Run]:
             raise ValueError(f"{run.name} ends at {run.rows[-1]['steps']} steps, before {steps}")
         cut.append(dataclasses.replace(run, rows=run.rows[: reached + 1]))
     return cut
+
+
+def reported_runs() -> tuple[list[Run], list[Run]]:
+    """The grid's runs and the scale curve's (REPORTED_SEEDS, PPO alone, asked for an episode's final observation)
+    from data/results/: whole, and cut at the grid's length (`first_steps`), so that the grid's verdicts stay the
+    ones made at GRID_STEPS however far the scale curve has taken its runs."""
+    extended = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
+    return extended, first_steps(extended, GRID_STEPS)

@@ -17,10 +17,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from minilib import ppo, rewards
+from minilib import ppo, rewards, statistics
 from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
+from minilib.experiments.results import Run
 from minilib.experiments.runs import PPOExperimentConfig, PPORun, reward_builder
 from minilib.normalize import observation_mean_std
 from minilib.seeding import seed_everything
@@ -249,3 +250,62 @@ def final(rows: list[dict], metric: str) -> float:
     """A metric at the end of a run: its mean over the last FINAL_UPDATES updates (NaN-free ones)."""
     values = np.array([r[metric] for r in rows[-FINAL_UPDATES:]], dtype=float)
     return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+
+
+REPORTED_SEEDS = (0, 1, 2, 3, 4)  # the seeds of every reward's runs with and without the TV (make noisy-tv-results)
+ABOUT_AS_WELL = 0.1  # "about as well": a difference of end-of-training means within +-0.1
+
+
+def ends(runs: list[Run], reward: str, tv: bool, metric: str, seeds: tuple[int, ...] = REPORTED_SEEDS) -> np.ndarray:
+    """Each seed's `metric` at the end of its run (`final`), of one reward with or without the TV; a missing run
+    is refused, naming the sweep that makes it."""
+    found = {run.config.seed: run for run in runs if run.matches(reward=reward, tv=tv, seed=seeds)}
+    missing = [seed for seed in seeds if seed not in found]
+    if missing:
+        raise ValueError(
+            f"no noisy_tv run of {reward} {'with' if tv else 'without'} the TV for seeds {missing}: "
+            "make noisy-tv-results first"
+        )
+    return np.array([final(found[seed].rows, metric) for seed in seeds])
+
+
+def claims(runs: list[Run]) -> dict[str, tuple[statistics.Interval, str]]:
+    """The paper's noisy-TV claims (section 5.2 B) and this project's on the five seeds of each reward with and
+    without the TV: differences of end-of-training means with a Welch 95% interval over seeds, "above 0" or, for
+    "about as well", within ABOUT_AS_WELL. Values (interval, verdict)."""
+    P, D, DROPOUT = "prediction_error", "disagreement", "dropout_disagreement"
+    remote = lambda reward, tv: ends(runs, reward, tv, "remote_share")  # noqa: E731
+    success = lambda reward, tv: ends(runs, reward, tv, "success_rate")  # noqa: E731
+    above = {
+        "with the TV, prediction error presses the remote more than disagreement": statistics.difference(
+            remote(P, True), remote(D, True)
+        ),
+        "the TV raises prediction error's remote share more than disagreement's": statistics.change_of_difference(
+            remote(P, True), remote(P, False), remote(D, True), remote(D, False)
+        ),
+        "with the TV, disagreement reaches the goal more often than prediction error": statistics.difference(
+            success(D, True), success(P, True)
+        ),
+    }
+    within = {
+        f"without the TV, the two reach the goal about as often (within {ABOUT_AS_WELL:g})": statistics.difference(
+            success(D, False), success(P, False)
+        ),
+        f"without the TV, the two press the (dead) remote about as often (within {ABOUT_AS_WELL:g})": statistics.difference(
+            remote(D, False), remote(P, False)
+        ),
+    }
+    above |= {
+        "with the TV, ICM presses the remote more than disagreement": statistics.difference(
+            remote("icm", True), remote(D, True)
+        ),
+        "with the TV, dropout disagreement presses the remote more than the ensemble": statistics.difference(
+            remote(DROPOUT, True), remote(D, True)
+        ),
+        "with the TV, the ensemble reaches the goal more often than dropout disagreement": statistics.difference(
+            success(D, True), success(DROPOUT, True)
+        ),
+    }
+    found = {name: (interval, interval.above()) for name, interval in above.items()}
+    found |= {name: (interval, interval.within(ABOUT_AS_WELL)) for name, interval in within.items()}
+    return found

@@ -93,7 +93,7 @@ GRIDS: dict[str, list[list[str]]] = {
         for sticky in ("--sticky", "--no-sticky")
         for s in minatar.REPORTED_SEEDS
     ],
-    # notebook 03's scale curve: the grid's runs of the two games whose verdicts reverse, extended (the Makefile adds
+    # notebook 08's scale curve: the grid's runs of the two games whose verdicts reverse, extended (the Makefile adds
     # --steps); a run extends from its checkpoint, so its first 300,000 steps are the grid's
     "minatar-scale": [
         ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
@@ -102,13 +102,13 @@ GRIDS: dict[str, list[list[str]]] = {
         for sticky in ("--sticky", "--no-sticky")
         for r in ("disagreement", "prediction_error")
     ],
-    # notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
+    # notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [
         ["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
         for c in ("0", "1")
         for s in ENDURO_SEEDS
     ],
-    # notebook 05: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
+    # notebook 06: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
     # sticky, fresh seeds 6-10, the term at weight 1 and at the tuned weight, and PPO alone (all at one commit; the
     # Makefile adds --steps)
     "minatar-differentiable": [
@@ -117,7 +117,7 @@ GRIDS: dict[str, list[list[str]]] = {
         for c in (1.0, minatar.TUNED_DIFFERENTIABLE_COEF, 0.0)
         for s in minatar.DIFFERENTIABLE_SEEDS
     ],
-    # notebook 05: the term's weight, tuned on seed 0 of both games (minatar.best_differentiable_coef)
+    # notebook 06: the term's weight, tuned on seed 0 of both games (minatar.best_differentiable_coef)
     "minatar-differentiable-tuning": [
         ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
         for g in minatar.DIFFERENTIABLE_GAMES
@@ -134,7 +134,7 @@ GRIDS: dict[str, list[list[str]]] = {
     + [_tabletop("2d", "random", s, "--policy-steps", "1") for s in TUNING_SEEDS],
     # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
     "tabletop-results": [_tabletop(t, m, s) for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
-    # notebook 04, is the verdict the method or the setup: the plain REINFORCE's learning rate (tabletop.LR_POLICY) on
+    # notebook 07, is the verdict the method or the setup: the plain REINFORCE's learning rate (tabletop.LR_POLICY) on
     # seeds 0-2 of the 2D table; its fresh seeds, a method of the course's setup, are tabletop-results' on both tables
     "tabletop-plain-tuning": [
         _tabletop("2d", "reinforce_plain", s, "--lr-policy", f"{lr:g}") for lr in tabletop.LR_POLICY_GRID for s in TUNING_SEEDS

@@ -90,7 +90,7 @@ SETUPS = {
 }
 # In each new setup, the methods whose policy steps a round are tuned there over POLICY_STEPS_GRID as POLICY_STEPS
 # was (seeds 0-2 of the 2D table, `make tabletop-setups-tuning`), and the steps chosen (`best_policy_steps`
-# with the setup; notebook 04 checks them against the runs). In the large action space the straight-through
+# with the setup; notebook 07 checks them against the runs). In the large action space the straight-through
 # policy keeps the course's 16 untuned (a tuning run costs about half an hour there), so REINFORCE alone is
 # tuned: a choice that can only favour REINFORCE.
 SETUP_TUNED = {"random_features": ("differentiable", "reinforce_curiosity"), "large_actions": ("reinforce_curiosity",)}
@@ -525,11 +525,11 @@ def course_runs(runs: list[Run]) -> list[Run]:
     return [run for run in in_setup(runs) if run.config.lr_policy == LR_POLICY.get(run.config.method, LR_POLICY_DEFAULT)]
 
 
-def samples_to_rate(
+def fresh_runs(
     runs: list[Run], table: str, method: str, setup: str = "course", seeds: tuple[int, ...] = REPORTED_SEEDS
-) -> np.ndarray:
-    """Samples to RATE of each seed's run of a method in a setup (at its tuned steps and learning rate), inf for
-    a run that never got there; a missing or short run is refused, naming the sweep that makes it."""
+) -> list[Run]:
+    """Each seed's run of a method in a setup, at its tuned steps and learning rate, in the order of `seeds`; a missing
+    or short run is refused, naming the sweep that makes it."""
     tuned = dict(policy_steps=setup_policy_steps(setup, method), lr_policy=LR_POLICY.get(method, LR_POLICY_DEFAULT))
     found = {run.config.seed: run for run in in_setup(runs, setup, table=table, method=method, seed=seeds, **tuned)}
     missing = [seed for seed in seeds if seed not in found]
@@ -541,12 +541,55 @@ def samples_to_rate(
         raise ValueError(
             f"the {setup} runs of {method} on the {table} table for seeds {short} are not {REPORTED_SAMPLES:,} samples long"
         )
-    return np.array([samples_to_reach(found[seed].rows, RATE) for seed in seeds])
+    return [found[seed] for seed in seeds]
+
+
+def samples_to_rate(
+    runs: list[Run], table: str, method: str, setup: str = "course", seeds: tuple[int, ...] = REPORTED_SEEDS
+) -> np.ndarray:
+    """Samples to RATE of each seed's run of a method in a setup (`fresh_runs`), inf for a run that never got there."""
+    return np.array([samples_to_reach(run.rows, RATE) for run in fresh_runs(runs, table, method, setup, seeds)])
 
 
 def _censored_ratio(a: np.ndarray, b: np.ndarray) -> statistics.Interval:
     """`statistics.ratio` of samples to RATE, a run that never got there counted one logged block past the end."""
     return statistics.ratio(a, b, censored_at=NEVER)
+
+
+def claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
+    """The paper's tabletop claims (its MuJoCo figure and held-out test, sections 4 and 5.3) and this project's on the
+    fresh seeds of both tables of the course's setup: samples to RATE as ratios of geometric means (`_censored_ratio`),
+    mean and held-out interaction rates as differences of means, each with a Welch 95% interval over seeds. Keys
+    (table, claim); values (interval, verdict)."""
+    samples = lambda table, method: samples_to_rate(runs, table, method)  # noqa: E731
+    rates = lambda table, method: [mean_interaction_rate(run.rows) for run in fresh_runs(runs, table, method)]  # noqa: E731
+    held = lambda table, method: [run.manifest["held_out_rate"] for run in fresh_runs(runs, table, method)]  # noqa: E731
+    found = {}
+    for table in ("3d", "2d"):
+        faster = _censored_ratio(samples(table, "reinforce_curiosity"), samples(table, "differentiable"))
+        found[table, f"the differentiable policy reaches {RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"] = (
+            faster,
+            faster.above(1),
+        )
+        found[table, "... an order of magnitude fewer (the same ratio, vs 10)"] = (faster, faster.above(10))
+        more = statistics.difference(rates(table, "differentiable"), rates(table, "reinforce_curiosity"))
+        found[table, "the differentiable policy touches more often over the run than REINFORCE curiosity"] = (
+            more,
+            more.above(),
+        )
+        for baseline in ("random", "reinforce_curiosity"):
+            above = statistics.difference(held(table, "differentiable"), held(table, baseline))
+            found[table, f"held out, the differentiable policy touches more often than {baseline}"] = (above, above.above())
+        collapse = statistics.difference(held(table, "random"), held(table, "reinforce_curiosity"))
+        found[table, "held out, REINFORCE curiosity touches less often than random (the paper's collapse)"] = (
+            collapse,
+            collapse.above(),
+        )
+        exact = _censored_ratio(samples(table, "differentiable"), samples(table, "differentiable_exact"))
+        found[
+            table, f"the exact expectation reaches {RATE:.0%} in fewer samples than the straight-through estimate (x, vs 1)"
+        ] = (exact, exact.above(1))
+    return found
 
 
 def setup_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
