@@ -87,7 +87,7 @@ STEPS ?= 300000
 minatar-results: $(STAMP)
 	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
 
-# notebook 03's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, extended
+# notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, extended
 # from their checkpoints to SCALE_STEPS, in stages if need be (SCALE_STEPS=1000000 took 83 minutes on both cores of an
 # AMD EPYC, one core a run; from there to 3M about 7 core-hours: 38 s per 100,000 steps for disagreement, 27 s for
 # prediction error)
@@ -100,16 +100,16 @@ FRAMES ?= 1000000
 atari-results: $(STAMP)
 	$(SWEEP) atari $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# notebook 05: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term, seeds 1-2
+# notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term, seeds 1-2
 enduro-results: $(STAMP)
 	$(SWEEP) enduro $(SWEEP_WHERE) -- --frames $(FRAMES)
 
-# notebook 05: the differentiable term in PPO on MinAtar (sticky Breakout and Space Invaders, seeds 6-10: at weight 1,
+# notebook 06: the differentiable term in PPO on MinAtar (sticky Breakout and Space Invaders, seeds 6-10: at weight 1,
 # at the tuned weight, and PPO alone)
 minatar-differentiable-results: $(STAMP)
 	$(SWEEP) minatar-differentiable $(SWEEP_WHERE) -- --steps $(STEPS)
 
-# notebook 05: the term's weight tuned on seed 0 of both games (0.01, 0.1 or 1)
+# notebook 06: the term's weight tuned on seed 0 of both games (0.01, 0.1 or 1)
 minatar-differentiable-tuning: $(STAMP)
 	$(SWEEP) minatar-differentiable-tuning $(SWEEP_WHERE) -- --steps $(STEPS)
 
@@ -121,7 +121,7 @@ tabletop-tuning: $(STAMP)
 tabletop-results: $(STAMP)
 	$(SWEEP) tabletop-results $(SWEEP_WHERE)
 
-# notebook 04, is the tabletop's verdict the method or the setup: the plain REINFORCE's learning rate on seeds 0-2 of
+# notebook 07, is the tabletop's verdict the method or the setup: the plain REINFORCE's learning rate on seeds 0-2 of
 # the 2D table (its fresh seeds are tabletop-results'); the policy steps in each new setup (random features of a noisy
 # camera; 64 px x 8 orientations) on seeds 0-2, then each setup's methods at their tuned steps on the fresh seeds 3-7
 tabletop-plain-tuning: $(STAMP)
