@@ -116,14 +116,18 @@ def noisy_mnist_verdicts(result: noisy_mnist.NoisyMnistResult) -> list[Verdict]:
     return [Verdict("mechanism", "01", name, "better", interval, interval.above()) for name, interval in found.items()]
 
 
-def scale_letters() -> dict[str, str]:
-    """Notebook 08's scale curve: each claim's verdict at each window of the extended runs, one letter a window (S
-    supported, R reversed, u undecided)."""
+def scale_by_window() -> dict[tuple[int, int], dict[str, statistics.Interval]]:
+    """Notebook 08's scale curve: every claim's interval at each window (start, stop] of the extended runs."""
     extended, _ = minatar.reported_runs()
-    runs = [
-        run for run in extended if run.config.game in minatar.SCALE_GAMES and run.config.reward in minatar.COMPARED_REWARDS
-    ]
-    by_window = minatar.claims_by_window(runs)
+    compared = minatar.COMPARED_REWARDS
+    return minatar.claims_by_window(
+        [run for run in extended if run.config.game in minatar.SCALE_GAMES and run.config.reward in compared]
+    )
+
+
+def scale_letters() -> dict[str, str]:
+    """Each claim's verdict at each window of `scale_by_window`, one letter a window (statistics.VERDICT_LETTERS)."""
+    by_window = scale_by_window()
     return {
         name: "".join(statistics.VERDICT_LETTERS[by_window[w][name].above()] for w in by_window)
         for name in by_window[next(iter(by_window))]
