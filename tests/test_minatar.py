@@ -267,6 +267,11 @@ def test_the_mechanism_claims_compare_each_rewards_sticky_over_other_reward_at_e
     assert claims["breakout prediction_error: sticky / other reward"].above(1.0) == "supported"
     assert claims["breakout: PE ratio - D ratio"].estimate == pytest.approx(2.0)
     assert claims["breakout: PE ratio - D ratio"].above() == "supported"
+    letters = minatar.letters_in_time(found, against=lambda name: 1.0 if "sticky / other" in name else 0.0)
+    assert letters["breakout prediction_error: sticky / other reward"] == "SS"
+    # disagreement's ratios 1.0-1.3 over four seeds: above 0 surely, above 1 not shown
+    assert letters["breakout disagreement: sticky / other reward"] == "uu"
+    assert minatar.letters_in_time(found)["breakout disagreement: sticky / other reward"] == "SS"
 
 
 def test_the_scale_claims_score_each_window_and_stop_at_the_shortest_run():
@@ -286,6 +291,9 @@ def test_the_scale_claims_score_each_window_and_stop_at_the_shortest_run():
     # a shorter run of a reward the claims do not read (the grid's ICM runs) does not cut the curve short
     icm = _run(_rows([1.0] * 2), reward="icm", sticky=True, seed=0)
     assert list(minatar.claims_by_window([*runs, icm], games=("breakout",), width=3000)) == list(found)
+    # nor does a shorter run of a game outside `games` (the grid's Freeway runs stop at its length)
+    freeway = _run(_rows([1.0] * 2), reward="disagreement", sticky=True, seed=0, game="freeway")
+    assert list(minatar.claims_by_window([*runs, freeway], games=("breakout",), width=3000)) == list(found)
     assert found[3000, 6000]["breakout sticky: D - PE, sticky on"].estimate == pytest.approx(2.0)
     assert found[0, 3000]["breakout sticky hurts PE more"].estimate == pytest.approx(2.0)
 

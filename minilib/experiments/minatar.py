@@ -195,12 +195,24 @@ def claims_by_window(
     runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW
 ) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     """The scale curve: `claims` on the scores of the episodes that ended in each window (start, stop] of `width`
-    steps, for every window all the runs of the two rewards reached (runs of other rewards, which the claims do
-    not read, do not shorten it): each claim's verdict at each budget. Written before the runs were extended."""
-    compared = [run for run in runs if run.config.reward in COMPARED_REWARDS]
+    steps, for every window all the runs of the two rewards on `games` reached (runs the claims do not read, of other
+    rewards or games, do not shorten it): each claim's verdict at each budget. Written before the runs were extended."""
+    compared = [run for run in runs if run.config.reward in COMPARED_REWARDS and run.config.game in games]
     return {
         (start, stop): claims(compared, games, partial(window_score, start=start, stop=stop))
         for start, stop in windows(compared, width)
+    }
+
+
+def letters_in_time(
+    by_window: dict[tuple[int, int], dict[str, statistics.Interval]], against: Callable[[str], float] = lambda name: 0.0
+) -> dict[str, str]:
+    """Each claim's verdict at each window of `claims_by_window` or `mechanism_claims`, one letter a window
+    (statistics.VERDICT_LETTERS), its interval read against `against(name)` (0 for a difference, 1 for a ratio)."""
+    first = next(iter(by_window))
+    return {
+        name: "".join(statistics.VERDICT_LETTERS[by_window[w][name].above(against(name))] for w in by_window)
+        for name in by_window[first]
     }
 
 
@@ -225,7 +237,7 @@ def mechanism_claims(
     transition whose outcome a sticky action made random), and the claim "prediction error pays more for the
     sticky transitions than disagreement does": PE's ratio - D's ratio, above 0. Written before the grid's runs
     that log the ratio were made."""
-    sticky = [run for run in runs if run.config.sticky and run.config.reward in COMPARED_REWARDS]
+    sticky = [run for run in runs if run.config.sticky and run.config.reward in COMPARED_REWARDS and run.config.game in games]
     found = {}
     for start, stop in windows(sticky, width):
         found[start, stop] = {}

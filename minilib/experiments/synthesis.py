@@ -119,19 +119,12 @@ def noisy_mnist_verdicts(result: noisy_mnist.NoisyMnistResult) -> list[Verdict]:
 def scale_by_window() -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     """Notebook 08's scale curve: every claim's interval at each window (start, stop] of the extended runs."""
     extended, _ = minatar.reported_runs()
-    compared = minatar.COMPARED_REWARDS
-    return minatar.claims_by_window(
-        [run for run in extended if run.config.game in minatar.SCALE_GAMES and run.config.reward in compared]
-    )
+    return minatar.claims_by_window(extended)
 
 
 def scale_letters() -> dict[str, str]:
     """Each claim's verdict at each window of `scale_by_window`, one letter a window (statistics.VERDICT_LETTERS)."""
-    by_window = scale_by_window()
-    return {
-        name: "".join(statistics.VERDICT_LETTERS[by_window[w][name].above()] for w in by_window)
-        for name in by_window[next(iter(by_window))]
-    }
+    return minatar.letters_in_time(scale_by_window())
 
 
 def paper_verdicts() -> list[Verdict]:
