@@ -276,7 +276,14 @@ def test_the_makefiles_cluster_line_gives_the_sweep_its_address_and_the_runs_the
 def test_ctrl_c_stops_a_sweep_with_one_line_and_the_same_command_completes_it(tmp_path):
     command = sweep_command(tmp_path, "smoke")
     maze_csv = tmp_path / "r" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
-    sweep = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    sweep = subprocess.Popen(
+        command,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # as from a terminal, even under a background job (which ignores SIGINT, and its children inherit that)
     deadline = time.time() + 180
     while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < 2):
         time.sleep(0.05)
