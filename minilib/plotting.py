@@ -1,4 +1,5 @@
-"""Figures in the paper's style: a mean curve per method with a shaded band over seeds; saved to figures/."""
+"""Figures in the paper's style: a mean curve per method with a shaded band over seeds, ratios with their intervals;
+saved to figures/."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from minilib import budget
+from minilib.statistics import Interval
 
 FIGURES_DIR = Path(__file__).resolve().parents[1] / "figures"
 
@@ -29,6 +31,26 @@ def mean_with_band(
     n = per_seed.shape[0]
     (line,) = ax.plot(x, mean, label=f"{label} ({n} seed{'' if n == 1 else 's'})", color=color, **line_kwargs)
     ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0)
+
+
+def ratio_intervals(ax: plt.Axes, intervals: dict[str, Interval], references: dict[float, str]) -> None:
+    """One ratio per setting on a log axis: its estimate, a bar for its interval (an arrow to the axis' edge on a
+    side where the interval has no end, a run that never reached the goal), and a dotted line at each reference."""
+    finite = [v for i in intervals.values() for v in (i.low, i.estimate, i.high) if 0 < v < np.inf]
+    top, bottom = max([*finite, *references]) * 3, min([*finite, *references]) / 3
+    for x, interval in enumerate(intervals.values()):
+        ax.plot([x, x], [max(interval.low, bottom), min(interval.high, top)], color="tab:blue", lw=2.5, solid_capstyle="butt")
+        ax.plot(x, interval.estimate, "o", color="tab:blue", ms=7)
+        for unbounded, edge in ((np.isinf(interval.high), top), (interval.low <= 0, bottom)):
+            if unbounded:
+                ax.annotate(
+                    "", xy=(x, edge), xytext=(x, interval.estimate), arrowprops=dict(arrowstyle="->", color="tab:blue")
+                )
+    for value, label in references.items():
+        ax.axhline(value, color="grey", ls=":", lw=1)
+        ax.text(-0.45, value, label, va="bottom", ha="left", fontsize=8, color="grey")
+    ax.set_xticks(range(len(intervals)), list(intervals), fontsize=9)
+    ax.set(yscale="log", ylim=(bottom, top), xlim=(-0.5, len(intervals) - 0.5))
 
 
 def draw_method(ax: plt.Axes) -> None:

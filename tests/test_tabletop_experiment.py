@@ -283,6 +283,12 @@ def test_the_setup_and_plain_claims_compare_with_the_course_setup_and_name_a_mis
         *runs_of("2d", "reinforce_curiosity", "large_actions", even),
     ]
     setups = {key: verdict for key, (_, verdict) in tabletop.setup_claims(runs).items()}
+    one = tabletop.setup_claims([run for run in runs if run.config.size == 32], setups=("random_features",))
+    assert {setup for setup, _ in one} == {"random_features"} and all(one[key][1] == setups[key] for key in one)
+    with pytest.raises(ValueError, match="no large_actions run of reinforce_curiosity on the 2d table for seeds"):
+        tabletop.setup_claims([run for run in runs if run.config.size == 32])
+    with pytest.raises(ValueError, match="unknown new setup 'course': choose from random_features, large_actions"):
+        tabletop.setup_claims(runs, setups=("course",))
     faster = f"the straight-through policy reaches {tabletop.RATE:.0%} in fewer samples than REINFORCE curiosity (x, vs 1)"
     widens = "the setup widens the gap: the ratio over the course setup's (x, vs 1)"
     assert setups["random_features", faster] == "supported" and setups["random_features", widens] == "supported"

@@ -592,16 +592,21 @@ def claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, 
     return found
 
 
-def setup_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
-    """Whether a setup that may favour REINFORCE made the tabletop's verdict: in each new setup of the 2D table,
-    the ratio of the samples REINFORCE curiosity needs to RATE over those the straight-through policy needs, a
-    ratio of geometric means over the fresh seeds (a run that never got there a bound), and whether the setup
-    widens the gap (`statistics.change_of_ratio` over the course setup's). Keys (setup, claim); values
+def setup_claims(
+    runs: list[Run], setups: tuple[str, ...] = ("random_features", "large_actions")
+) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
+    """Whether a setup that may favour REINFORCE made the tabletop's verdict: in each new setup of the 2D table
+    (of `setups`), the ratio of the samples REINFORCE curiosity needs to RATE over those the straight-through policy
+    needs, a ratio of geometric means over the fresh seeds (a run that never got there a bound), and whether the
+    setup widens the gap (`statistics.change_of_ratio` over the course setup's). Keys (setup, claim); values
     (interval, verdict)."""
+    unknown = [setup for setup in setups if setup not in SETUPS or setup == "course"]
+    if unknown:
+        raise ValueError(f"unknown new setup {unknown[0]!r}: choose from {', '.join(s for s in SETUPS if s != 'course')}")
     pair = ("reinforce_curiosity", "differentiable")
     course = [samples_to_rate(runs, "2d", m) for m in pair]
     claims = {}
-    for setup in ("random_features", "large_actions"):
+    for setup in setups:
         against = [samples_to_rate(runs, "2d", m, setup) for m in pair]
         faster = _censored_ratio(*against)
         claims[
