@@ -87,13 +87,14 @@ STEPS ?= 300000
 minatar-results: $(STAMP)
 	$(SWEEP) minatar $(SWEEP_WHERE) -- --steps $(STEPS)
 
-# notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, extended
-# from their checkpoints to SCALE_STEPS, in stages if need be (SCALE_STEPS=1000000 took 83 minutes on both cores of an
-# AMD EPYC, one core a run; from there to 3M about 7 core-hours: 38 s per 100,000 steps for disagreement, 27 s for
-# prediction error)
+# notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, made
+# again from their start to SCALE_STEPS into a folder of their own (data/results/scale/), so that notebook 03's grid
+# keeps its runs; a run takes about 30 minutes on one core of an AMD EPYC (40 runs: about 20 core-hours), and a rerun
+# of the target resumes the rest from their checkpoints (data/checkpoints/scale/, on the machine that made them)
 SCALE_STEPS ?= 3000000
+SCALE_WHERE = --results-dir data/results/scale --checkpoints-dir data/checkpoints/scale
 minatar-scale-results: $(STAMP)
-	$(SWEEP) minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)
+	$(PYTHON) -m minilib --budget course $(SCALE_WHERE) sweep minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)
 
 # notebook 03: the ALE runs (30), 1M frames each at the course sizes; FRAMES=4000000 extends every run
 FRAMES ?= 1000000
