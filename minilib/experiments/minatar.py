@@ -32,8 +32,8 @@ CLAIM_GAMES = ("breakout", "space_invaders", "freeway")  # deterministic given t
 REPORTED_SEEDS = (1, 2, 3, 4, 5)  # the grid's seeds; seed 0 only chose the runs' length
 COMPARED_REWARDS = ("disagreement", "prediction_error")  # the two rewards the paper's claims compare
 GRID_STEPS = 300_000  # the length of every run of the grid (make minatar-results)
-SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs extended past the grid's length
-SCALE_STEPS = 3_000_000  # the length the scale curve's runs are extended to (the Makefile's SCALE_STEPS)
+SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs taken past the grid's length
+SCALE_STEPS = 3_000_000  # the length the scale curve's runs are made to (the Makefile's SCALE_STEPS)
 SCALE_WINDOW = 100_000  # agent steps of each window of the scale curve and of the mechanism's ratios (49 updates)
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
 # on fresh seeds of its own, every arm made at one commit (notebook 06)
@@ -291,8 +291,8 @@ def action_effect_on_features(game: str, n_states: int = 300, seed: int = 0, bud
 
 
 def first_steps(runs: list[Run], steps: int) -> list[Run]:
-    """The runs cut after their first row that reaches `steps` agent steps: the grid's length of a run extended since
-    (`make minatar-scale-results`), so that a verdict at that length stays the one the grid made."""
+    """The runs cut after their first row that reaches `steps` agent steps: the grid's length of a run extended past
+    it (the committed scale curve's runs), so that a verdict at that length stays the one the grid made."""
     cut = []
     for run in runs:
         reached = next((i for i, row in enumerate(run.rows) if row["steps"] >= steps), None)

@@ -93,7 +93,7 @@ GRIDS: dict[str, list[list[str]]] = {
         for sticky in ("--sticky", "--no-sticky")
         for s in minatar.REPORTED_SEEDS
     ],
-    # notebook 08's scale curve: the grid's runs of the two games whose verdicts reverse, made again from their start
+    # notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, made again from their start
     # to --steps into a results folder of their own (the Makefile's minatar-scale-results), so the grid keeps its runs
     "minatar-scale": [
         ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
