@@ -322,7 +322,7 @@ def test_runs_are_cut_after_the_first_row_that_reaches_the_grids_length():
         minatar.first_steps([run], 20_000)
 
 
-def test_the_reported_runs_are_the_grids_seeds_of_ppo_alone_whole_and_cut_at_the_grids_length(monkeypatch):
+def test_the_grid_runs_are_the_grids_seeds_of_ppo_alone_cut_at_the_grids_length(monkeypatch):
     asked = {}
 
     def load_runs(experiment, **where):
@@ -331,9 +331,36 @@ def test_the_reported_runs_are_the_grids_seeds_of_ppo_alone_whole_and_cut_at_the
 
     monkeypatch.setattr(minatar, "load_runs", load_runs)
     monkeypatch.setattr(minatar, "GRID_STEPS", 3500)
-    extended, grid = minatar.reported_runs()
+    grid = minatar.grid_runs()
     assert asked == dict(
         experiment="minatar", seed=minatar.REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final"
     )
-    assert [len(run.rows) for run in extended] == [10] * 5 and [run.rows[-1]["steps"] for run in grid] == [4000] * 5
+    assert [run.rows[-1]["steps"] for run in grid] == [4000] * 5
     assert [minatar.cell_scores(grid, "breakout", "disagreement", True)] == [[1.0] * 5]
+
+
+def test_the_scale_runs_are_read_from_their_own_folder_and_only_once_all_40_reach_the_scale_length(monkeypatch, tmp_path):
+    cells = [
+        (game, reward, sticky, seed)
+        for game in minatar.SCALE_GAMES
+        for reward in minatar.COMPARED_REWARDS
+        for sticky in (True, False)
+        for seed in minatar.REPORTED_SEEDS
+    ]
+    made, asked = {cell: 10 for cell in cells}, {}
+
+    def load_runs(experiment, results_dir=None, **where):
+        asked.update(where, experiment=experiment, results_dir=results_dir)
+        return [_run(_rows([1.0] * rows), *cell) for cell, rows in made.items()]
+
+    monkeypatch.setattr(minatar, "load_runs", load_runs)
+    monkeypatch.setattr(minatar, "SCALE_STEPS", 10_000)
+    assert len(minatar.scale_runs(tmp_path)) == 40 and asked["results_dir"] == tmp_path
+    assert asked["game"] == minatar.SCALE_GAMES and asked["reward"] == minatar.COMPARED_REWARDS
+    assert len(minatar.scale_runs()) == 40 and asked["results_dir"] == minatar.SCALE_RESULTS_DIR
+    made[cells[7]] = 9  # complete, but made to fewer steps than the scale curve's
+    with pytest.raises(ValueError, match="39 of the scale curve's 40 runs .* space_invaders disagreement no sticky seed 3"):
+        minatar.scale_runs(tmp_path)
+    del made[cells[0]]
+    with pytest.raises(ValueError, match="38 of .* disagreement sticky seed 1: make minatar-scale-results"):
+        minatar.scale_runs(tmp_path)

@@ -15,6 +15,7 @@ import copy
 import dataclasses
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Callable, ClassVar
 
 import numpy as np
@@ -23,7 +24,7 @@ from minilib import ppo, statistics
 from minilib.envs.minatar import GAMES, STICKY_PROBABILITY, make_minatar, minatar_game
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
-from minilib.experiments.results import Run, load_runs
+from minilib.experiments.results import RESULTS_DIR, Run, load_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
@@ -34,6 +35,7 @@ COMPARED_REWARDS = ("disagreement", "prediction_error")  # the two rewards the p
 GRID_STEPS = 300_000  # the length of every run of the grid (make minatar-results)
 SCALE_GAMES = ("space_invaders", "breakout")  # the scale curve's games: their runs taken past the grid's length
 SCALE_STEPS = 3_000_000  # the length the scale curve's runs are made to (the Makefile's SCALE_STEPS)
+SCALE_RESULTS_DIR = RESULTS_DIR / "scale"  # where they are made, from their start (the Makefile's SCALE_WHERE)
 SCALE_WINDOW = 100_000  # agent steps of each window of the scale curve and of the mechanism's ratios (49 updates)
 # the differentiable term in PPO (paper section 5.3 A, tested there on Enduro) on two claim games, with sticky actions,
 # on fresh seeds of its own, every arm made at one commit (notebook 06)
@@ -292,7 +294,7 @@ def action_effect_on_features(game: str, n_states: int = 300, seed: int = 0, bud
 
 def first_steps(runs: list[Run], steps: int) -> list[Run]:
     """The runs cut after their first row that reaches `steps` agent steps: the grid's length of a run extended past
-    it (the committed scale curve's runs), so that a verdict at that length stays the one the grid made."""
+    it, so that a verdict at that length stays the one the grid made."""
     cut = []
     for run in runs:
         reached = next((i for i, row in enumerate(run.rows) if row["steps"] >= steps), None)
@@ -302,9 +304,37 @@ def first_steps(runs: list[Run], steps: int) -> list[Run]:
     return cut
 
 
-def reported_runs() -> tuple[list[Run], list[Run]]:
-    """The grid's runs and the scale curve's (REPORTED_SEEDS, PPO alone, asked for an episode's final observation)
-    from data/results/: whole, and cut at the grid's length (`first_steps`), so that the grid's verdicts stay the
-    ones made at GRID_STEPS however far the scale curve has taken its runs."""
-    extended = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
-    return extended, first_steps(extended, GRID_STEPS)
+def grid_runs() -> list[Run]:
+    """Notebook 03's grid (REPORTED_SEEDS, PPO alone, asked for an episode's final observation) from
+    data/results/minatar/, each run cut at the grid's length (`first_steps`): its Space Invaders and Breakout runs
+    were once taken on to 2,000,896 steps, and the grid's verdicts stay the ones made at GRID_STEPS."""
+    runs = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
+    return first_steps(runs, GRID_STEPS)
+
+
+def scale_runs(results_dir: Path | None = None) -> list[Run]:
+    """The scale curve's 40 runs (`make minatar-scale-results`): SCALE_GAMES x COMPARED_REWARDS x sticky on and off x
+    REPORTED_SEEDS, PPO alone, made from their start to SCALE_STEPS into SCALE_RESULTS_DIR. Until every one of
+    them is complete at that length it raises, naming what is missing, so a curve is never read off part of the seeds."""
+    folder = Path(results_dir or SCALE_RESULTS_DIR)
+    runs = load_runs(
+        "minatar",
+        results_dir=folder,
+        game=SCALE_GAMES,
+        reward=COMPARED_REWARDS,
+        seed=REPORTED_SEEDS,
+        differentiable_coef=0.0,
+        episode_end_target="final",
+    )
+    runs = [run for run in runs if run.rows[-1]["steps"] >= SCALE_STEPS]
+    made = {(run.config.game, run.config.reward, run.config.sticky, run.config.seed) for run in runs}
+    cells = [(g, r, s, seed) for g in SCALE_GAMES for r in COMPARED_REWARDS for s in (True, False) for seed in REPORTED_SEEDS]
+    missing = [cell for cell in cells if cell not in made]
+    if missing:
+        game, reward, sticky, seed = missing[0]
+        raise ValueError(
+            f"{len(cells) - len(missing)} of the scale curve's {len(cells)} runs reach {SCALE_STEPS:,} steps in {folder}, "
+            f"the first missing {game} {reward} {'sticky' if sticky else 'no sticky'} seed {seed}: "
+            "make minatar-scale-results makes the rest"
+        )
+    return runs

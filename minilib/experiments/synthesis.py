@@ -51,7 +51,7 @@ def _noisy_tv() -> list[Verdict]:
 
 
 def _games() -> list[Verdict]:
-    extended, grid = minatar.reported_runs()
+    grid = minatar.grid_runs()
     found = [("03", f"MinAtar {name}", interval) for name, interval in minatar.claims(grid).items()]
     ale = load_runs("atari", game=("Breakout", "Pong"), seed=sweep.ATARI_SEEDS, differentiable_coef=0.0)
     found += [("03", f"ALE {name}", interval) for name, interval in minatar.claims(ale, games=("Breakout", "Pong")).items()]
@@ -117,9 +117,8 @@ def noisy_mnist_verdicts(result: noisy_mnist.NoisyMnistResult) -> list[Verdict]:
 
 
 def scale_by_window() -> dict[tuple[int, int], dict[str, statistics.Interval]]:
-    """Notebook 08's scale curve: every claim's interval at each window (start, stop] of the extended runs."""
-    extended, _ = minatar.reported_runs()
-    return minatar.claims_by_window(extended)
+    """Notebook 08's scale curve: every claim's interval at each window (start, stop] of `minatar.scale_runs`."""
+    return minatar.claims_by_window(minatar.scale_runs())
 
 
 def scale_letters() -> dict[str, str]:
