@@ -347,20 +347,38 @@ def test_the_scale_runs_are_read_from_their_own_folder_and_only_once_all_40_reac
         for sticky in (True, False)
         for seed in minatar.REPORTED_SEEDS
     ]
-    made, asked = {cell: 10 for cell in cells}, {}
+    made, asked = {cell: 12 for cell in cells}, {}  # rows of 1,000 steps
 
     def load_runs(experiment, results_dir=None, **where):
         asked.update(where, experiment=experiment, results_dir=results_dir)
         return [_run(_rows([1.0] * rows), *cell) for cell, rows in made.items()]
 
     monkeypatch.setattr(minatar, "load_runs", load_runs)
-    monkeypatch.setattr(minatar, "SCALE_STEPS", 10_000)
-    assert len(minatar.scale_runs(tmp_path)) == 40 and asked["results_dir"] == tmp_path
-    assert asked["game"] == minatar.SCALE_GAMES and asked["reward"] == minatar.COMPARED_REWARDS
-    assert len(minatar.scale_runs()) == 40 and asked["results_dir"] == minatar.SCALE_RESULTS_DIR
+    monkeypatch.setattr(minatar, "SCALE_STEPS", 9_500)
+    assert [run.rows[-1]["steps"] for run in minatar.scale_runs(tmp_path)] == [10_000] * 40  # cut at the first row past 9,500
+    assert asked == dict(
+        experiment="minatar",
+        results_dir=tmp_path,
+        game=minatar.SCALE_GAMES,
+        reward=minatar.COMPARED_REWARDS,
+        seed=minatar.REPORTED_SEEDS,
+        differentiable_coef=0.0,
+        episode_end_target="final",
+    )
+    minatar.scale_runs()
+    assert asked["results_dir"] == minatar.SCALE_RESULTS_DIR
     made[cells[7]] = 9  # complete, but made to fewer steps than the scale curve's
-    with pytest.raises(ValueError, match="39 of the scale curve's 40 runs .* space_invaders disagreement no sticky seed 3"):
+    with pytest.raises(ValueError, match="39 of the scale curve's 40 runs .* is missing, the first space_invaders disagr"):
         minatar.scale_runs(tmp_path)
     del made[cells[0]]
-    with pytest.raises(ValueError, match="38 of .* disagreement sticky seed 1: make minatar-scale-results"):
+    with pytest.raises(ValueError, match="38 of .* 2 are missing, the first space_invaders disagreement sticky seed 1"):
+        minatar.scale_runs(tmp_path)
+    made[cells[0]], made[cells[7]] = 12, 12
+    original = load_runs
+
+    def doubled(experiment, results_dir=None, **where):
+        return [*original(experiment, results_dir, **where), _run(_rows([2.0] * 10), *cells[39])]
+
+    monkeypatch.setattr(minatar, "load_runs", doubled)
+    with pytest.raises(ValueError, match="40 of .* 1 is made twice, the first breakout prediction_error no sticky seed 5"):
         minatar.scale_runs(tmp_path)

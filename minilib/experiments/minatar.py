@@ -198,7 +198,8 @@ def claims_by_window(
 ) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     """The scale curve: `claims` on the scores of the episodes that ended in each window (start, stop] of `width`
     steps, for every window all the runs of the two rewards on `games` reached (runs the claims do not read, of other
-    rewards or games, do not shorten it): each claim's verdict at each budget. Written before the runs were extended."""
+    rewards or games, do not shorten it): each claim's verdict at each budget. Written before the scale curve's runs
+    were made."""
     compared = [run for run in runs if run.config.reward in COMPARED_REWARDS and run.config.game in games]
     return {
         (start, stop): claims(compared, games, partial(window_score, start=start, stop=stop))
@@ -306,16 +307,17 @@ def first_steps(runs: list[Run], steps: int) -> list[Run]:
 
 def grid_runs() -> list[Run]:
     """Notebook 03's grid (REPORTED_SEEDS, PPO alone, asked for an episode's final observation) from
-    data/results/minatar/, each run cut at the grid's length (`first_steps`): its Space Invaders and Breakout runs
-    were once taken on to 2,000,896 steps, and the grid's verdicts stay the ones made at GRID_STEPS."""
+    data/results/minatar/, each run cut at the grid's length (`first_steps`): its Space Invaders and Breakout runs go
+    on to 2,000,896 steps, and the grid's verdicts stay the ones made at GRID_STEPS."""
     runs = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
     return first_steps(runs, GRID_STEPS)
 
 
 def scale_runs(results_dir: Path | None = None) -> list[Run]:
     """The scale curve's 40 runs (`make minatar-scale-results`): SCALE_GAMES x COMPARED_REWARDS x sticky on and off x
-    REPORTED_SEEDS, PPO alone, made from their start to SCALE_STEPS into SCALE_RESULTS_DIR. Until every one of
-    them is complete at that length it raises, naming what is missing, so a curve is never read off part of the seeds."""
+    REPORTED_SEEDS, PPO alone, made from their start to SCALE_STEPS into SCALE_RESULTS_DIR, each cut at SCALE_STEPS.
+    Unless each of the 40 is there once and complete at that length it raises, naming the first missing or doubled
+    run, so that a curve is never read off part of the seeds."""
     folder = Path(results_dir or SCALE_RESULTS_DIR)
     runs = load_runs(
         "minatar",
@@ -327,14 +329,15 @@ def scale_runs(results_dir: Path | None = None) -> list[Run]:
         episode_end_target="final",
     )
     runs = [run for run in runs if run.rows[-1]["steps"] >= SCALE_STEPS]
-    made = {(run.config.game, run.config.reward, run.config.sticky, run.config.seed) for run in runs}
+    made = [(run.config.game, run.config.reward, run.config.sticky, run.config.seed) for run in runs]
     cells = [(g, r, s, seed) for g in SCALE_GAMES for r in COMPARED_REWARDS for s in (True, False) for seed in REPORTED_SEEDS]
-    missing = [cell for cell in cells if cell not in made]
-    if missing:
-        game, reward, sticky, seed = missing[0]
-        raise ValueError(
-            f"{len(cells) - len(missing)} of the scale curve's {len(cells)} runs reach {SCALE_STEPS:,} steps in {folder}, "
-            f"the first missing {game} {reward} {'sticky' if sticky else 'no sticky'} seed {seed}: "
-            "make minatar-scale-results makes the rest"
-        )
-    return runs
+    missing, doubled = [cell for cell in cells if cell not in made], [cell for cell in cells if made.count(cell) > 1]
+    for problem, found in (("missing", missing), ("made twice", doubled)):
+        if found:
+            game, reward, sticky, seed = found[0]
+            raise ValueError(
+                f"{len(set(made))} of the scale curve's {len(cells)} runs reach {SCALE_STEPS:,} steps in {folder}, and "
+                f"{len(found)} {'is' if len(found) == 1 else 'are'} {problem}, the first {game} {reward} "
+                f"{'sticky' if sticky else 'no sticky'} seed {seed}: make minatar-scale-results makes the missing ones"
+            )
+    return first_steps(runs, SCALE_STEPS)
