@@ -294,8 +294,8 @@ def action_effect_on_features(game: str, n_states: int = 300, seed: int = 0, bud
 
 
 def first_steps(runs: list[Run], steps: int) -> list[Run]:
-    """The runs cut after their first row that reaches `steps` agent steps: the grid's length of a run extended past
-    it, so that a verdict at that length stays the one the grid made."""
+    """The runs cut after their first row that reaches `steps` agent steps, so that a run made past a length is read
+    at that length (the grid's Space Invaders and Breakout runs go on to 2,000,896 steps)."""
     cut = []
     for run in runs:
         reached = next((i for i, row in enumerate(run.rows) if row["steps"] >= steps), None)

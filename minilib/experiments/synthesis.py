@@ -121,11 +121,6 @@ def scale_by_window() -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     return minatar.claims_by_window(minatar.scale_runs())
 
 
-def scale_letters() -> dict[str, str]:
-    """Each claim's verdict at each window of `scale_by_window`, one letter a window (statistics.VERDICT_LETTERS)."""
-    return minatar.letters_in_time(scale_by_window())
-
-
 def paper_verdicts() -> list[Verdict]:
     """Every claim of the paper that the course tests on runs of data/results/, with its verdict, by GROUPS."""
     verdicts = _noisy_tv() + _games() + _tabletop() + _ppo_term()
