@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test lint unit notebooks site student lab benchmark noisy-tv-results minatar-results minatar-scale-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
+.PHONY: setup run test lint unit notebooks site student lab benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
@@ -96,6 +96,15 @@ SCALE_STEPS ?= 3000000
 SCALE_WHERE = --results-dir data/results/scale --checkpoints-dir data/checkpoints/scale
 minatar-scale-results: $(STAMP)
 	$(PYTHON) -m minilib --budget course $(SCALE_WHERE) sweep minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)
+
+# notebook 09, why disagreement scores lower where nothing is random: the grid's settings on the fresh seeds 21-25 of
+# Space Invaders and Breakout (sticky off, then on), H1's forward models narrower and wider (sticky off), and H2's
+# tuning of each reward's settings on seeds 11-12, into a results folder of their own (data/results/causes/)
+CAUSES_WHERE = --results-dir data/results/causes --checkpoints-dir data/checkpoints/causes
+minatar-causes-results: $(STAMP)
+	for grid in minatar-causes minatar-causes-fit minatar-causes-tuning; do \
+	  $(PYTHON) -m minilib --budget course $(CAUSES_WHERE) sweep $$grid $(SWEEP_WHERE) -- --steps $(STEPS) || exit 1; \
+	done
 
 # notebook 03: the ALE runs (30), 1M frames each at the course sizes; FRAMES=4000000 extends every run
 FRAMES ?= 1000000

@@ -88,3 +88,33 @@ class IntrinsicRewardScaler:
     def scale(self) -> float:
         """What the rewards are divided by: the running std of the forward-filtered returns."""
         return float(np.sqrt(self.returns_stats.var + 1e-8))
+
+
+class RolloutStdScaler:
+    """Divide a rollout's intrinsic rewards by their own std over the rollout: a scale that forgets the past, so a
+    reward that shrinks as its models converge keeps the same spread, update after update (a tuning alternative to
+    the reference's running std, notebook 09's H2)."""
+
+    def __call__(self, rewards_time_major: np.ndarray) -> np.ndarray:
+        rewards_time_major = np.asarray(rewards_time_major, dtype=np.float64)
+        return rewards_time_major / np.sqrt(rewards_time_major.var() + 1e-8)
+
+
+class Unscaled:
+    """The intrinsic rewards as the reward module gives them (PPO's advantage is still normalised over the batch)."""
+
+    def __call__(self, rewards_time_major: np.ndarray) -> np.ndarray:
+        return np.asarray(rewards_time_major, dtype=np.float64)
+
+
+# how PPO scales the intrinsic reward before its GAE: the reference's running std of the forward-filtered return, the
+# rollout's own std, or not at all
+REWARD_NORMS = ("running_std", "rollout_std", "none")
+
+
+def reward_scaler(norm: str, gamma: float):
+    """The intrinsic-reward scaler called `norm` (one of REWARD_NORMS), a callable on rewards [T, n_envs]."""
+    scalers = {"running_std": lambda: IntrinsicRewardScaler(gamma), "rollout_std": RolloutStdScaler, "none": Unscaled}
+    if norm not in scalers:
+        raise ValueError(f"unknown reward normalisation {norm!r}: choose one of {', '.join(REWARD_NORMS)}")
+    return scalers[norm]()

@@ -6,11 +6,11 @@ one value head, V_int, as the reference's, so that the game's score reaches no p
 ext_coef > 0 (the maze's goal) it has a second, V_ext, for the episodic extrinsic return, and the advantage
 ext_coef * A_ext + int_coef * A_int is that of the total reward ext_coef * r_ext + int_coef * r_int with each
 part discounted over its own horizon. The intrinsic reward is scaled by the running std of its
-forward-filtered return (`normalize.IntrinsicRewardScaler`), and the reward module is trained on every
-minibatch of every rollout, alongside the policy, as the reference trains it jointly with the PPO loss.
-With `differentiable_coef` > 0 the policy's loss also ascends the disagreement of its own straight-through
-action (paper section 5.3 A, Enduro; `differentiable.balanced_disagreement_term`): the gradient through the
-ensemble that PPO alone does not use.
+forward-filtered return (`normalize.IntrinsicRewardScaler`; `reward_norm` picks another of `normalize.REWARD_NORMS`),
+and the reward module is trained on every minibatch of every rollout, alongside the policy, as the reference trains
+it jointly with the PPO loss. With `differentiable_coef` > 0 the policy's loss also ascends the disagreement of its
+own straight-through action (paper section 5.3 A, Enduro; `differentiable.balanced_disagreement_term`): the gradient
+through the ensemble that PPO alone does not use.
 
 What CleanRL's `ppo_atari.py` does and this PPO does not, each as the authors' code (openai/large-scale-curiosity's
 `cppo_agent.py`, which the paper's code builds on) does not:
@@ -31,6 +31,7 @@ from typing import Callable
 import gymnasium as gym
 import numpy as np
 import torch
+from scipy.stats import rankdata
 from torch import nn
 from torch.distributions import Categorical
 from tqdm.auto import tqdm
@@ -39,10 +40,11 @@ from minilib import budget, differentiable
 from minilib.envs.vector import step_values
 from minilib.memory import keep_freed_memory
 from minilib.nets import ConvTrunk, Standardize, mlp
-from minilib.normalize import IntrinsicRewardScaler, observation_mean_std
+from minilib.normalize import REWARD_NORMS, observation_mean_std, reward_scaler
 from minilib.rewards import IntrinsicReward, RolloutFeatures, rollout_features, rollout_rewards
 from minilib.seeding import derived_seeds, seed_everything
 from minilib.seeding import device as pick_device
+from minilib.visits import StateVisits
 
 # What the reward module is given as s' at the step where an episode ends: "final", the episode's real last
 # observation; "reset", the next episode's first, as the authors' code does (its vector env resets in the step and
@@ -87,6 +89,7 @@ class PPOConfig:
     channels_last: bool = True  # the policy CNN's tensors in NHWC layout (faster convolutions on the CPU; same numbers)
     bf16: bool = False  # the networks' passes under bfloat16 autocast, the reward in fp32 (fast with AMX, and on GPUs)
     episode_end_target: str = "final"  # s' where an episode ends, for the reward: one of EPISODE_END_TARGETS
+    reward_norm: str = "running_std"  # how r_int is scaled before its GAE: the reference's (normalize.REWARD_NORMS)
 
     def __post_init__(self):
         if self.batch_size % self.n_minibatches:
@@ -102,6 +105,8 @@ class PPOConfig:
             raise ValueError(
                 f"unknown episode_end_target {self.episode_end_target!r}: choose one of {', '.join(EPISODE_END_TARGETS)}"
             )
+        if self.reward_norm not in REWARD_NORMS:
+            raise ValueError(f"unknown reward_norm {self.reward_norm!r}: choose one of {', '.join(REWARD_NORMS)}")
 
     @property
     def batch_size(self) -> int:
@@ -239,7 +244,8 @@ class PPOTrainer:
                 f"differentiable_coef needs a reward differentiable in the action alone "
                 f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}"
             )
-        self.scaler = IntrinsicRewardScaler(config.gamma_int)
+        self.scaler = reward_scaler(config.reward_norm, config.gamma_int)
+        self.visits = StateVisits()
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
         self.history: list[dict] = []
@@ -265,7 +271,7 @@ class PPOTrainer:
         rollout = self.collect()  # 1. n_steps in every env
         with clock.part():
             r_int, features = self.intrinsic_rewards(rollout)  # 2. the reward module scores every transition
-        r_int_scaled = self.scaler(r_int).astype(np.float32)  # divided by the running std of its forward-filtered return
+        r_int_scaled = self.scaler(r_int).astype(np.float32)  # the reference divides by its return's running std
         targets = self.advantages_and_returns(rollout, r_int_scaled)  # 3. the two GAEs, combined and normalised
         flat, logged = rollout.flattened(), defaultdict(list)
         for epoch in range(cfg.epochs):
@@ -276,9 +282,10 @@ class PPOTrainer:
                         losses.update(self.reward_step(flat, features, index))  # 5. the reward module learns too
                 for name, value in losses.items():
                     logged[name].append(value)
+        r_int_after = self.rescored(rollout, features)
         self.updates_done += 1
         self.steps_done += cfg.batch_size
-        return self._log(rollout, r_int, r_int_scaled, logged, clock)
+        return self._log(rollout, r_int, r_int_scaled, r_int_after, logged, clock)
 
     def collect(self) -> Rollout:
         """1. One rollout of n_steps in every env."""
@@ -412,8 +419,24 @@ class PPOTrainer:
             rows = torch.as_tensor(index, device=features.obs.device)
             return self.reward.update_from_features(features.obs[rows], flat.action[index], features.next_obs[rows])
 
+    def rescored(self, rollout: Rollout, features: RolloutFeatures | None) -> np.ndarray | None:
+        """The rollout's r_int again, [T, N], from the reward module as this update left it (on the features taken
+        before it): how far one update moves each transition's reward. Under a forked RNG, so that a reward that
+        samples (dropout) leaves training's random stream as it was."""
+        if self.reward is None:
+            return None
+        T, N = rollout.action.shape
+        with torch.random.fork_rng(devices=[]):
+            return rollout_rewards(self.reward, features, rollout.action.reshape(T * N)).reshape(T, N)
+
     def _log(
-        self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, logged: dict[str, list[float]], clock: Stopwatch
+        self,
+        rollout: Rollout,
+        r_int: np.ndarray,
+        r_int_scaled: np.ndarray,
+        r_int_after: np.ndarray | None,
+        logged: dict[str, list[float]],
+        clock: Stopwatch,
     ) -> dict[str, float]:
         returns = rollout.episode_returns
         row = {
@@ -428,7 +451,11 @@ class PPOTrainer:
             "reward_module_share": clock.inside / clock.total,
         }
         if rollout.sticky is not None:
-            row |= rewards_on_sticky_transitions(rollout.sticky, r_int, r_int_scaled)
+            row |= rewards_on_marked_transitions("sticky", rollout.sticky, r_int, r_int_scaled)
+        row |= rewards_on_marked_transitions("scoring", rollout.reward_ext != 0, r_int, r_int_scaled)
+        if r_int_after is not None:
+            row |= reward_signal_and_noise(r_int, r_int_after)
+        row |= self.visits.add(rollout.obs.reshape(-1, *self.obs_shape))
         self.history.append(row)
         return row
 
@@ -476,20 +503,40 @@ def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tu
     return observation_mean_std(np.concatenate(seen))
 
 
-def rewards_on_sticky_transitions(sticky: np.ndarray, r_int: np.ndarray, r_int_scaled: np.ndarray) -> dict[str, float]:
-    """The share of transitions whose action sticky actions replaced, and the mean intrinsic reward (raw and scaled)
-    on those and on the others: where the paper's argument lives (section 3: prediction error keeps paying for
-    the randomness of an outcome, disagreement stops once the models agree on its mean). NaN where none is marked."""
+def rewards_on_marked_transitions(
+    kind: str, marked: np.ndarray, r_int: np.ndarray, r_int_scaled: np.ndarray
+) -> dict[str, float]:
+    """The share of the rollout's transitions that `marked` picks out, and the mean intrinsic reward (raw and scaled)
+    on those and on the others, under `kind`'s names (NaN where none is marked):
+    - "sticky", the transitions whose action sticky actions replaced: where the paper's argument lives (section 3:
+      prediction error keeps paying for a random outcome, disagreement stops once the models agree on its mean);
+    - "scoring", those whose game score changed (r_ext != 0): the complex events of a deterministic game, where a
+      model's residual error, not randomness, may keep prediction error paying (notebook 09's H1)."""
 
     def mean(values: np.ndarray, where: np.ndarray) -> float:
         return float(values[where].mean()) if where.any() else float("nan")
 
     return {
-        "sticky_share": float(sticky.mean()),
-        "intrinsic_reward_sticky": mean(r_int, sticky),
-        "intrinsic_reward_not_sticky": mean(r_int, ~sticky),
-        "intrinsic_reward_scaled_sticky": mean(r_int_scaled, sticky),
-        "intrinsic_reward_scaled_not_sticky": mean(r_int_scaled, ~sticky),
+        f"{kind}_share": float(marked.mean()),
+        f"intrinsic_reward_{kind}": mean(r_int, marked),
+        f"intrinsic_reward_not_{kind}": mean(r_int, ~marked),
+        f"intrinsic_reward_scaled_{kind}": mean(r_int_scaled, marked),
+        f"intrinsic_reward_scaled_not_{kind}": mean(r_int_scaled, ~marked),
+    }
+
+
+def reward_signal_and_noise(before: np.ndarray, after: np.ndarray) -> dict[str, float]:
+    """How well a rollout's rewards tell its transitions apart against how much one update moves them: the std of
+    r_int across the rollout's transitions (the signal PPO ranks states by), the std of each transition's change
+    over the update (the noise a ranking must survive), and the rank correlation of the two scorings (notebook
+    09's H3: a reward whose members converge may keep its spread below its update-to-update noise)."""
+    before, after = np.asarray(before, dtype=np.float64).ravel(), np.asarray(after, dtype=np.float64).ravel()
+    ranks_before, ranks_after = rankdata(before), rankdata(after)  # tied rewards (repeated transitions) share a rank
+    ranked = ranks_before.std() > 0 and ranks_after.std() > 0
+    return {
+        "reward_spread": float(before.std()),
+        "reward_update_change": float((after - before).std()),
+        "reward_rank_correlation": float(np.corrcoef(ranks_before, ranks_after)[0, 1]) if ranked else float("nan"),
     }
 
 

@@ -26,6 +26,7 @@ from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
 from minilib.experiments.results import RESULTS_DIR, Run, load_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
+from minilib.normalize import REWARD_NORMS
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
 MINATAR_POLICY = dict(conv=MINATAR_CONV, hidden=128)  # and one hidden layer of 128 units (Young & Tian 2019)
@@ -45,6 +46,26 @@ DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6,
 DIFFERENTIABLE_WEIGHTS, DIFFERENTIABLE_TUNING_SEEDS = (0.01, 0.1, 1.0), (0,)
 TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose on the committed tuning runs (notebook 06 prints them)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
+# notebook 09, why disagreement scores lower where nothing is random: its runs in a folder of their own (the Makefile's
+# CAUSES_WHERE), on the scale curve's games, fresh seeds that no earlier run used, tuning seeds apart from them
+CAUSES_RESULTS_DIR = RESULTS_DIR / "causes"
+CAUSES_SEEDS, CAUSES_TUNING_SEEDS = (21, 22, 23, 24, 25), (11, 12)
+CAUSES_WINDOW = 100_000  # the last window of a run's GRID_STEPS is each claim's primary window
+FIT_WIDTHS = (32, 128, 512)  # H1's decisive test: the forward models' width, worse and better than the grid's 128
+# H2: each reward's own settings, one at a time from the grid's (the first of each), on the tuning seeds
+TUNING_GRID = {
+    "reward_lr": (1e-3, 3e-4, 3e-3),
+    "reward_norm": ("running_std", "rollout_std", "none"),
+    "ent_coef": (0.001, 0.003, 0.01),
+}
+# the settings a run of notebook 09's tests may change from the budget's (its fit and its tuning), each with its part of
+# the run's name and whether it is PPO's (the config's `ppo`) or the reward module's
+VARIED_SETTINGS = {
+    "forward_hidden": ("hidden", False),
+    "reward_lr": ("rewardlr", False),
+    "ent_coef": ("ent", True),
+    "reward_norm": ("norm-", True),
+}
 
 
 @dataclass
@@ -73,6 +94,61 @@ class MinAtarConfig(GameExplorationConfig):
     @property
     def sticky_probability(self) -> float:
         return STICKY_PROBABILITY if self.sticky else 0.0
+
+    def varied(self) -> dict[str, object]:
+        """The settings of VARIED_SETTINGS that differ from the budget's, by their part of the run's name."""
+        default = type(self).for_budget(self.budget, game=self.game, reward=self.reward)
+        found = {}
+        for field, (part, in_ppo) in VARIED_SETTINGS.items():
+            value, usual = (
+                (self.ppo.get(field, getattr(default.ppo_config(), field)), getattr(default.ppo_config(), field))
+                if in_ppo
+                else (getattr(self, field), getattr(default, field))
+            )
+            if value != usual:
+                found[part] = value
+        return found
+
+    @property
+    def run_name(self) -> str:
+        """The grid's name for the run, with each setting of VARIED_SETTINGS that differs from the budget's before the
+        sticky part (breakout-disagreement-hidden512-nosticky-seed21), so that a variant never takes a run's place."""
+        name = super().run_name
+        parts = "".join(
+            f"-{part}{value:g}" if isinstance(value, float) else f"-{part}{value}" for part, value in self.varied().items()
+        )
+        head, _, tail = name.rpartition("-sticky-" if self.sticky else "-nosticky-")
+        return f"{head}{parts}-{'sticky' if self.sticky else 'nosticky'}-{tail}"
+
+    @classmethod
+    def add_flags(cls, parser) -> None:
+        super().add_flags(parser)
+        parser.add_argument(
+            "--forward-hidden",
+            type=command.at_least(1),
+            default=None,
+            help="width of each forward model (default: the budget's, 128)",
+        )
+        parser.add_argument(
+            "--reward-lr", type=command.step_size, default=None, help="Adam learning rate of the reward module (default 0.001)"
+        )
+        parser.add_argument("--ent-coef", type=command.coefficient, default=None, help="PPO's entropy bonus (default 0.001)")
+        parser.add_argument(
+            "--reward-norm",
+            choices=REWARD_NORMS,
+            default=None,
+            help="how the intrinsic reward is scaled: by the running std of its return (the reference's, default), by "
+            "the rollout's std, or not at all",
+        )
+
+    @classmethod
+    def settings_from_flags(cls, flags) -> dict:
+        settings = {
+            **super().settings_from_flags(flags),
+            **command.given(flags, forward_hidden="forward_hidden", reward_lr="reward_lr"),
+        }
+        ppo_settings = command.given(flags, ent_coef="ent_coef", reward_norm="reward_norm")
+        return {**settings, "ppo": ppo_settings} if ppo_settings else settings
 
 
 class MinAtarRun(PPORun):
@@ -219,17 +295,24 @@ def letters_in_time(
     }
 
 
-def sticky_reward_ratio(rows: list[dict], start: float, stop: float) -> float:
-    """The mean raw intrinsic reward of the transitions whose action sticky actions replaced over that of the others,
-    in steps (start, stop] (each row's two means weighted by its transitions of each kind)."""
+def marked_reward_ratio(rows: list[dict], start: float, stop: float, kind: str = "sticky") -> float:
+    """The mean raw intrinsic reward of the transitions of `kind` ("sticky": those whose action sticky actions
+    replaced; "scoring": those whose game score changed, `ppo.rewards_on_marked_transitions`) over that of the
+    others, in steps (start, stop] (each row's two means weighted by its transitions of each kind)."""
     inside = [r for r in rows if start < r["steps"] <= stop]
     if not inside:
         raise ValueError(f"no row in steps ({start:.0f}, {stop:.0f}]")
-    share = np.array([r["sticky_share"] for r in inside], dtype=float)
+    if f"{kind}_share" not in inside[0]:
+        raise ValueError(f"the rows do not log the reward on {kind} transitions: runs made before it was logged")
+    share = np.array([r[f"{kind}_share"] for r in inside], dtype=float)
     if share.sum() == 0:
-        raise ValueError("no transition was replaced by a sticky action: the mechanism needs sticky runs")
-    on, off = (np.array([r[f"intrinsic_reward_{kind}"] for r in inside], dtype=float) for kind in ("sticky", "not_sticky"))
+        raise ValueError(f"no transition was {kind} in steps ({start:.0f}, {stop:.0f}]")
+    on, off = (np.array([r[f"intrinsic_reward_{part}{kind}"] for r in inside], dtype=float) for part in ("", "not_"))
     return float(((np.nan_to_num(on) * share).sum() / share.sum()) / ((off * (1 - share)).sum() / (1 - share).sum()))
+
+
+sticky_reward_ratio = partial(marked_reward_ratio, kind="sticky")  # section 3's mechanism (notebook 08)
+scoring_reward_ratio = partial(marked_reward_ratio, kind="scoring")  # the scoring events' pull (notebook 09's H1)
 
 
 def mechanism_claims(

@@ -41,6 +41,20 @@ def _tabletop(table: str, method: str, seed: int, *flags: str) -> list[str]:
     return ["tabletop", "--table", table, "--method", method, "--seed", str(seed), "--samples", "1000", *flags]
 
 
+def _flag(setting: str, value) -> list[str]:
+    return [f"--{setting.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
+
+
+def _causes(sticky: str, seeds, *flags: str) -> list[list[str]]:
+    """Notebook 09's runs of one setting: the scale curve's games x both rewards x `seeds`."""
+    return [
+        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s), *flags]
+        for g in minatar.SCALE_GAMES
+        for r in minatar.COMPARED_REWARDS
+        for s in seeds
+    ]
+
+
 # seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept
 ATARI_SEEDS, ENDURO_SEEDS = (2, 3, 4), (1, 2)
 ATARI_RUNS = [
@@ -101,6 +115,24 @@ GRIDS: dict[str, list[list[str]]] = {
         for s in minatar.REPORTED_SEEDS
         for sticky in ("--sticky", "--no-sticky")
         for r in ("disagreement", "prediction_error")
+    ],
+    # notebook 09, why disagreement scores lower where nothing is random (the Makefile's minatar-causes-results, into
+    # data/results/causes/): the grid's settings on fresh seeds, sticky off first ...
+    "minatar-causes": _causes("--no-sticky", minatar.CAUSES_SEEDS) + _causes("--sticky", minatar.CAUSES_SEEDS),
+    # ... H1's decisive test, the forward models narrower and wider on the same seeds, sticky off ...
+    "minatar-causes-fit": [
+        argv
+        for width in minatar.FIT_WIDTHS
+        if width != minatar.MinAtarConfig.for_budget("course").forward_hidden
+        for argv in _causes("--no-sticky", minatar.CAUSES_SEEDS, "--forward-hidden", str(width))
+    ],
+    # ... and H2's tuning: each reward's settings one at a time on the tuning seeds, sticky off
+    "minatar-causes-tuning": _causes("--no-sticky", minatar.CAUSES_TUNING_SEEDS)
+    + [
+        argv
+        for setting, values in minatar.TUNING_GRID.items()
+        for value in values[1:]
+        for argv in _causes("--no-sticky", minatar.CAUSES_TUNING_SEEDS, *_flag(setting, value))
     ],
     # notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [

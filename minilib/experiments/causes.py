@@ -1,0 +1,220 @@
+"""Why disagreement scores lower than prediction error where nothing is random (notebook 09): three hypotheses, each
+a measurement and a verdict rule written before the runs that test it (`make minatar-causes-results`).
+
+The sanity check of section 5.1 says that on a deterministic game disagreement explores as well as prediction error;
+on MinAtar Space Invaders and Breakout (sticky off) it scores lower (notebooks 03 and 08). Each hypothesis is read at
+the primary window, the last CAUSES_WINDOW steps of runs of GRID_STEPS, as Welch 95% intervals over the fresh seeds
+CAUSES_SEEDS (`statistics`):
+
+- H1, prediction error is paid for what the forward model cannot fit: the scoring events (r_ext != 0) are the hardest
+  transitions to predict, and prediction error keeps paying for its model's residual error on them, where members
+  fitted to the same data agree. Measured by each reward's raw reward on scoring transitions over its reward on the
+  others (`minatar.scoring_reward_ratio`); decided by the forward models made narrower and wider in both arms.
+- H2, the shared settings favour one reward: each reward's own settings tuned alike on the tuning seeds.
+- H3, disagreement's signal fades into noise: the spread of the reward across a rollout's transitions against how
+  far one update moves it, the policy's entropy, and the distinct game states of a rollout.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from minilib import statistics
+from minilib.experiments.minatar import (
+    CAUSES_RESULTS_DIR,
+    CAUSES_SEEDS,
+    CAUSES_TUNING_SEEDS,
+    CAUSES_WINDOW,
+    COMPARED_REWARDS,
+    FIT_WIDTHS,
+    GRID_STEPS,
+    SCALE_GAMES,
+    TUNING_GRID,
+    VARIED_SETTINGS,
+    MinAtarConfig,
+    final_score,
+    first_steps,
+    scoring_reward_ratio,
+    window_score,
+)
+from minilib.experiments.results import Run, load_runs
+
+PRIMARY_WINDOW = (GRID_STEPS - CAUSES_WINDOW, GRID_STEPS)  # each claim's one primary test: the runs' last window
+MARGIN_SHARE = 0.1  # H2's "as good as": within this share of the gap between a random agent and the better arm
+
+
+def causes_runs(results_dir: Path | None = None, seeds: tuple[int, ...] = CAUSES_SEEDS) -> list[Run]:
+    """Notebook 09's complete runs on `seeds` from data/results/causes/ (every setting), each cut at GRID_STEPS."""
+    runs = load_runs(
+        "minatar",
+        results_dir=Path(results_dir or CAUSES_RESULTS_DIR),
+        game=SCALE_GAMES,
+        reward=COMPARED_REWARDS,
+        seed=seeds,
+        differentiable_coef=0.0,
+        episode_end_target="final",
+    )
+    return first_steps(runs, GRID_STEPS)
+
+
+def cell(runs: list[Run], game: str, reward: str, sticky: bool, value: Callable[[list[dict]], float], **varied) -> list[float]:
+    """`value(rows)` of the runs of one cell, in the order of their seeds: the runs whose settings differ from the
+    budget's in `varied` alone (its keys the parts of `MinAtarConfig.varied`, e.g. hidden=512; none: the grid's)."""
+    found = sorted(
+        (r for r in runs if (r.config.game, r.config.reward, r.config.sticky) == (game, reward, sticky)),
+        key=lambda r: r.config.seed,
+    )
+    return [value(r.rows) for r in found if r.config.varied() == varied]
+
+
+def window_mean(rows: list[dict], column: str, start: float = PRIMARY_WINDOW[0], stop: float = PRIMARY_WINDOW[1]) -> float:
+    """The mean of `column` over the rows of steps (start, stop]."""
+    values = [float(r[column]) for r in rows if start < r["steps"] <= stop]
+    if not values:
+        raise ValueError(f"no row in steps ({start:.0f}, {stop:.0f}]")
+    return float(np.mean(values))
+
+
+def signal_to_noise(rows: list[dict], start: float = PRIMARY_WINDOW[0], stop: float = PRIMARY_WINDOW[1]) -> float:
+    """H3's quantity: the mean over the rows of (start, stop] of the reward's spread across a rollout's transitions
+    over the spread of its change in the update that followed (`ppo.reward_signal_and_noise`)."""
+    inside = [r for r in rows if start < r["steps"] <= stop]
+    if not inside:
+        raise ValueError(f"no row in steps ({start:.0f}, {stop:.0f}]")
+    return float(np.mean([r["reward_spread"] / r["reward_update_change"] for r in inside]))
+
+
+def scoring_claims(runs: list[Run], sticky: bool = False, window: tuple[float, float] = PRIMARY_WINDOW) -> dict:
+    """H1's measurement at `window`: each reward's scoring ratio against 1, and "prediction error pays more for the
+    scoring transitions than disagreement does", PE's ratio - D's, against 0 (H1: above)."""
+    ratio = partial(scoring_reward_ratio, start=window[0], stop=window[1])
+    found = {}
+    for game in SCALE_GAMES:
+        ratios = {reward: cell(runs, game, reward, sticky, ratio) for reward in COMPARED_REWARDS}
+        for reward, values in ratios.items():
+            found[f"{game} {reward}: scoring / other reward"] = statistics.mean(values)
+        found[f"{game}: PE ratio - D ratio"] = statistics.difference(ratios["prediction_error"], ratios["disagreement"])
+    return found
+
+
+def fit_claims(runs: list[Run], narrow: int = FIT_WIDTHS[0], wide: int = FIT_WIDTHS[-1]) -> dict:
+    """H1's decisive test, sticky off, the forward models `wide` against `narrow` at the primary window:
+    - "forward loss, wide - narrow" of each reward: below 0 where the wider models fit better (the test's premise);
+    - "PE scoring ratio, wide - narrow": H1 predicts below 0;
+    - "D - PE score, wide - narrow": H1 predicts above 0 (prediction error's lead falls as its model fits better)."""
+    loss = partial(window_mean, column="forward_loss")
+    ratio = partial(scoring_reward_ratio, start=PRIMARY_WINDOW[0], stop=PRIMARY_WINDOW[1])
+    score = partial(window_score, start=PRIMARY_WINDOW[0], stop=PRIMARY_WINDOW[1])
+    found = {}
+    for game in SCALE_GAMES:
+        at = {
+            (reward, width): {
+                name: cell(
+                    runs, game, reward, False, value, **({} if width == MinAtarConfig.forward_hidden else {"hidden": width})
+                )
+                for name, value in (("loss", loss), ("ratio", ratio), ("score", score))
+            }
+            for reward in COMPARED_REWARDS
+            for width in (narrow, wide)
+        }
+        for reward in COMPARED_REWARDS:
+            found[f"{game} {reward}: forward loss, wide - narrow"] = statistics.difference(
+                at[reward, wide]["loss"], at[reward, narrow]["loss"]
+            )
+        found[f"{game}: PE scoring ratio, wide - narrow"] = statistics.difference(
+            at["prediction_error", wide]["ratio"], at["prediction_error", narrow]["ratio"]
+        )
+        found[f"{game}: D - PE score, wide - narrow"] = statistics.change_of_difference(
+            at["disagreement", wide]["score"],
+            at["prediction_error", wide]["score"],
+            at["disagreement", narrow]["score"],
+            at["prediction_error", narrow]["score"],
+        )
+    return found
+
+
+def h1_verdict(measured: dict, fit: dict, game: str) -> str:
+    """H1 on `game`, by the rule written before its runs: "open" unless the wider models fit better in both arms;
+    "refuted" where prediction error's scoring ratio rises with the fit, or disagreement's score falls behind
+    further; "supported" where PE pays more for scoring transitions than D, and with the better fit PE's ratio
+    falls and D's score gains on PE's; "open" otherwise."""
+    if any(fit[f"{game} {reward}: forward loss, wide - narrow"].above(0) != "reversed" for reward in COMPARED_REWARDS):
+        return "open"
+    ratio_change = fit[f"{game}: PE scoring ratio, wide - narrow"].above(0)
+    lead_change = fit[f"{game}: D - PE score, wide - narrow"].above(0)
+    if ratio_change == "supported" or lead_change == "reversed":
+        return "refuted"
+    if measured[f"{game}: PE ratio - D ratio"].above(0) == "supported" and (ratio_change, lead_change) == (
+        "reversed",
+        "supported",
+    ):
+        return "supported"
+    return "open"
+
+
+def tuned_settings(runs: list[Run], reward: str, seeds: tuple[int, ...] = CAUSES_TUNING_SEEDS) -> dict[str, object]:
+    """H2's choice for `reward`, made on the tuning runs (sticky off, `seeds`): for each setting of TUNING_GRID, one at
+    a time from the grid's, the value whose runs have the highest final score summed over the games and averaged
+    over the seeds, ties to the grid's value (the first)."""
+    chosen = {}
+    for setting, values in TUNING_GRID.items():
+        totals = []
+        for i, value in enumerate(values):
+            varied = {} if i == 0 else {VARIED_SETTINGS[setting][0]: value}
+            per_game = [cell(runs, game, reward, False, final_score, **varied) for game in SCALE_GAMES]
+            if any(len(scores) != len(seeds) for scores in per_game):
+                raise ValueError(
+                    f"H2's tuning of {reward} lacks runs of {setting}={value} on seeds {seeds}: "
+                    "make minatar-causes-results makes them"
+                )
+            totals.append(sum(np.mean(scores) for scores in per_game))
+        chosen[setting] = values[int(np.argmax(totals))]  # argmax takes the first of equal totals
+    return chosen
+
+
+def h2_verdict(tuned_gap: statistics.Interval, margin: float) -> str:
+    """H2 on one game from D - PE of the tuned arms (sticky off, fresh seeds), by the rule written before its runs:
+    "refuted" where the tuned disagreement still scores lower (the interval below 0); "supported" where it scores
+    as well (the interval above -margin, `MARGIN_SHARE` of the gap between a random agent and the better arm);
+    "open" otherwise."""
+    if tuned_gap.high < 0:
+        return "refuted"
+    return "supported" if tuned_gap.low > -margin else "open"
+
+
+def signal_claims(runs: list[Run], sticky: bool = False, first: tuple[float, float] = (0, CAUSES_WINDOW)) -> dict:
+    """H3's measurements at the primary window (sticky off unless told), D against PE:
+    - "D SNR - PE SNR" (`signal_to_noise`): H3 predicts below 0;
+    - "D SNR, last - first window" (each seed's change, paired): H3 predicts below 0;
+    - "D - PE distinct states a rollout": H3 predicts below 0;
+    - "D - PE entropy": the policy's entropy, shown beside them."""
+    found = {}
+    last = PRIMARY_WINDOW
+    for game in SCALE_GAMES:
+        snr = {reward: cell(runs, game, reward, sticky, signal_to_noise) for reward in COMPARED_REWARDS}
+        early = cell(runs, game, "disagreement", sticky, partial(signal_to_noise, start=first[0], stop=first[1]))
+        found[f"{game}: D SNR - PE SNR"] = statistics.difference(snr["disagreement"], snr["prediction_error"])
+        found[f"{game}: D SNR, last - first window"] = statistics.mean(np.subtract(snr["disagreement"], early))
+        for name, column in (("distinct states a rollout", "distinct_states"), ("entropy", "entropy")):
+            value = partial(window_mean, column=column, start=last[0], stop=last[1])
+            found[f"{game}: D - PE {name}"] = statistics.difference(
+                *(cell(runs, game, reward, sticky, value) for reward in COMPARED_REWARDS)
+            )
+    return found
+
+
+def h3_verdict(found: dict, game: str) -> str:
+    """H3 on `game`, by the rule written before its runs: "refuted" where disagreement's SNR is above prediction
+    error's, or rises over training; "supported" where its SNR is below PE's, falls over training, and its rollouts
+    hold fewer distinct states; "open" otherwise."""
+    lower, falls, fewer = (
+        found[f"{game}: {name}"].above(0)
+        for name in ("D SNR - PE SNR", "D SNR, last - first window", "D - PE distinct states a rollout")
+    )
+    if "supported" in (lower, falls):
+        return "refuted"
+    return "supported" if (lower, falls, fewer) == ("reversed",) * 3 else "open"
