@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from minilib.ppo import clipped_surrogate_loss, gae
+from minilib.ppo import clipped_surrogate_loss, gae, reward_ratio_on
 from minilib.rewards import disagreement
 from minilib.statistics import Interval
 
@@ -701,4 +701,53 @@ def check_two_step_disagreement(candidate: Callable) -> CheckResult:
             "Not yet: the values differ. Step 0: a_0 = straight_through(policy(x_0)), predictions "
             "of the ensemble, their disagreement; x_1 = their mean; step 1 the same from x_1.",
         )
+    )
+
+
+# --- notebook 09: why disagreement scores lower where nothing is random ---
+def _scoring_cases() -> list[tuple[np.ndarray, np.ndarray]]:
+    """Rollouts [T, N] of rewards and scores: a score that also falls (a negative r_ext), scoring steps paid more."""
+    rng = np.random.default_rng(9)
+    cases = []
+    for scale in (1.0, 0.01):
+        r_ext = rng.choice([0.0, 0.0, 0.0, 1.0, -1.0], size=(16, 4))
+        r_int = scale * (rng.exponential(size=(16, 4)) + 2.0 * (r_ext != 0))
+        cases.append((r_int, r_ext))
+    return cases
+
+
+SCORING_MISTAKES: dict[str, tuple[Callable[[np.ndarray, np.ndarray], float], str]] = {
+    "the other way up": (
+        lambda r, e: r[e == 0].mean() / r[e != 0].mean(),
+        "that is the others' mean over the scoring transitions' mean: the scoring transitions go on top.",
+    ),
+    "gains only": (
+        lambda r, e: r[e > 0].mean() / r[e <= 0].mean(),
+        "a score that falls (r_ext = -1) is a scoring event too: mark every transition whose r_ext is not 0.",
+    ),
+    "over the whole mean": (
+        lambda r, e: r[e != 0].mean() / r.mean(),
+        "that divides by the mean over every transition, the scoring ones included: divide by the others' mean.",
+    ),
+    "a difference": (
+        lambda r, e: r[e != 0].mean() - r[e == 0].mean(),
+        "a difference depends on the reward's scale, which shrinks as the models learn: take the ratio.",
+    ),
+}
+
+
+def check_scoring_ratio(candidate: Callable[[np.ndarray, np.ndarray], float]) -> CheckResult:
+    """Check a learner's `candidate(r_int, r_ext) -> float`: one rollout's mean intrinsic reward on the transitions
+    whose score changed over its mean on the others (`ppo.reward_ratio_on` of r_ext != 0)."""
+
+    def scoring_ratio(r_int: np.ndarray, r_ext: np.ndarray) -> float:
+        return reward_ratio_on(r_ext != 0, r_int)
+
+    return _check_formula(
+        candidate,
+        _scoring_cases(),
+        scoring_ratio,
+        SCORING_MISTAKES,
+        lambda answer, r, e: f"Not yet: on a rollout whose ratio is {scoring_ratio(r, e):.4f} yours gives {answer:.4f}.",
+        "Correct: above 1, the reward pays more for a transition that changed the score than for the others.",
     )

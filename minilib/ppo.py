@@ -265,12 +265,15 @@ class PPOTrainer:
                 bar.set_postfix(steps=row["steps"], sps=int(row["steps_per_second"]))
         return self.history
 
-    def run_update(self) -> dict[str, float]:
-        """One PPO update, in CleanRL's order; returns the logged row."""
+    def run_update(self, observe: Callable[[Rollout, np.ndarray], None] | None = None) -> dict[str, float]:
+        """One PPO update, in CleanRL's order; returns the logged row. `observe(rollout, r_int)`, where given, sees
+        each transition's reward as the module gave it (a notebook's live measurement)."""
         cfg, clock = self.config, Stopwatch()
         rollout = self.collect()  # 1. n_steps in every env
         with clock.part():
             r_int, features = self.intrinsic_rewards(rollout)  # 2. the reward module scores every transition
+        if observe is not None:
+            observe(rollout, r_int)
         r_int_scaled = self.scaler(r_int).astype(np.float32)  # the reference divides by its return's running std
         targets = self.advantages_and_returns(rollout, r_int_scaled)  # 3. the two GAEs, combined and normalised
         flat, logged = rollout.flattened(), defaultdict(list)
@@ -523,6 +526,15 @@ def rewards_on_marked_transitions(
         f"intrinsic_reward_scaled_{kind}": mean(r_int_scaled, marked),
         f"intrinsic_reward_scaled_not_{kind}": mean(r_int_scaled, ~marked),
     }
+
+
+def reward_ratio_on(marked: np.ndarray, r_int: np.ndarray) -> float:
+    """The mean intrinsic reward of the transitions that `marked` picks out over that of the others (NaN where
+    either side is empty): how much more a reward pays for, say, a transition that changed the score."""
+    marked, r_int = np.asarray(marked, dtype=bool), np.asarray(r_int, dtype=np.float64)
+    if not marked.any() or marked.all():
+        return float("nan")
+    return float(r_int[marked].mean() / r_int[~marked].mean())
 
 
 def reward_signal_and_noise(before: np.ndarray, after: np.ndarray) -> dict[str, float]:

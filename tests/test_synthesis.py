@@ -1,4 +1,4 @@
-"""The synthesis of notebook 09: what each verdict reads as against the paper, and notebook 01's claims as intervals."""
+"""The synthesis of notebook 10: what each verdict reads as against the paper, and notebook 01's claims as intervals."""
 
 import numpy as np
 

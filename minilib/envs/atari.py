@@ -60,7 +60,7 @@ def make_atari(
     render_mode: str | None = None,
     noop_starts: bool = True,
 ) -> gym.Env:
-    """One Atari env with REFERENCE.md's pipeline; observations uint8 [frame_stack, 84, 84].
+    """One Atari env with the authors' pipeline (the module's docstring); observations uint8 [frame_stack, 84, 84].
 
     `sticky=False` gives the nearly deterministic game of the paper's sanity check, whose only randomness is
     then the number of no-ops that start each episode (`noop_max_for`).

@@ -17,7 +17,7 @@ from typing import ClassVar
 import numpy as np
 
 from minilib import ppo
-from minilib.envs.atari import FRAME_SKIP, AtariVector, atari_id
+from minilib.envs.atari import FRAME_SKIP, NOOP_MAX, STICKY_PROBABILITY, AtariVector, atari_id
 from minilib.experiments import command
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
 from minilib.nets import DQN_2013_CONV
@@ -37,6 +37,10 @@ class AtariConfig(GameExplorationConfig):
         "paper": {},
     }
     GAME_HELP: ClassVar[str] = "an Atari game that ships with ale-py, e.g. Breakout, Pong"
+    STICKY_HELP: ClassVar[str] = (
+        f"sticky actions: the previous action repeated with probability {STICKY_PROBABILITY} on each raw frame, "
+        f"{FRAME_SKIP} to an agent step (--no-sticky: none, and up to {NOOP_MAX} no-ops start each episode)"
+    )
     UNRECORDED: ClassVar[dict] = {**GameExplorationConfig.UNRECORDED, "noop_starts": False}
 
     game: str = "Breakout"  # any game that ships with ale-py

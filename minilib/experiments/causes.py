@@ -22,8 +22,10 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from minilib import statistics
+from minilib.experiments.atari import AtariConfig, AtariRun
 from minilib.experiments.minatar import (
     CAUSES_RESULTS_DIR,
     CAUSES_SEEDS,
@@ -36,6 +38,7 @@ from minilib.experiments.minatar import (
     TUNING_GRID,
     VARIED_SETTINGS,
     MinAtarConfig,
+    MinAtarRun,
     final_score,
     first_steps,
     scoring_reward_ratio,
@@ -86,6 +89,33 @@ def signal_to_noise(rows: list[dict], start: float = PRIMARY_WINDOW[0], stop: fl
     if not inside:
         raise ValueError(f"no row in steps ({start:.0f}, {stop:.0f}]")
     return float(np.mean([r["reward_spread"] / r["reward_update_change"] for r in inside]))
+
+
+STREAM_SUITES = {"minatar": (MinAtarConfig, MinAtarRun), "atari": (AtariConfig, AtariRun)}
+
+
+def untrained_stream_ratios(
+    game: str,
+    reward: str,
+    steps: int,
+    ratio: Callable[[np.ndarray, np.ndarray], float],
+    suite: str = "minatar",
+    seed: int = 0,
+    budget: str = "course",
+) -> list[float]:
+    """`ratio(r_int, r_ext)` of each rollout ([T, N] arrays) of a random agent's stream of `game` of `suite` (one of
+    STREAM_SUITES), sticky off: PPO whose policy never learns (learning rate 0) while the reward module learns as in
+    the suite's runs, so that what a reward pays for the scoring transitions shows in minutes."""
+    if suite not in STREAM_SUITES:
+        raise ValueError(f"unknown suite {suite!r}: choose one of {', '.join(STREAM_SUITES)}")
+    config_class, run_class = STREAM_SUITES[suite]
+    config = config_class.for_budget(
+        budget, game=game, reward=reward, sticky=False, seed=seed, total_steps=steps, ppo=dict(lr=0.0)
+    )
+    trainer, found = run_class(config).trainer, []
+    for _ in tqdm(range(trainer.config.n_updates), desc=f"{game}, {reward}", unit="update"):
+        trainer.run_update(observe=lambda rollout, r_int: found.append(float(ratio(r_int, rollout.reward_ext))))
+    return found
 
 
 def scoring_claims(runs: list[Run], sticky: bool = False, window: tuple[float, float] = PRIMARY_WINDOW) -> dict:
@@ -218,3 +248,33 @@ def h3_verdict(found: dict, game: str) -> str:
     if "supported" in (lower, falls):
         return "refuted"
     return "supported" if (lower, falls, fewer) == ("reversed",) * 3 else "open"
+
+
+def window_curve(
+    runs: list[Run],
+    game: str,
+    reward: str,
+    sticky: bool,
+    value: Callable[..., float],
+    width: int = CAUSES_WINDOW // 4,
+    **varied,
+) -> tuple[list[int], list[statistics.Interval]]:
+    """`value(rows, start=, stop=)` of one cell's runs at each window of `width` steps to GRID_STEPS, as the mean over
+    seeds and its Student t 95% interval: a curve over training with its band (the claims read the last window)."""
+    stops = list(range(width, GRID_STEPS + 1, width))
+    found = [
+        statistics.mean(cell(runs, game, reward, sticky, partial(value, start=stop - width, stop=stop), **varied))
+        for stop in stops
+    ]
+    return stops, found
+
+
+def sanity_check(runs: list[Run], sticky: bool = False, **varied) -> dict[str, statistics.Interval]:
+    """The sanity check (section 5.1) on these runs at the primary window: D - PE of the scores, each game."""
+    score = partial(window_score, start=PRIMARY_WINDOW[0], stop=PRIMARY_WINDOW[1])
+    return {
+        f"{game}: D - PE score": statistics.difference(
+            *(cell(runs, game, reward, sticky, score, **varied) for reward in COMPARED_REWARDS)
+        )
+        for game in SCALE_GAMES
+    }

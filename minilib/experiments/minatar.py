@@ -68,6 +68,12 @@ VARIED_SETTINGS = {
 }
 
 
+def sticky_probability(sticky: bool) -> float:
+    """The probability of a sticky action on each agent step that the flag `sticky` means (read at each call, so that
+    a notebook may set STICKY_PROBABILITY)."""
+    return STICKY_PROBABILITY if sticky else 0.0
+
+
 @dataclass
 class MinAtarConfig(GameExplorationConfig):
     """One exploring agent on one MinAtar game; `for_budget` gives the quick, course and paper sizes: quick and
@@ -79,6 +85,10 @@ class MinAtarConfig(GameExplorationConfig):
         "paper": dict(ppo=MINATAR_POLICY),
     }
     GAME_HELP: ClassVar[str] = f"a MinAtar game: {', '.join(GAMES.values())}"
+    STICKY_HELP: ClassVar[str] = (
+        f"sticky actions: the previous action repeated with probability {STICKY_PROBABILITY} on each agent step "
+        "(--no-sticky: the deterministic game)"
+    )
 
     game: str = "breakout"  # one of envs.minatar.GAMES
     feat_dim: int = 64
@@ -93,7 +103,7 @@ class MinAtarConfig(GameExplorationConfig):
 
     @property
     def sticky_probability(self) -> float:
-        return STICKY_PROBABILITY if self.sticky else 0.0
+        return sticky_probability(self.sticky)
 
     def varied(self) -> dict[str, object]:
         """The settings of VARIED_SETTINGS that differ from the budget's, by their part of the run's name."""
@@ -171,8 +181,7 @@ EXPERIMENT = command.Experiment(
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, seed: int = 0) -> np.ndarray:
     """A uniformly random policy's score in `n_episodes` whole episodes (`runs.random_agent_scores`)."""
-    probability = STICKY_PROBABILITY if sticky else 0.0
-    return random_agent_scores(make_vector_env(partial(make_minatar, game, probability), n_episodes), seed)
+    return random_agent_scores(make_vector_env(partial(make_minatar, game, sticky_probability(sticky)), n_episodes), seed)
 
 
 def window_score(rows: list[dict], start: float, stop: float) -> float:

@@ -107,6 +107,7 @@ class GameExplorationConfig(PPOExperimentConfig):
     game's score is never shown to the agent (ext_coef 0: no extrinsic value head), only logged."""
 
     GAME_HELP: ClassVar[str] = "the game"
+    STICKY_HELP: ClassVar[str] = "sticky actions (--no-sticky: off)"  # each suite says how its sticky actions act
 
     game: str = ""  # set by each suite
     sticky: bool = True  # sticky actions (probability 0.25); False: the nearly deterministic game
@@ -141,7 +142,7 @@ class GameExplorationConfig(PPOExperimentConfig):
             "--sticky",
             action=argparse.BooleanOptionalAction,
             default=True,
-            help="sticky actions, 0.25 a step (--no-sticky: off)",
+            help=cls.STICKY_HELP,
         )
         parser.add_argument(
             "--differentiable-coef",

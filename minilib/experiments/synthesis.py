@@ -1,4 +1,4 @@
-"""The course's verdicts on the paper's claims, gathered from data/results/ in one place (notebook 09).
+"""The course's verdicts on the paper's claims, gathered from data/results/ in one place (notebook 10).
 
 Every verdict here is one that a notebook computes and asserts on the same runs; this module only collects them,
 says what each reads as against the paper, and adds nothing typed by hand.
