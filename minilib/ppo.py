@@ -90,6 +90,7 @@ class PPOConfig:
     bf16: bool = False  # the networks' passes under bfloat16 autocast, the reward in fp32 (fast with AMX, and on GPUs)
     episode_end_target: str = "final"  # s' where an episode ends, for the reward: one of EPISODE_END_TARGETS
     reward_norm: str = "running_std"  # how r_int is scaled before its GAE: the reference's (normalize.REWARD_NORMS)
+    count_states: bool = False  # log the distinct states seen (visits.StateVisits; worth it where an obs is a state)
 
     def __post_init__(self):
         if self.batch_size % self.n_minibatches:
@@ -245,13 +246,16 @@ class PPOTrainer:
                 f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}"
             )
         self.scaler = reward_scaler(config.reward_norm, config.gamma_int)
-        self.visits = StateVisits()
+        self.visits = StateVisits() if config.count_states else None
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
         self.history: list[dict] = []
 
     def __setstate__(self, state: dict) -> None:
-        """A trainer loaded from a checkpoint (torch.load builds it without __init__) sets the allocator too."""
+        """A trainer loaded from a checkpoint (torch.load builds it without __init__) sets the allocator too; one
+        made before the rows logged the scoring transitions and the state counts would write rows wider than its CSV."""
+        if "visits" not in state:
+            raise ValueError("the checkpoint was made before each row logged the scoring transitions; make the run anew")
         keep_freed_memory()
         self.__dict__.update(state)
 
@@ -424,12 +428,15 @@ class PPOTrainer:
 
     def rescored(self, rollout: Rollout, features: RolloutFeatures | None) -> np.ndarray | None:
         """The rollout's r_int again, [T, N], from the reward module as this update left it (on the features taken
-        before it): how far one update moves each transition's reward. Under a forked RNG, so that a reward that
-        samples (dropout) leaves training's random stream as it was."""
-        if self.reward is None:
+        before it): how far one update moves each transition's reward; None for a reward that learns its features.
+        Under a forked RNG (of the trainer's device), so that a reward that samples (dropout) leaves training's random
+        stream as it was."""
+        if self.reward is None or self.reward.learns_features:  # ICM's features moved in the update: no like-for-like
             return None
         T, N = rollout.action.shape
-        with torch.random.fork_rng(devices=[]):
+        on_gpu = self.device.type == "cuda"
+        devices = [self.device.index if self.device.index is not None else torch.cuda.current_device()] if on_gpu else []
+        with torch.random.fork_rng(devices=devices, device_type=self.device.type):
             return rollout_rewards(self.reward, features, rollout.action.reshape(T * N)).reshape(T, N)
 
     def _log(
@@ -458,7 +465,8 @@ class PPOTrainer:
         row |= rewards_on_marked_transitions("scoring", rollout.reward_ext != 0, r_int, r_int_scaled)
         if r_int_after is not None:
             row |= reward_signal_and_noise(r_int, r_int_after)
-        row |= self.visits.add(rollout.obs.reshape(-1, *self.obs_shape))
+        if self.visits is not None:
+            row |= self.visits.add(rollout.obs.reshape(-1, *self.obs_shape))
         self.history.append(row)
         return row
 

@@ -1,6 +1,7 @@
 """Notebook 09's measurements and verdict rules: the reward on scoring transitions, the reward's signal against its
 change in one update, the distinct states of a rollout, the tuning's choice, and each hypothesis' verdict."""
 
+import dataclasses
 import os
 import pickle
 import subprocess
@@ -190,14 +191,18 @@ def test_the_tuning_takes_each_settings_best_value_on_the_tuning_seeds_ties_to_t
     assert causes.tuned_settings(runs, "disagreement") == {"reward_lr": 3e-3, "reward_norm": "running_std", "ent_coef": 0.01}
     with pytest.raises(ValueError, match="make minatar-causes-results"):
         causes.tuned_settings(runs[1:], "disagreement")
+    fresh = [_run("disagreement", 21, 99.0, game, ppo=dict(reward_norm="none")) for game in minatar.SCALE_GAMES]
+    assert causes.tuned_settings(runs + fresh, "disagreement")["reward_norm"] == "running_std"  # tuning seeds alone
 
 
 def _interval(low, high):
     return statistics.Interval((low + high) / 2, low, high)
 
 
-def _fit(loss=(-1, -0.5), ratio=(-0.5, -0.1), lead=(0.5, 2.0), game="breakout"):
+def _fit(loss=(-1, -0.5), ratio=(-0.5, -0.1), lead=(0.5, 2.0), game="breakout", pe_loss=None):
     found = {f"{game} {r}: forward loss, wide - narrow": _interval(*loss) for r in minatar.COMPARED_REWARDS}
+    if pe_loss is not None:
+        found[f"{game} prediction_error: forward loss, wide - narrow"] = _interval(*pe_loss)
     found[f"{game}: PE scoring ratio, wide - narrow"] = _interval(*ratio)
     found[f"{game}: D - PE score, wide - narrow"] = _interval(*lead)
     return found
@@ -207,6 +212,7 @@ def test_h1s_verdict_follows_the_rule_written_before_its_runs():
     measured = {"breakout: PE ratio - D ratio": _interval(0.1, 0.5)}
     assert causes.h1_verdict(measured, _fit(), "breakout") == "supported"
     assert causes.h1_verdict(measured, _fit(loss=(-0.1, 0.3)), "breakout") == "open"  # the fit did not change: no test
+    assert causes.h1_verdict(measured, _fit(pe_loss=(-0.1, 0.3)), "breakout") == "open"  # one arm's fit did not
     assert causes.h1_verdict(measured, _fit(ratio=(0.1, 0.4)), "breakout") == "refuted"  # PE's ratio rose
     assert causes.h1_verdict(measured, _fit(lead=(-2.0, -0.5)), "breakout") == "refuted"  # D fell further behind
     assert causes.h1_verdict(measured, _fit(lead=(-0.5, 1.0)), "breakout") == "open"
@@ -217,6 +223,9 @@ def test_h2s_verdict_is_refuted_below_0_supported_above_minus_the_margin():
     assert causes.h2_verdict(_interval(-3.0, -0.5), margin=1.0) == "refuted"
     assert causes.h2_verdict(_interval(-0.8, 2.0), margin=1.0) == "supported"
     assert causes.h2_verdict(_interval(-1.5, 2.0), margin=1.0) == "open"
+    assert causes.h2_verdict(_interval(-0.8, -0.1), margin=1.0) == "refuted"  # within the margin, but below 0
+    # the margin: a tenth of the better tuned arm's lead over a random agent
+    assert causes.h2_margin(2.0, {"disagreement": [10.0, 12.0], "prediction_error": [14.0, 16.0]}) == pytest.approx(1.3)
 
 
 def test_h3s_verdict_follows_the_rule_written_before_its_runs():
@@ -232,3 +241,19 @@ def test_h3s_verdict_follows_the_rule_written_before_its_runs():
     assert causes.h3_verdict(found(above, below, below), "breakout") == "refuted"
     assert causes.h3_verdict(found(below, above, below), "breakout") == "refuted"
     assert causes.h3_verdict(found(below, below, across), "breakout") == "open"
+    assert causes.h3_verdict(found(across, below, below), "breakout") == "open"
+
+
+def test_states_are_counted_where_asked_and_a_checkpoint_from_before_the_counts_is_refused():
+    from minilib.envs.minatar import make_minatar
+    from minilib.envs.vector import make_vector_env
+
+    envs = make_vector_env(lambda: make_minatar("breakout", 0.0), 4)
+    config = ppo.PPOConfig.for_budget("quick", n_envs=4, n_steps=16, n_minibatches=2, total_steps=64)
+    assert "states_seen" not in ppo.PPOTrainer(envs, config).run_update()  # off unless asked (an ALE frame is no state)
+    trainer = ppo.PPOTrainer(envs, dataclasses.replace(config, count_states=True))
+    assert trainer.run_update()["states_seen"] > 0
+    state = trainer.__dict__.copy()
+    del state["visits"]
+    with pytest.raises(ValueError, match="make the run anew"):
+        ppo.PPOTrainer.__new__(ppo.PPOTrainer).__setstate__(state)

@@ -1,3 +1,4 @@
+import numpy as np
 import torch
 
 from minilib import checks
@@ -182,3 +183,17 @@ def test_the_verdict_reading_check_passes_the_interval_s_verdict_and_says_why_an
     assert "the other one" in check_verdict_reading(lambda: "supported", below, "a > b").message
     assert "must be one of" in check_verdict_reading(lambda: "yes", above, "a > b").message
     assert "Not attempted" in check_verdict_reading(lambda: (_ for _ in ()).throw(NotImplementedError), above, "x").message
+
+
+def test_the_scoring_ratio_check_passes_the_ratio_on_scoring_transitions_and_names_each_mistake():
+    assert checks.check_scoring_ratio(lambda r, e: r[e != 0].mean() / r[e == 0].mean())
+    assert checks.check_scoring_ratio(lambda r, e: np.mean(r[np.abs(e) > 0]) / np.mean(r[e == 0]))  # another way to write it
+    for name, (mistake, _) in checks.SCORING_MISTAKES.items():
+        result = checks.check_scoring_ratio(mistake)
+        assert not result and name in result.message
+    assert "Not yet" in checks.check_scoring_ratio(lambda r, e: 1.0).message
+
+    def not_yet(r, e):
+        raise NotImplementedError
+
+    assert "Not attempted" in checks.check_scoring_ratio(not_yet).message

@@ -190,7 +190,7 @@ def tuned_settings(runs: list[Run], reward: str, seeds: tuple[int, ...] = CAUSES
     """H2's choice for `reward`, made on the tuning runs (sticky off, `seeds`): for each setting of TUNING_GRID, one at
     a time from the grid's, the value whose runs have the highest final score summed over the games and averaged
     over the seeds, ties to the grid's value (the first)."""
-    chosen = {}
+    runs, chosen = [run for run in runs if run.config.seed in seeds], {}
     for setting, values in TUNING_GRID.items():
         totals = []
         for i, value in enumerate(values):
@@ -204,6 +204,12 @@ def tuned_settings(runs: list[Run], reward: str, seeds: tuple[int, ...] = CAUSES
             totals.append(sum(np.mean(scores) for scores in per_game))
         chosen[setting] = values[int(np.argmax(totals))]  # argmax takes the first of equal totals
     return chosen
+
+
+def h2_margin(random_score: float, tuned_scores: dict[str, list[float]]) -> float:
+    """H2's equivalence margin on one game: MARGIN_SHARE of the gap between a random agent's mean score and the mean
+    score of the better tuned arm (`tuned_scores`: each reward's scores over the fresh seeds)."""
+    return MARGIN_SHARE * (max(np.mean(scores) for scores in tuned_scores.values()) - random_score)
 
 
 def h2_verdict(tuned_gap: statistics.Interval, margin: float) -> str:

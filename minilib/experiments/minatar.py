@@ -160,6 +160,9 @@ class MinAtarConfig(GameExplorationConfig):
         ppo_settings = command.given(flags, ent_coef="ent_coef", reward_norm="reward_norm")
         return {**settings, "ppo": ppo_settings} if ppo_settings else settings
 
+    def ppo_settings(self) -> dict:
+        return {**super().ppo_settings(), "count_states": True}  # MinAtar's observation is its whole game state
+
 
 class MinAtarRun(PPORun):
     """A PPO agent on one MinAtar game; its envs pickle whole, so a resumed run goes on as an unbroken one."""
@@ -317,7 +320,10 @@ def marked_reward_ratio(rows: list[dict], start: float, stop: float, kind: str =
     if share.sum() == 0:
         raise ValueError(f"no transition was {kind} in steps ({start:.0f}, {stop:.0f}]")
     on, off = (np.array([r[f"intrinsic_reward_{part}{kind}"] for r in inside], dtype=float) for part in ("", "not_"))
-    return float(((np.nan_to_num(on) * share).sum() / share.sum()) / ((off * (1 - share)).sum() / (1 - share).sum()))
+    # a row with no transition of one kind has NaN for its mean, and weight 0 on that side
+    return float(
+        ((np.nan_to_num(on) * share).sum() / share.sum()) / ((np.nan_to_num(off) * (1 - share)).sum() / (1 - share).sum())
+    )
 
 
 sticky_reward_ratio = partial(marked_reward_ratio, kind="sticky")  # section 3's mechanism (notebook 08)
@@ -402,7 +408,7 @@ def grid_runs() -> list[Run]:
     data/results/minatar/, each run cut at the grid's length (`first_steps`): its Space Invaders and Breakout runs go
     on to 2,000,896 steps, and the grid's verdicts stay the ones made at GRID_STEPS."""
     runs = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
-    return first_steps(runs, GRID_STEPS)
+    return first_steps([run for run in runs if not run.config.varied()], GRID_STEPS)
 
 
 def scale_runs(results_dir: Path | None = None) -> list[Run]:
@@ -420,7 +426,7 @@ def scale_runs(results_dir: Path | None = None) -> list[Run]:
         differentiable_coef=0.0,
         episode_end_target="final",
     )
-    runs = [run for run in runs if run.rows[-1]["steps"] >= SCALE_STEPS]
+    runs = [run for run in runs if run.rows[-1]["steps"] >= SCALE_STEPS and not run.config.varied()]
     made = [(run.config.game, run.config.reward, run.config.sticky, run.config.seed) for run in runs]
     cells = [(g, r, s, seed) for g in SCALE_GAMES for r in COMPARED_REWARDS for s in (True, False) for seed in REPORTED_SEEDS]
     missing, doubled = [cell for cell in cells if cell not in made], [cell for cell in cells if made.count(cell) > 1]

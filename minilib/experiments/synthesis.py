@@ -88,7 +88,14 @@ def _ppo_term() -> list[Verdict]:
     enduro = {
         coef: load_runs("atari", game="Enduro", differentiable_coef=coef, seed=sweep.ENDURO_SEEDS) for coef in (0.0, 1.0)
     }
-    runs = {coef: load_runs("minatar", differentiable_coef=coef, seed=minatar.DIFFERENTIABLE_SEEDS) for coef in (0.0, 1.0)}
+    runs = {
+        coef: [
+            r
+            for r in load_runs("minatar", differentiable_coef=coef, seed=minatar.DIFFERENTIABLE_SEEDS)
+            if not r.config.varied()
+        ]
+        for coef in (0.0, 1.0)
+    }
     found = minatar.differentiable_claims(enduro[0.0], enduro[1.0], games=("Enduro",))
     found |= minatar.differentiable_claims(runs[0.0], runs[1.0], games=minatar.DIFFERENTIABLE_GAMES)
     return [
