@@ -189,13 +189,6 @@ def test_load_runs_reads_complete_runs_only_with_their_configs_and_typed_rows(tm
         load_runs("noisy_tv", "quick", tmp_path)
 
 
-def test_policy_frames_follow_the_trained_policy():
-    run = noisy_tv.NoisyTVRun(noisy_tv.NoisyTVConfig.for_budget("quick", total_steps=512))
-    frames, names = noisy_tv.policy_frames(run, start=(3, 3), n_steps=6)
-    assert len(frames) == len(names) + 1 and set(names) <= set(ACTIONS)
-    assert frames[0].shape == (16, 32) and frames[0][3, 3] == AGENT
-
-
 def test_a_larger_steps_extends_a_finished_run_and_other_changes_are_refused(tmp_path):
     from minilib.__main__ import main
 

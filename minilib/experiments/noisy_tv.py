@@ -14,11 +14,10 @@ from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
-import torch
 from tqdm.auto import tqdm
 
 from minilib import ppo, rewards, statistics
-from minilib.envs.noisy_tv_maze import ACTIONS, REMOTE, NoisyTVMaze
+from minilib.envs.noisy_tv_maze import REMOTE, NoisyTVMaze
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
 from minilib.experiments.results import Run
@@ -200,27 +199,6 @@ def random_agent_probe(
             seen.append(update * batch_size)
             ratios.append(press_over_move(module, probes))
     return np.array(seen), np.array(ratios)
-
-
-def policy_frames(
-    run: NoisyTVRun, start: tuple[int, int] = (3, 3), n_steps: int = 12, seed: int = 0
-) -> tuple[list[np.ndarray], list[str]]:
-    """Observations and action names of the trained policy acting from `start` (sampled actions)."""
-    maze = NoisyTVMaze(tv=run.config.tv, max_steps=run.config.max_steps, n_channels=run.config.n_channels)
-    maze.reset(seed=seed)
-    obs = maze.place(start)
-    frames, names = [obs[0]], []
-    generator = torch.Generator().manual_seed(seed)
-    for _ in range(n_steps):
-        with torch.no_grad():
-            logits, _, _ = run.trainer.agent(torch.as_tensor(obs[None], device=run.trainer.device))
-        action = int(torch.multinomial(torch.softmax(logits, -1).cpu(), 1, generator=generator))
-        obs, _, terminated, truncated, _ = maze.step(action)
-        frames.append(obs[0])
-        names.append(ACTIONS[action])
-        if terminated or truncated:
-            break
-    return frames, names
 
 
 FINAL_UPDATES = 4  # the "end of training" of a run: its last 4 PPO updates
