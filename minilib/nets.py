@@ -276,9 +276,8 @@ class RotatedFCN(nn.Module):
             nn.Conv2d(width, 2 * outputs, 1),
         )
         self.register_buffer("angles", torch.arange(rotations) * (2 * math.pi / rotations))
-        # channels-last kernels and images, the same numbers up to rounding: on one thread (as every run of a sweep)
-        # an outcome map is 1.1x to 1.25x faster so at 32 and 64 px (benchmarks/rotated_fcn_layout.py); on two threads
-        # at 32 px its forward pass alone was slower (0.54x) and forward + backward faster (1.17x)
+        # channels-last kernels and images, the same numbers up to rounding: faster on one thread, as every run of a
+        # sweep has (the speed-ups, by size and thread count: benchmarks/results/rotated_fcn_layout.json)
         self.fcn.to(memory_format=torch.channels_last)
 
     def _maps(self, images: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
