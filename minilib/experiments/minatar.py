@@ -26,6 +26,7 @@ from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
 from minilib.experiments.results import RESULTS_DIR, Run, load_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
+from minilib.normalize import REWARD_NORMS
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
 MINATAR_POLICY = dict(conv=MINATAR_CONV, hidden=128)  # and one hidden layer of 128 units (Young & Tian 2019)
@@ -45,6 +46,32 @@ DIFFERENTIABLE_GAMES, DIFFERENTIABLE_SEEDS = ("breakout", "space_invaders"), (6,
 DIFFERENTIABLE_WEIGHTS, DIFFERENTIABLE_TUNING_SEEDS = (0.01, 0.1, 1.0), (0,)
 TUNED_DIFFERENTIABLE_COEF = 0.1  # what best_differentiable_coef chose on the committed tuning runs (notebook 06 prints them)
 FINAL_SHARE = 0.2  # a run's final score: the episodes that ended in its last 20% of steps
+# notebook 09, why disagreement scores lower where nothing is random: its runs in a folder of their own (the Makefile's
+# CAUSES_WHERE), on the scale curve's games, fresh seeds that no earlier run used, tuning seeds apart from them
+CAUSES_RESULTS_DIR = RESULTS_DIR / "causes"
+CAUSES_SEEDS, CAUSES_TUNING_SEEDS = (21, 22, 23, 24, 25), (11, 12)
+CAUSES_WINDOW = 100_000  # the last window of a run's GRID_STEPS is each claim's primary window
+FIT_WIDTHS = (32, 128, 512)  # H1's decisive test: the forward models' width, worse and better than the grid's 128
+# H2: each reward's own settings, one at a time from the grid's (the first of each), on the tuning seeds
+TUNING_GRID = {
+    "reward_lr": (1e-3, 3e-4, 3e-3),
+    "reward_norm": ("running_std", "rollout_std", "none"),
+    "ent_coef": (0.001, 0.003, 0.01),
+}
+# the settings a run of notebook 09's tests may change from the budget's (its fit and its tuning), each with its part of
+# the run's name and whether it is PPO's (the config's `ppo`) or the reward module's
+VARIED_SETTINGS = {
+    "forward_hidden": ("hidden", False),
+    "reward_lr": ("rewardlr", False),
+    "ent_coef": ("ent", True),
+    "reward_norm": ("norm-", True),
+}
+
+
+def sticky_probability(sticky: bool) -> float:
+    """The probability of a sticky action on each agent step that the flag `sticky` means (read at each call, so that
+    a notebook may set STICKY_PROBABILITY)."""
+    return STICKY_PROBABILITY if sticky else 0.0
 
 
 @dataclass
@@ -58,6 +85,10 @@ class MinAtarConfig(GameExplorationConfig):
         "paper": dict(ppo=MINATAR_POLICY),
     }
     GAME_HELP: ClassVar[str] = f"a MinAtar game: {', '.join(GAMES.values())}"
+    STICKY_HELP: ClassVar[str] = (
+        f"sticky actions: the previous action repeated with probability {STICKY_PROBABILITY} on each agent step "
+        "(--no-sticky: the deterministic game)"
+    )
 
     game: str = "breakout"  # one of envs.minatar.GAMES
     feat_dim: int = 64
@@ -72,7 +103,65 @@ class MinAtarConfig(GameExplorationConfig):
 
     @property
     def sticky_probability(self) -> float:
-        return STICKY_PROBABILITY if self.sticky else 0.0
+        return sticky_probability(self.sticky)
+
+    def varied(self) -> dict[str, object]:
+        """The settings of VARIED_SETTINGS that differ from the budget's, by their part of the run's name."""
+        default = type(self).for_budget(self.budget, game=self.game, reward=self.reward)
+        found = {}
+        for field, (part, in_ppo) in VARIED_SETTINGS.items():
+            value, usual = (
+                (self.ppo.get(field, getattr(default.ppo_config(), field)), getattr(default.ppo_config(), field))
+                if in_ppo
+                else (getattr(self, field), getattr(default, field))
+            )
+            if value != usual:
+                found[part] = value
+        return found
+
+    @property
+    def run_name(self) -> str:
+        """The grid's name for the run, with each setting of VARIED_SETTINGS that differs from the budget's before the
+        sticky part (breakout-disagreement-hidden512-nosticky-seed21), so that a variant never takes a run's place."""
+        name = super().run_name
+        parts = "".join(
+            f"-{part}{value:g}" if isinstance(value, float) else f"-{part}{value}" for part, value in self.varied().items()
+        )
+        head, _, tail = name.rpartition("-sticky-" if self.sticky else "-nosticky-")
+        return f"{head}{parts}-{'sticky' if self.sticky else 'nosticky'}-{tail}"
+
+    @classmethod
+    def add_flags(cls, parser) -> None:
+        super().add_flags(parser)
+        parser.add_argument(
+            "--forward-hidden",
+            type=command.at_least(1),
+            default=None,
+            help="width of each forward model (default: the budget's, 128)",
+        )
+        parser.add_argument(
+            "--reward-lr", type=command.step_size, default=None, help="Adam learning rate of the reward module (default 0.001)"
+        )
+        parser.add_argument("--ent-coef", type=command.coefficient, default=None, help="PPO's entropy bonus (default 0.001)")
+        parser.add_argument(
+            "--reward-norm",
+            choices=REWARD_NORMS,
+            default=None,
+            help="how the intrinsic reward is scaled: by the running std of its return (the reference's, default), by "
+            "the rollout's std, or not at all",
+        )
+
+    @classmethod
+    def settings_from_flags(cls, flags) -> dict:
+        settings = {
+            **super().settings_from_flags(flags),
+            **command.given(flags, forward_hidden="forward_hidden", reward_lr="reward_lr"),
+        }
+        ppo_settings = command.given(flags, ent_coef="ent_coef", reward_norm="reward_norm")
+        return {**settings, "ppo": ppo_settings} if ppo_settings else settings
+
+    def ppo_settings(self) -> dict:
+        return {**super().ppo_settings(), "count_states": True}  # MinAtar's observation is its whole game state
 
 
 class MinAtarRun(PPORun):
@@ -95,8 +184,7 @@ EXPERIMENT = command.Experiment(
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, seed: int = 0) -> np.ndarray:
     """A uniformly random policy's score in `n_episodes` whole episodes (`runs.random_agent_scores`)."""
-    probability = STICKY_PROBABILITY if sticky else 0.0
-    return random_agent_scores(make_vector_env(partial(make_minatar, game, probability), n_episodes), seed)
+    return random_agent_scores(make_vector_env(partial(make_minatar, game, sticky_probability(sticky)), n_episodes), seed)
 
 
 def window_score(rows: list[dict], start: float, stop: float) -> float:
@@ -219,17 +307,27 @@ def letters_in_time(
     }
 
 
-def sticky_reward_ratio(rows: list[dict], start: float, stop: float) -> float:
-    """The mean raw intrinsic reward of the transitions whose action sticky actions replaced over that of the others,
-    in steps (start, stop] (each row's two means weighted by its transitions of each kind)."""
+def marked_reward_ratio(rows: list[dict], start: float, stop: float, kind: str = "sticky") -> float:
+    """The mean raw intrinsic reward of the transitions of `kind` ("sticky": those whose action sticky actions
+    replaced; "scoring": those whose game score changed, `ppo.rewards_on_marked_transitions`) over that of the
+    others, in steps (start, stop] (each row's two means weighted by its transitions of each kind)."""
     inside = [r for r in rows if start < r["steps"] <= stop]
     if not inside:
         raise ValueError(f"no row in steps ({start:.0f}, {stop:.0f}]")
-    share = np.array([r["sticky_share"] for r in inside], dtype=float)
+    if f"{kind}_share" not in inside[0]:
+        raise ValueError(f"the rows do not log the reward on {kind} transitions: runs made before it was logged")
+    share = np.array([r[f"{kind}_share"] for r in inside], dtype=float)
     if share.sum() == 0:
-        raise ValueError("no transition was replaced by a sticky action: the mechanism needs sticky runs")
-    on, off = (np.array([r[f"intrinsic_reward_{kind}"] for r in inside], dtype=float) for kind in ("sticky", "not_sticky"))
-    return float(((np.nan_to_num(on) * share).sum() / share.sum()) / ((off * (1 - share)).sum() / (1 - share).sum()))
+        raise ValueError(f"no transition was {kind} in steps ({start:.0f}, {stop:.0f}]")
+    on, off = (np.array([r[f"intrinsic_reward_{part}{kind}"] for r in inside], dtype=float) for part in ("", "not_"))
+    # a row with no transition of one kind has NaN for its mean, and weight 0 on that side
+    return float(
+        ((np.nan_to_num(on) * share).sum() / share.sum()) / ((np.nan_to_num(off) * (1 - share)).sum() / (1 - share).sum())
+    )
+
+
+sticky_reward_ratio = partial(marked_reward_ratio, kind="sticky")  # section 3's mechanism (notebook 08)
+scoring_reward_ratio = partial(marked_reward_ratio, kind="scoring")  # the scoring events' pull (notebook 09's H1)
 
 
 def mechanism_claims(
@@ -310,7 +408,7 @@ def grid_runs() -> list[Run]:
     data/results/minatar/, each run cut at the grid's length (`first_steps`): its Space Invaders and Breakout runs go
     on to 2,000,896 steps, and the grid's verdicts stay the ones made at GRID_STEPS."""
     runs = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
-    return first_steps(runs, GRID_STEPS)
+    return first_steps([run for run in runs if not run.config.varied()], GRID_STEPS)
 
 
 def scale_runs(results_dir: Path | None = None) -> list[Run]:
@@ -328,7 +426,7 @@ def scale_runs(results_dir: Path | None = None) -> list[Run]:
         differentiable_coef=0.0,
         episode_end_target="final",
     )
-    runs = [run for run in runs if run.rows[-1]["steps"] >= SCALE_STEPS]
+    runs = [run for run in runs if run.rows[-1]["steps"] >= SCALE_STEPS and not run.config.varied()]
     made = [(run.config.game, run.config.reward, run.config.sticky, run.config.seed) for run in runs]
     cells = [(g, r, s, seed) for g in SCALE_GAMES for r in COMPARED_REWARDS for s in (True, False) for seed in REPORTED_SEEDS]
     missing, doubled = [cell for cell in cells if cell not in made], [cell for cell in cells if made.count(cell) > 1]
