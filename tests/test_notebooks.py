@@ -47,3 +47,17 @@ def test_committed_notebook_prints_no_memory_address(path):
         for output in cell.get("outputs", []):
             shown = "".join(output.get("text", "")) + "".join(output.get("data", {}).get("text/plain", ""))
             assert not re.search(r" at 0x[0-9a-f]{6,}", shown), f"{path.name}: {shown.strip()[:80]}"
+
+
+MAX_WORDS, MAX_CELL_WORDS = 2000, 300  # a lab's size: its prose read in a sitting, no cell a page long
+
+
+def _markdown_words(path) -> list[int]:
+    return [len("".join(c["source"]).split()) for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "markdown"]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_prose_fits_a_lab(path):
+    words = _markdown_words(path)
+    assert sum(words) <= MAX_WORDS, f"{path.name} has {sum(words)} words of markdown (at most {MAX_WORDS})"
+    assert max(words) <= MAX_CELL_WORDS, f"{path.name} has a markdown cell of {max(words)} words (at most {MAX_CELL_WORDS})"
