@@ -98,11 +98,12 @@ minatar-scale-results: $(STAMP)
 	$(PYTHON) -m minilib --budget course $(SCALE_WHERE) sweep minatar-scale $(SWEEP_WHERE) -- --steps $(SCALE_STEPS)
 
 # notebook 09, why disagreement scores lower where nothing is random: the grid's settings on the fresh seeds 21-25 of
-# Space Invaders and Breakout (sticky off, then on), H1's forward models narrower and wider (sticky off), and H2's
-# tuning of each reward's settings on seeds 11-12, into a results folder of their own (data/results/causes/)
+# Space Invaders and Breakout (sticky off, then on), H1's forward models narrower and wider and prediction error with
+# its pull toward the score flattened (sticky off), H2's tuning of each reward's settings on seeds 11-12, into a results
+# folder of their own (data/results/causes/)
 CAUSES_WHERE = --results-dir data/results/causes --checkpoints-dir data/checkpoints/causes
 minatar-causes-results: $(STAMP)
-	for grid in minatar-causes minatar-causes-fit minatar-causes-tuning; do \
+	for grid in minatar-causes minatar-causes-fit minatar-causes-ablation minatar-causes-tuning; do \
 	  $(PYTHON) -m minilib --budget course $(CAUSES_WHERE) sweep $$grid $(SWEEP_WHERE) -- --steps $(STEPS) || exit 1; \
 	done
 

@@ -50,6 +50,7 @@ from minilib.visits import StateVisits
 # observation; "reset", the next episode's first, as the authors' code does (its vector env resets in the step and
 # its next features are the rollout's shifted by one), which makes a random reset a random outcome of that step.
 EPISODE_END_TARGETS = ("final", "reset")
+SCORING_REWARDS = ("as_scored", "flattened")  # r_int on the scoring transitions as the module gives it, or flattened
 # the env's info key that marks a transition whose action sticky actions replaced (envs.minatar); where the env
 # reports it, each row logs the intrinsic reward on marked and unmarked transitions apart
 STICKY_MARK = "sticky_replaced"
@@ -91,6 +92,7 @@ class PPOConfig:
     episode_end_target: str = "final"  # s' where an episode ends, for the reward: one of EPISODE_END_TARGETS
     reward_norm: str = "running_std"  # how r_int is scaled before its GAE: the reference's (normalize.REWARD_NORMS)
     count_states: bool = False  # log the distinct states seen (visits.StateVisits; worth it where an obs is a state)
+    scoring_reward: str = "as_scored"  # r_int on transitions that change the score: one of SCORING_REWARDS
 
     def __post_init__(self):
         if self.batch_size % self.n_minibatches:
@@ -108,6 +110,8 @@ class PPOConfig:
             )
         if self.reward_norm not in REWARD_NORMS:
             raise ValueError(f"unknown reward_norm {self.reward_norm!r}: choose one of {', '.join(REWARD_NORMS)}")
+        if self.scoring_reward not in SCORING_REWARDS:
+            raise ValueError(f"unknown scoring_reward {self.scoring_reward!r}: choose one of {', '.join(SCORING_REWARDS)}")
 
     @property
     def batch_size(self) -> int:
@@ -276,6 +280,7 @@ class PPOTrainer:
         rollout = self.collect()  # 1. n_steps in every env
         with clock.part():
             r_int, features = self.intrinsic_rewards(rollout)  # 2. the reward module scores every transition
+        r_int = self.paid(rollout, r_int)
         if observe is not None:
             observe(rollout, r_int)
         r_int_scaled = self.scaler(r_int).astype(np.float32)  # the reference divides by its return's running std
@@ -290,6 +295,8 @@ class PPOTrainer:
                 for name, value in losses.items():
                     logged[name].append(value)
         r_int_after = self.rescored(rollout, features)
+        if r_int_after is not None:
+            r_int_after = self.paid(rollout, r_int_after)
         self.updates_done += 1
         self.steps_done += cfg.batch_size
         return self._log(rollout, r_int, r_int_scaled, r_int_after, logged, clock)
@@ -347,6 +354,11 @@ class PPOTrainer:
         values = rollout_rewards(self.reward, features, rollout.action.reshape(T * N)).reshape(T, N)
         self._check_finite("intrinsic reward", values)
         return values, features
+
+    def paid(self, rollout: Rollout, r_int: np.ndarray) -> np.ndarray:
+        """The r_int that PPO is paid, [T, N]: the module's, or with the transitions that change the score flattened
+        to the others' mean (`scoring_reward="flattened"`, notebook 09's ablation of the pull toward the score)."""
+        return flattened_on(rollout.reward_ext != 0, r_int) if self.config.scoring_reward == "flattened" else r_int
 
     def advantages_and_returns(self, rollout: Rollout, r_int_scaled: np.ndarray) -> Targets:
         """3. GAE of the non-episodic intrinsic return (no episode end cuts it) and, with a V_ext head, of the
@@ -534,6 +546,18 @@ def rewards_on_marked_transitions(
         f"intrinsic_reward_scaled_{kind}": mean(r_int_scaled, marked),
         f"intrinsic_reward_scaled_not_{kind}": mean(r_int_scaled, ~marked),
     }
+
+
+def flattened_on(marked: np.ndarray, r_int: np.ndarray) -> np.ndarray:
+    """`r_int` with the reward of every marked transition replaced by its mean over the unmarked ones: the rollout's
+    reward with no pull toward the marked transitions (their ratio, `reward_ratio_on`, is 1), and the rest unchanged.
+    Where every transition or none is marked, `r_int` as it is."""
+    marked = np.asarray(marked, dtype=bool)
+    if marked.all() or not marked.any():
+        return r_int
+    flattened = np.array(r_int, copy=True)
+    flattened[marked] = r_int[~marked].mean()
+    return flattened
 
 
 def reward_ratio_on(marked: np.ndarray, r_int: np.ndarray) -> float:

@@ -80,6 +80,54 @@ def test_a_minatar_run_logs_the_reward_on_the_transitions_whose_score_changed():
     assert row["distinct_states"] == row["new_states"] == row["states_seen"] == distinct
 
 
+def test_flattening_pays_the_marked_transitions_the_others_mean_and_leaves_the_rest():
+    r_int = np.array([[1.0, 5.0], [2.0, 9.0], [3.0, 4.0]])
+    marked = np.array([[False, True], [False, True], [False, False]])
+    flattened = ppo.flattened_on(marked, r_int)
+    assert flattened[marked].tolist() == [2.5, 2.5]  # (1 + 2 + 3 + 4) / 4
+    assert flattened[~marked].tolist() == r_int[~marked].tolist() and r_int[0, 1] == 5.0  # the module's copy kept
+    assert ppo.reward_ratio_on(marked, flattened) == pytest.approx(1.0)
+    for none_or_all in (np.zeros_like(marked), np.ones_like(marked)):
+        assert ppo.flattened_on(none_or_all, r_int).tolist() == r_int.tolist()
+
+
+def test_a_flattened_minatar_run_pays_no_more_for_a_scoring_transition_than_for_another():
+    # through the command line's path: the flag, the config's name, and the row the run logs
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    MinAtarConfig.add_flags(parser)
+    given = "--game breakout --reward prediction_error --no-sticky --seed 3 --scoring-reward flattened"
+    flags = parser.parse_args(given.split())
+    config = MinAtarConfig.from_flags(flags, "quick")
+    assert config.run_name == "breakout-prediction_error-scoring-flattened-nosticky-seed3"
+    run = MinAtarRun(config)
+    seen = {}
+    for name in ("collect", "intrinsic_rewards"):
+        _capture(run.trainer, name, seen)
+    row = run.next_row()
+    scoring, r_int = seen["collect"].reward_ext != 0, seen["intrinsic_rewards"][0]
+    assert row["scoring_share"] == scoring.mean() > 0
+    assert row["intrinsic_reward_scoring"] == pytest.approx(row["intrinsic_reward_not_scoring"])  # no pull left
+    assert r_int[scoring].mean() != pytest.approx(r_int[~scoring].mean())  # where the module's reward had one
+    assert row["intrinsic_reward_not_scoring"] == pytest.approx(r_int[~scoring].mean())  # the others paid as scored
+    with pytest.raises(ValueError, match="choose one of as_scored, flattened"):
+        ppo.PPOConfig(scoring_reward="zeroed")
+
+
+def test_the_ablations_verdict_follows_the_rule_written_before_its_runs():
+    def found(cost, lead_left):
+        return {
+            "space_invaders: PE flattened - PE score": _interval(*cost),
+            "space_invaders: D - PE flattened score": _interval(*lead_left),
+        }
+
+    assert causes.ablation_verdict(found((-6, -2), (-3, 2)), "space_invaders") == "supported"
+    assert causes.ablation_verdict(found((-6, -2), (-9, -4)), "space_invaders") == "refuted"  # the lead survives
+    assert causes.ablation_verdict(found((-1, 2), (-9, -4)), "space_invaders") == "refuted"
+    assert causes.ablation_verdict(found((-1, 2), (-3, 2)), "space_invaders") == "open"  # flattening cost nothing seen
+
+
 def test_rescoring_the_rollout_after_the_update_leaves_training_as_it_was():
     # dropout disagreement samples its masks when it scores: the rescoring runs under a forked RNG, so every
     # training quantity is what it is without the rescoring (each run made whole before the next: they share the
@@ -226,6 +274,28 @@ def test_h2s_verdict_is_refuted_below_0_supported_above_minus_the_margin():
     assert causes.h2_verdict(_interval(-0.8, -0.1), margin=1.0) == "refuted"  # within the margin, but below 0
     # the margin: a tenth of the better tuned arm's lead over a random agent
     assert causes.h2_margin(2.0, {"disagreement": [10.0, 12.0], "prediction_error": [14.0, 16.0]}) == pytest.approx(1.3)
+
+
+def test_the_tuned_arms_are_each_rewards_own_choice_on_the_fresh_seeds():
+    tuned = {
+        "disagreement": {"reward_lr": 3e-3, "reward_norm": "running_std", "ent_coef": 0.001},
+        "prediction_error": {"reward_lr": 1e-3, "reward_norm": "none", "ent_coef": 0.001},
+    }
+    assert causes.tuned_parts(tuned["disagreement"]) == {"rewardlr": 3e-3}  # the grid's values name no part
+    runs = []
+    for game in minatar.SCALE_GAMES:
+        for seed in minatar.CAUSES_SEEDS:
+            runs.append(_run("disagreement", seed, 1.0, game))  # the grid's settings: not the tuned arm
+            runs.append(_run("disagreement", seed, 10.0 + seed % 2, game, reward_lr=3e-3))
+            runs.append(_run("prediction_error", seed, 50.0, game))
+            runs.append(_run("prediction_error", seed, 12.0, game, ppo=dict(reward_norm="none")))
+        runs.append(_run("prediction_error", 11, 99.0, game, ppo=dict(reward_norm="none")))  # a tuning seed
+    found = causes.tuned_claims(runs, tuned, random_scores={game: 2.0 for game in minatar.SCALE_GAMES})
+    gap = found["breakout: tuned D - PE score"]
+    assert gap.estimate == pytest.approx(10.6 - 12.0) and gap.high < 0  # seeds 21-25: 11, 10, 11, 10, 11
+    assert found["breakout: margin"] == pytest.approx(0.1 * (12.0 - 2.0))
+    with pytest.raises(ValueError, match="make minatar-causes-results"):  # a tuned run missing
+        causes.tuned_claims(runs[:1] + runs[2:], tuned, random_scores={game: 2.0 for game in minatar.SCALE_GAMES})
 
 
 def test_h3s_verdict_follows_the_rule_written_before_its_runs():

@@ -186,6 +186,41 @@ def h1_verdict(measured: dict, fit: dict, game: str) -> str:
     return "open"
 
 
+def ablation_claims(runs: list[Run]) -> dict:
+    """The ablation of the pull (sticky off, the grid's settings, the primary window): prediction error paid, on
+    every transition that changes the score, its mean reward on the others (`ppo.flattened_on`), against:
+    - "PE flattened - PE score": where the pull makes prediction error's score, below 0;
+    - "D - PE flattened score": where the pull is prediction error's whole lead, not below 0;
+    - "PE flattened: scoring / other reward": the ablation's premise, 1 (no pull left)."""
+    score = partial(window_score, start=PRIMARY_WINDOW[0], stop=PRIMARY_WINDOW[1])
+    ratio = partial(scoring_reward_ratio, start=PRIMARY_WINDOW[0], stop=PRIMARY_WINDOW[1])
+    flattened = {"scoring-": "flattened"}
+    found = {}
+    for game in SCALE_GAMES:
+        pe, ablated, d = (
+            cell(runs, game, reward, False, score, **varied)
+            for reward, varied in (("prediction_error", {}), ("prediction_error", flattened), ("disagreement", {}))
+        )
+        found[f"{game}: PE flattened - PE score"] = statistics.difference(ablated, pe)
+        found[f"{game}: D - PE flattened score"] = statistics.difference(d, ablated)
+        found[f"{game}: PE flattened: scoring / other reward"] = statistics.mean(
+            cell(runs, game, "prediction_error", False, ratio, **flattened)
+        )
+    return found
+
+
+def ablation_verdict(found: dict, game: str) -> str:
+    """The ablation's claim on `game`, "the pull toward the score is prediction error's lead", by the rule written
+    before its runs:
+    "refuted" where disagreement still scores lower than the flattened prediction error (the interval below 0);
+    "supported" where flattening costs prediction error score (below 0) and disagreement no longer scores lower;
+    "open" otherwise."""
+    lead_left = found[f"{game}: D - PE flattened score"].above(0)
+    if lead_left == "reversed":
+        return "refuted"
+    return "supported" if found[f"{game}: PE flattened - PE score"].above(0) == "reversed" else "open"
+
+
 def tuned_settings(runs: list[Run], reward: str, seeds: tuple[int, ...] = CAUSES_TUNING_SEEDS) -> dict[str, object]:
     """H2's choice for `reward`, made on the tuning runs (sticky off, `seeds`): for each setting of TUNING_GRID, one at
     a time from the grid's, the value whose runs have the highest final score summed over the games and averaged
@@ -220,6 +255,30 @@ def h2_verdict(tuned_gap: statistics.Interval, margin: float) -> str:
     if tuned_gap.high < 0:
         return "refuted"
     return "supported" if tuned_gap.low > -margin else "open"
+
+
+def tuned_parts(settings: dict[str, object]) -> dict[str, object]:
+    """A choice of `tuned_settings` (by TUNING_GRID's names) as `cell`'s `varied`: the values that differ from the
+    grid's, by their part of the run's name."""
+    return {VARIED_SETTINGS[setting][0]: value for setting, value in settings.items() if value != TUNING_GRID[setting][0]}
+
+
+def tuned_claims(
+    runs: list[Run], tuned: dict[str, dict], random_scores: dict[str, float], seeds: tuple[int, ...] = CAUSES_SEEDS
+) -> dict:
+    """H2's measurement on `seeds` (sticky off), each reward's arm run with its own choice `tuned[reward]`:
+    - "<game>: tuned D - PE score": the scores' difference at the primary window (`h2_verdict` reads it);
+    - "<game>: margin": `h2_margin` from a random agent's mean score `random_scores[game]`."""
+    runs = [run for run in runs if run.config.seed in seeds]
+    score = partial(window_score, start=PRIMARY_WINDOW[0], stop=PRIMARY_WINDOW[1])
+    found = {}
+    for game in SCALE_GAMES:
+        scores = {r: cell(runs, game, r, False, score, **tuned_parts(tuned[r])) for r in COMPARED_REWARDS}
+        if any(len(found_scores) != len(seeds) for found_scores in scores.values()):
+            raise ValueError(f"H2's tuned arms on {game} lack runs on seeds {seeds}: make minatar-causes-results makes them")
+        found[f"{game}: tuned D - PE score"] = statistics.difference(scores["disagreement"], scores["prediction_error"])
+        found[f"{game}: margin"] = h2_margin(random_scores[game], scores)
+    return found
 
 
 def signal_claims(runs: list[Run], sticky: bool = False, first: tuple[float, float] = (0, CAUSES_WINDOW)) -> dict:

@@ -58,13 +58,14 @@ TUNING_GRID = {
     "reward_norm": ("running_std", "rollout_std", "none"),
     "ent_coef": (0.001, 0.003, 0.01),
 }
-# the settings a run of notebook 09's tests may change from the budget's (its fit and its tuning), each with its part of
-# the run's name and whether it is PPO's (the config's `ppo`) or the reward module's
+# the settings a run of notebook 09's tests may change from the budget's (its fit, its ablation and its tuning), each
+# with its part of the run's name and whether it is PPO's (the config's `ppo`) or the reward module's
 VARIED_SETTINGS = {
     "forward_hidden": ("hidden", False),
     "reward_lr": ("rewardlr", False),
     "ent_coef": ("ent", True),
     "reward_norm": ("norm-", True),
+    "scoring_reward": ("scoring-", True),
 }
 
 
@@ -150,6 +151,13 @@ class MinAtarConfig(GameExplorationConfig):
             help="how the intrinsic reward is scaled: by the running std of its return (the reference's, default), by "
             "the rollout's std, or not at all",
         )
+        parser.add_argument(
+            "--scoring-reward",
+            choices=ppo.SCORING_REWARDS,
+            default=None,
+            help="the intrinsic reward on transitions that change the score: as the module gives it (default), or "
+            "flattened to the mean of the others' (notebook 09's ablation)",
+        )
 
     @classmethod
     def settings_from_flags(cls, flags) -> dict:
@@ -157,7 +165,7 @@ class MinAtarConfig(GameExplorationConfig):
             **super().settings_from_flags(flags),
             **command.given(flags, forward_hidden="forward_hidden", reward_lr="reward_lr"),
         }
-        ppo_settings = command.given(flags, ent_coef="ent_coef", reward_norm="reward_norm")
+        ppo_settings = command.given(flags, ent_coef="ent_coef", reward_norm="reward_norm", scoring_reward="scoring_reward")
         return {**settings, "ppo": ppo_settings} if ppo_settings else settings
 
     def ppo_settings(self) -> dict:

@@ -45,12 +45,12 @@ def _flag(setting: str, value) -> list[str]:
     return [f"--{setting.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
 
 
-def _causes(sticky: str, seeds, *flags: str) -> list[list[str]]:
-    """Notebook 09's runs of one setting: the scale curve's games x both rewards x `seeds`."""
+def _causes(sticky: str, seeds, *flags: str, rewards=minatar.COMPARED_REWARDS) -> list[list[str]]:
+    """Notebook 09's runs of one setting: the scale curve's games x `rewards` (both unless told) x `seeds`."""
     return [
         ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s), *flags]
         for g in minatar.SCALE_GAMES
-        for r in minatar.COMPARED_REWARDS
+        for r in rewards
         for s in seeds
     ]
 
@@ -134,6 +134,10 @@ GRIDS: dict[str, list[list[str]]] = {
         for value in values[1:]
         for argv in _causes("--no-sticky", minatar.CAUSES_TUNING_SEEDS, *_flag(setting, value))
     ],
+    # ... the ablation of the pull: prediction error flattened on the scoring transitions, the same seeds, sticky off
+    "minatar-causes-ablation": _causes(
+        "--no-sticky", minatar.CAUSES_SEEDS, "--scoring-reward", "flattened", rewards=("prediction_error",)
+    ),
     # notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [
         ["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
