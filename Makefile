@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test lint unit notebooks site student lab benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
+.PHONY: setup run test lint unit notebooks site student student-site lab benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
@@ -25,7 +25,7 @@ run: $(STAMP)
 
 # The formatter and linter, then unit, property and "it learns" tests, then every notebook under nbval at the quick
 # budget, then the course site.
-test: lint unit notebooks site
+test: lint unit notebooks site student-site
 
 # ruff (pyproject.toml): the tree as the formatter writes it, and no lint error
 lint: $(STAMP)
@@ -63,6 +63,19 @@ student: $(STAMP)
 	cd $(STUDENT_COURSE) && PATH="$(abspath $(VENV))/bin:$$PATH" nbgrader generate_assignment course \
 	  --CourseDirectory.root=. --ClearSolutions.text_stub="*Your answer here: why does it come out so?*" --log-level=WARN
 	cp $(STUDENT_COURSE)/release/course/*.ipynb $(STUDENT_DIR)/
+	$(PYTHON) -m minilib.course $(STUDENT_DIR)
+
+# The student's site in build/student-site/ (open build/student-site/index.html), for an instructor to publish: the
+# student copies as pages (no solution, no output) under a front page of their own (docs/student.md), without the
+# results that would answer the exercises (docs/student/index.md, the site's index.html); any Sphinx warning is an error.
+STUDENT_SITE_SOURCE = build/student-site-source
+student-site: student
+	rm -rf build/student-site $(STUDENT_SITE_SOURCE)
+	mkdir -p $(STUDENT_SITE_SOURCE)/notebooks
+	cp docs/student/index.md $(STUDENT_SITE_SOURCE)/
+	cp $(STUDENT_DIR)/*.ipynb $(STUDENT_SITE_SOURCE)/notebooks/
+	cp -r figures $(STUDENT_SITE_SOURCE)/
+	COURSE_SITE=student $(PYTHON) -m sphinx -W --keep-going -q -b html -c docs $(STUDENT_SITE_SOURCE) build/student-site
 
 lab: $(STAMP)
 	$(PYTHON) -m jupyter lab notebooks/

@@ -24,6 +24,7 @@ LAYERS = {
     "experiments": 6,
     "plotting": 6,
     "checks": 6,
+    "course": 6,
     "__main__": 7,
 }
 

@@ -57,3 +57,19 @@ def test_a_student_copy_holds_no_solution_and_its_checks_say_not_yet(student_dir
             check = next(k for k in range(i, len(student.cells)) if "checks.check_" in "".join(student.cells[k].source))
             said = "".join(out.get("text", "") for out in student.cells[check].outputs)
             assert "TRY AGAIN: Not attempted yet" in said, (name, check, said)
+
+
+def test_a_passage_of_the_copies_reads_as_the_teachers_there_and_as_the_students_in_theirs():
+    from minilib.course import student_text
+
+    teacher = "Intro. <!-- teacher copy -->Solutions are in.<!-- student copy: Stubs\nare in. --> Next."
+    assert student_text(teacher) == "Intro. Stubs\nare in. Next."
+    assert student_text("no passage here") == "no passage here"
+
+
+def test_each_copy_says_what_it_is(student_dir):
+    first = "notebooks/01_noisy_mnist.ipynb"
+    teacher = "".join(json.loads((ROOT / first).read_text())["cells"][1]["source"])
+    student = "".join(json.loads((student_dir / Path(first).name).read_text())["cells"][1]["source"])
+    assert "This is the teacher's copy" in teacher.split("<!--")[1]  # the words a reader of the teacher's copy sees
+    assert "This is the student's copy" in student and "teacher's copy" not in student and "<!--" not in student
