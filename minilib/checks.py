@@ -82,13 +82,14 @@ def check_verdict_reading(reading: Callable[[], str], interval: Interval, claim:
     where = f"the interval [{interval.low:.3g}, {interval.high:.3g}] for {claim!r}"
     if answer == verdict:
         return _report(CheckResult(True, f"Correct: {where} gives {verdict}. {READING_NOTES[verdict]}"))
-    if verdict == "undecided":
-        hint = f"it holds {null:g}, so the seeds cannot tell which side is true, whatever the estimate's sign"
-    elif answer == "undecided":
-        hint = f"it lies wholly on one side of {null:g}: which side does the claim need?"
+    # each hint asks the question that the answer skipped, and names no verdict: the learner reads it off the interval
+    if answer == "undecided":
+        hint = f"undecided needs the interval to hold {null:g}: does it?"
+    elif verdict == "undecided":
+        hint = f"{answer} needs the whole interval on one side of {null:g}, the estimate alone is not enough: is it?"
     else:
-        hint = f"it lies wholly on one side of {null:g}, but the other one: read which side the claim needs"
-    return _report(CheckResult(False, f"Not yet: look at {where}; {hint}."))
+        hint = f"which side of {null:g} does the claim need, and on which side does the interval lie?"
+    return _report(CheckResult(False, f"Not yet: look at {where}; {hint}"))
 
 
 READING_NOTES = {

@@ -178,9 +178,14 @@ def test_the_verdict_reading_check_passes_the_interval_s_verdict_and_says_why_an
     assert check_verdict_reading(lambda: "reversed", below, "a > b")
     assert check_verdict_reading(lambda: "supported", Interval(1.5, 1.1, 1.9), "ratio > 1", null=1.0)
     assert not check_verdict_reading(lambda: "supported", Interval(1.5, 0.9, 1.9), "ratio > 1", null=1.0)
-    assert "holds 0" in check_verdict_reading(lambda: "supported", across, "a > b").message
-    assert "one side" in check_verdict_reading(lambda: "undecided", above, "a > b").message
-    assert "the other one" in check_verdict_reading(lambda: "supported", below, "a > b").message
+    assert "the whole interval on one side" in check_verdict_reading(lambda: "supported", across, "a > b").message
+    assert "to hold 0" in check_verdict_reading(lambda: "undecided", above, "a > b").message
+    assert "which side" in check_verdict_reading(lambda: "supported", below, "a > b").message
+    for interval in (above, across, below):  # a wrong answer's hint asks a question, and never names the answer
+        truth = interval.above(0)
+        for answer in {"supported", "undecided", "reversed"} - {truth}:
+            said = check_verdict_reading(lambda: answer, interval, "a > b").message.split(";")[1]
+            assert truth not in said and "?" in said, (answer, truth, said)
     assert "must be one of" in check_verdict_reading(lambda: "yes", above, "a > b").message
     assert "Not attempted" in check_verdict_reading(lambda: (_ for _ in ()).throw(NotImplementedError), above, "x").message
 

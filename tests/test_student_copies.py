@@ -2,6 +2,7 @@
 every exercise's check answers "not attempted yet" (no traceback) while every other cell runs."""
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -73,3 +74,22 @@ def test_each_copy_says_what_it_is(student_dir):
     student = "".join(json.loads((student_dir / Path(first).name).read_text())["cells"][1]["source"])
     assert "This is the teacher's copy" in teacher.split("<!--")[1]  # the words a reader of the teacher's copy sees
     assert "This is the student's copy" in student and "teacher's copy" not in student and "<!--" not in student
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_no_assert_after_an_exercise_gives_its_answer_away_in_the_student_copy(student_dir, name):
+    # a claim cell's expected verdicts are nbgrader's hidden tests: in the teacher's copy, not in the student's
+    teacher = json.loads((ROOT / "notebooks" / name).read_text())["cells"]
+    student = json.loads((student_dir / name).read_text())["cells"]
+    for i, kind, source in solutions({"cells": teacher}):
+        if kind != "code":
+            continue
+        answer = source.split("### BEGIN SOLUTION")[1].split("### END SOLUTION")[0]
+        for literal in re.findall(r'return\s+("[^"]+")', answer):  # an answer that is a word: a verdict, a reward
+            for k, cell in enumerate(student[i + 1 :], start=i + 1):
+                asserted = [line for line in "".join(cell["source"]).split("\n") if literal in line]
+                assert cell["cell_type"] != "code" or not asserted or "assert" not in "".join(cell["source"]), (
+                    name,
+                    k,
+                    asserted,
+                )
