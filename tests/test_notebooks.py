@@ -61,3 +61,25 @@ def test_notebook_prose_fits_a_lab(path):
     words = _markdown_words(path)
     assert sum(words) <= MAX_WORDS, f"{path.name} has {sum(words)} words of markdown (at most {MAX_WORDS})"
     assert max(words) <= MAX_CELL_WORDS, f"{path.name} has a markdown cell of {max(words)} words (at most {MAX_CELL_WORDS})"
+
+
+MINUTES = {"a": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "seven": 7, "eight": 8, "nine": 9, "ten": 10}
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_the_first_cell_states_the_run_time_the_committed_execution_took(path):
+    # the time is the notebook's own record (benchmarks/notebook_times.py), rounded to the minute: a notebook executed
+    # anew whose time moved leaves its first cell stale, and fails here
+    import sys
+
+    sys.path.insert(0, str(path.parents[1] / "benchmarks"))
+    from notebook_times import execution_seconds
+
+    first = "".join(json.loads(path.read_text())["cells"][0]["source"])
+    stated = re.search(r"runs in (under a minute|about (\w+) minutes?) on a 2-core laptop CPU", first)
+    assert stated, f"{path.name}'s first cell does not say how long it runs at the course budget"
+    seconds = execution_seconds(path)
+    if stated.group(1) == "under a minute":
+        assert seconds < 60, f"{path.name} ran {seconds:.0f} s, not under a minute"
+    else:
+        assert MINUTES[stated.group(2)] == max(1, round(seconds / 60)), f"{path.name} ran {seconds:.0f} s"
