@@ -47,6 +47,11 @@ def run_resumable(
         if run is None:
             if results.rows():
                 return _finished_without_checkpoint(results, config)
+            if results.read_manifest().get("status") == "complete":  # a finished result whose rows are gone
+                raise RunRefused(
+                    f"{results.manifest} says the run is complete, but {results.csv} holds no row and there is no "
+                    f"checkpoint: restore the CSV (git checkout -- {results.csv}), or pass --restart to make the run anew"
+                )
             results.restart()  # at most a manifest, of a run stopped before its first row: nothing to lose
             run = build(config)
             results.save_checkpoint(run)  # row 0's: a run killed before its first row's checkpoint resumes from it

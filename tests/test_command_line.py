@@ -54,6 +54,26 @@ def test_a_complete_run_without_its_checkpoint_is_complete_and_not_run_again(cli
     assert results.csv.parent.name == "quick"  # the budget is part of where the run lives
 
 
+@pytest.mark.parametrize("loss", ["deleted", "emptied", "header only"])
+def test_a_complete_run_whose_csv_lost_every_row_is_refused_not_made_again(cli, loss):
+    # a fresh clone where the committed CSV went missing: making the run again would replace a committed result
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()
+    header = results.csv.read_text().split("\n")[0] + "\n"
+    {
+        "deleted": results.csv.unlink,
+        "emptied": lambda: results.csv.write_text(""),
+        "header only": lambda: results.csv.write_text(header),
+    }[loss]()
+    manifest = results.manifest.read_text()
+    status, _, err = cli(*RANDOM_RUN)
+    assert status == 2 and len(err.strip().splitlines()) == 1, err
+    assert "complete" in err and "restore" in err and str(results.csv) in err
+    assert results.manifest.read_text() == manifest and not results.checkpoint.exists()  # nothing made, nothing replaced
+    status, _, _ = cli("--restart", *RANDOM_RUN)  # the explicit flag makes it anew
+    assert status is None and json.loads(results.manifest.read_text())["status"] == "complete"
+
+
 def test_an_unfinished_run_without_its_checkpoint_is_refused_until_restart(cli):
     _, results, _ = cli(*RANDOM_RUN)
     results.checkpoint.unlink()
