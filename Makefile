@@ -112,11 +112,12 @@ minatar-scale-results: $(STAMP)
 
 # notebook 09, why disagreement scores lower where nothing is random: the grid's settings on the fresh seeds 21-25 of
 # Space Invaders and Breakout (sticky off, then on), H1's forward models narrower and wider and prediction error with
-# its pull toward the score flattened (sticky off), H2's tuning of each reward's settings on seeds 11-12, into a results
-# folder of their own (data/results/causes/)
+# its pull toward the score flattened (sticky off), H2's tuning of each reward's settings on seeds 11-12 and its tuned
+# arms on seeds 21-25 (minatar.TUNED_SETTINGS, the tuning's choice), into a results folder of their own
+# (data/results/causes/)
 CAUSES_WHERE = --results-dir data/results/causes --checkpoints-dir data/checkpoints/causes
 minatar-causes-results: $(STAMP)
-	for grid in minatar-causes minatar-causes-fit minatar-causes-ablation minatar-causes-tuning; do \
+	for grid in minatar-causes minatar-causes-fit minatar-causes-ablation minatar-causes-tuning minatar-causes-tuned; do \
 	  $(PYTHON) -m minilib --budget course $(CAUSES_WHERE) sweep $$grid $(SWEEP_WHERE) -- --steps $(STEPS) || exit 1; \
 	done
 

@@ -327,3 +327,9 @@ def test_states_are_counted_where_asked_and_a_checkpoint_from_before_the_counts_
     del state["visits"]
     with pytest.raises(ValueError, match="make the run anew"):
         ppo.PPOTrainer.__new__(ppo.PPOTrainer).__setstate__(state)
+
+
+def test_the_tuned_arms_grid_runs_what_the_committed_tuning_chose():
+    tuning = causes.causes_runs(seeds=minatar.CAUSES_TUNING_SEEDS)
+    chosen = {reward: causes.tuned_settings(tuning, reward) for reward in minatar.COMPARED_REWARDS}
+    assert chosen == minatar.TUNED_SETTINGS, f"minatar.TUNED_SETTINGS is stale: the tuning runs choose {chosen}"

@@ -34,6 +34,7 @@ def rows(path):
         ("minatar-causes-fit", 40),
         ("minatar-causes-tuning", 56),
         ("minatar-causes-ablation", 10),
+        ("minatar-causes-tuned", 20),
         ("atari", 30),
         ("enduro", 4),
         ("minatar-differentiable", 30),

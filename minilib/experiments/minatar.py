@@ -58,6 +58,12 @@ TUNING_GRID = {
     "reward_norm": ("running_std", "rollout_std", "none"),
     "ent_coef": (0.001, 0.003, 0.01),
 }
+# H2's tuned arms: each reward's choice of `causes.tuned_settings` on the committed tuning runs (notebook 09 prints it,
+# and a test fails where this differs from it)
+TUNED_SETTINGS = {
+    "disagreement": {"reward_lr": 1e-3, "reward_norm": "running_std", "ent_coef": 0.001},
+    "prediction_error": {"reward_lr": 1e-3, "reward_norm": "running_std", "ent_coef": 0.001},
+}
 # the settings a run of notebook 09's tests may change from the budget's (its fit, its ablation and its tuning), each
 # with its part of the run's name and whether it is PPO's (the config's `ppo`) or the reward module's
 VARIED_SETTINGS = {

@@ -134,10 +134,27 @@ GRIDS: dict[str, list[list[str]]] = {
         for value in values[1:]
         for argv in _causes("--no-sticky", minatar.CAUSES_TUNING_SEEDS, *_flag(setting, value))
     ],
-    # ... the ablation of the pull: prediction error flattened on the scoring transitions, the same seeds, sticky off
+    # ... the ablation of the pull: prediction error flattened on the scoring transitions, the same seeds, sticky off ...
     "minatar-causes-ablation": _causes(
         "--no-sticky", minatar.CAUSES_SEEDS, "--scoring-reward", "flattened", rewards=("prediction_error",)
     ),
+    # ... then each reward's tuned arm on the fresh seeds, sticky off, with the flags of the values that differ from the
+    # grid's (an arm whose choice is the grid's is the grid's runs, already made)
+    "minatar-causes-tuned": [
+        argv
+        for reward, settings in minatar.TUNED_SETTINGS.items()
+        for argv in _causes(
+            "--no-sticky",
+            minatar.CAUSES_SEEDS,
+            *(
+                flag
+                for setting, value in settings.items()
+                if value != minatar.TUNING_GRID[setting][0]
+                for flag in _flag(setting, value)
+            ),
+            rewards=(reward,),
+        )
+    ],
     # notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
     "enduro": [
         ["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
