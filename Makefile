@@ -71,8 +71,9 @@ student: $(STAMP)
 STUDENT_SITE_SOURCE = build/student-site-source
 student-site: student
 	rm -rf build/student-site $(STUDENT_SITE_SOURCE)
-	mkdir -p $(STUDENT_SITE_SOURCE)/notebooks
+	mkdir -p $(STUDENT_SITE_SOURCE)/notebooks $(STUDENT_SITE_SOURCE)/docs
 	cp docs/student/index.md $(STUDENT_SITE_SOURCE)/
+	cp docs/background.md $(STUDENT_SITE_SOURCE)/docs/
 	cp $(STUDENT_DIR)/*.ipynb $(STUDENT_SITE_SOURCE)/notebooks/
 	cp -r figures $(STUDENT_SITE_SOURCE)/
 	COURSE_SITE=student $(PYTHON) -m sphinx -W --keep-going -q -b html -c docs $(STUDENT_SITE_SOURCE) build/student-site

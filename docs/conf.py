@@ -23,7 +23,7 @@ exclude_patterns = [
     "*.egg-info",
     "MUJOCO_LOG.TXT",
 ]
-include_patterns = ["index.md" if STUDENT else "docs/*.md", "notebooks/*.ipynb"]
+include_patterns = [*(["index.md", "docs/background.md"] if STUDENT else ["docs/*.md"]), "notebooks/*.ipynb"]
 nb_execution_mode = "off"  # the notebooks are committed executed at the course budget
 myst_enable_extensions = ["dollarmath", "amsmath", "html_image"]
 myst_heading_anchors = 3
