@@ -74,6 +74,17 @@ def test_a_complete_run_whose_csv_lost_every_row_is_refused_not_made_again(cli, 
     assert status is None and json.loads(results.manifest.read_text())["status"] == "complete"
 
 
+def test_a_runs_files_copied_under_another_seeds_name_are_refused_when_read_back(cli, tmp_path):
+    import shutil
+
+    _, results, _ = cli(*RANDOM_RUN)
+    assert [run.config.seed for run in load_runs("tabletop", "quick", tmp_path / "r")] == [0]
+    for part in (results.csv, results.manifest):
+        shutil.copy(part, part.with_name(part.name.replace("seed0", "seed1")))
+    with pytest.raises(RunRefused, match="2d-random-1steps-seed1.json: its settings are those of the run "):
+        load_runs("tabletop", "quick", tmp_path / "r")
+
+
 def test_an_unfinished_run_without_its_checkpoint_is_refused_until_restart(cli):
     _, results, _ = cli(*RANDOM_RUN)
     results.checkpoint.unlink()
