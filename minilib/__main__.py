@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 from minilib import budget
 from minilib.experiments import sweep
 from minilib.experiments.command import Experiment, folder, registry
-from minilib.experiments.results import ResultsFile, RunRefused, same_settings
+from minilib.experiments.results import ResultsFile, RunRefused, settings_differences
 from minilib.experiments.runs import ResumableRun
 
 
@@ -89,12 +89,19 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     manifest = results.read_manifest()
     if manifest.get("status") == "complete":
         results.verify_complete()  # a damaged file is named as such, whatever the settings asked
-    if manifest.get("status") == "complete" and same_settings(manifest.get("config", {}), config):
-        print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
-        return results
-    state = "complete with other settings" if manifest.get("status") == "complete" else "unfinished"
+    if manifest.get("status") == "complete":
+        differences = settings_differences(manifest.get("config", {}), config)
+        if not differences:
+            print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
+            return results
+        # a finished result, perhaps a committed one: say what differs, and offer what keeps it
+        raise RunRefused(
+            f"{results.csv} holds a complete run made with other settings ({'; '.join(differences)}) and there is no "
+            f"checkpoint {results.checkpoint} to go on from; it is kept: ask for the settings it was made with, or "
+            "give another --results-dir for a run with these"
+        )
     raise RunRefused(
-        f"{results.csv} holds {len(results.rows())} rows of a run {state}, and there is no checkpoint "
+        f"{results.csv} holds {len(results.rows())} rows of a run unfinished, and there is no checkpoint "
         f"{results.checkpoint} to go on from; pass --restart to delete them and run it again from its start"
     )
 

@@ -50,7 +50,9 @@ def test_a_complete_run_without_its_checkpoint_is_complete_and_not_run_again(cli
     status, _, err = cli(*RANDOM_RUN)
     assert status is None and "is complete (5 rows); nothing to do" in err and snapshot(results) == before
     status, _, err = cli(*RANDOM_RUN, "--samples", "400")  # longer: it cannot go on without its checkpoint
-    assert status == 2 and "no checkpoint" in err and "--restart" in err and snapshot(results) == before
+    assert status == 2 and "no checkpoint" in err and snapshot(results) == before
+    # a finished result is never pointed at the flag that deletes it: what differs, and what keeps it
+    assert "samples 200 made, 400 asked" in err and "--restart" not in err and "--results-dir" in err
     assert results.csv.parent.name == "quick"  # the budget is part of where the run lives
 
 

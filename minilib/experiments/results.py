@@ -80,8 +80,17 @@ def same_settings(made: dict, config) -> bool:
     """Whether a manifest's config `made` is `config`: rebuilt as `config`'s dataclass, so that a field added to
     the config since the run was made, absent from its manifest, counts as what the run used (its default, or
     the dataclass's `UNRECORDED` value)."""
+    return not settings_differences(made, config)
+
+
+def settings_differences(made: dict, config) -> list[str]:
+    """Each setting in which a manifest's config `made` differs from `config`, as "field: made, asked" (rebuilt as
+    `same_settings` does); empty where they are the same."""
     rebuilt = _rebuilt(type(config), made)
-    return rebuilt is not None and plain(rebuilt) == plain(config)
+    if rebuilt is None:
+        return [f"settings that are not {type(config).__name__}'s"]
+    was, asked = plain(rebuilt), plain(config)
+    return [f"{field} {was[field]!r} made, {asked[field]!r} asked" for field in asked if was[field] != asked[field]]
 
 
 def _rebuilt(config_class, made: dict):
