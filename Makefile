@@ -66,8 +66,8 @@ student: $(STAMP)
 	$(PYTHON) -m minilib.course $(STUDENT_DIR)
 
 # The student's site in build/student-site/ (open build/student-site/index.html), for an instructor to publish: the
-# student copies as pages (no solution, no output) under a front page of their own (docs/student.md), without the
-# results that would answer the exercises (docs/student/index.md, the site's index.html); any Sphinx warning is an error.
+# student copies as pages (no solution, no output) under a front page of their own (docs/student/index.md, the site's
+# index.html), without the results that would answer the exercises; any Sphinx warning is an error.
 STUDENT_SITE_SOURCE = build/student-site-source
 student-site: student
 	rm -rf build/student-site $(STUDENT_SITE_SOURCE)
@@ -75,7 +75,6 @@ student-site: student
 	cp docs/student/index.md $(STUDENT_SITE_SOURCE)/
 	cp docs/background.md $(STUDENT_SITE_SOURCE)/docs/
 	cp $(STUDENT_DIR)/*.ipynb $(STUDENT_SITE_SOURCE)/notebooks/
-	cp -r figures $(STUDENT_SITE_SOURCE)/
 	COURSE_SITE=student $(PYTHON) -m sphinx -W --keep-going -q -b html -c docs $(STUDENT_SITE_SOURCE) build/student-site
 
 lab: $(STAMP)

@@ -26,9 +26,8 @@ def student_text(markdown: str) -> str:
     return COPY_PASSAGE.sub(lambda passage: passage.group(1), markdown)
 
 
-def make_student_copies(folder: Path) -> list[Path]:
-    """Rewrite each notebook in `folder` (nbgrader's student copies) with `student_text`; the notebooks changed."""
-    changed = []
+def make_student_copies(folder: Path) -> None:
+    """Rewrite each notebook in `folder` (nbgrader's student copies) that holds a passage with `student_text`."""
     for path in sorted(Path(folder).glob("*.ipynb")):
         notebook = nbformat.read(path, as_version=4)
         passages = [cell for cell in notebook.cells if cell.cell_type == "markdown" and COPY_PASSAGE.search(cell.source)]
@@ -36,8 +35,6 @@ def make_student_copies(folder: Path) -> list[Path]:
             cell.source = student_text(cell.source)
         if passages:
             nbformat.write(notebook, path)
-            changed.append(path)
-    return changed
 
 
 if __name__ == "__main__":

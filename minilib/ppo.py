@@ -275,7 +275,7 @@ class PPOTrainer:
 
     def run_update(self, observe: Callable[[Rollout, np.ndarray], None] | None = None) -> dict[str, float]:
         """One PPO update, in CleanRL's order; returns the logged row. `observe(rollout, r_int)`, where given, sees
-        each transition's reward as the module gave it (a notebook's live measurement)."""
+        each transition's reward as PPO is paid it (`paid`; a notebook's live measurement)."""
         cfg, clock = self.config, Stopwatch()
         rollout = self.collect()  # 1. n_steps in every env
         with clock.part():

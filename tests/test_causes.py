@@ -1,6 +1,7 @@
 """Notebook 09's measurements and verdict rules: the reward on scoring transitions, the reward's signal against its
 change in one update, the distinct states of a rollout, the tuning's choice, and each hypothesis' verdict."""
 
+import argparse
 import dataclasses
 import os
 import pickle
@@ -80,6 +81,17 @@ def test_a_minatar_run_logs_the_reward_on_the_transitions_whose_score_changed():
     assert row["distinct_states"] == row["new_states"] == row["states_seen"] == distinct
 
 
+def _config_from_flags(given: str, budget: str = "quick") -> MinAtarConfig:
+    """The config that the MinAtar command line builds from `given`, as `python -m minilib minatar` does."""
+    return MinAtarConfig.from_flags(_minatar_parser().parse_args(given.split()), budget)
+
+
+def _minatar_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    MinAtarConfig.add_flags(parser)
+    return parser
+
+
 def test_flattening_pays_the_marked_transitions_the_others_mean_and_leaves_the_rest():
     r_int = np.array([[1.0, 5.0], [2.0, 9.0], [3.0, 4.0]])
     marked = np.array([[False, True], [False, True], [False, False]])
@@ -93,13 +105,7 @@ def test_flattening_pays_the_marked_transitions_the_others_mean_and_leaves_the_r
 
 def test_a_flattened_minatar_run_pays_no_more_for_a_scoring_transition_than_for_another():
     # through the command line's path: the flag, the config's name, and the row the run logs
-    import argparse
-
-    parser = argparse.ArgumentParser()
-    MinAtarConfig.add_flags(parser)
-    given = "--game breakout --reward prediction_error --no-sticky --seed 3 --scoring-reward flattened"
-    flags = parser.parse_args(given.split())
-    config = MinAtarConfig.from_flags(flags, "quick")
+    config = _config_from_flags("--game breakout --reward prediction_error --no-sticky --seed 3 --scoring-reward flattened")
     assert config.run_name == "breakout-prediction_error-scoring-flattened-nosticky-seed3"
     run = MinAtarRun(config)
     seen = {}
@@ -206,17 +212,12 @@ def test_a_varied_setting_names_the_run_and_the_grids_name_stays_as_it_was():
 
 
 def test_the_command_lines_flags_reach_the_config():
-    import argparse
-
-    parser = argparse.ArgumentParser()
-    MinAtarConfig.add_flags(parser)
     given = "--game breakout --reward disagreement --no-sticky --forward-hidden 32 --reward-norm rollout_std --ent-coef 0.003"
-    flags = parser.parse_args(given.split())
-    config = MinAtarConfig.from_flags(flags, "course")
+    config = _config_from_flags(given, "course")
     assert (config.forward_hidden, config.ppo_config().reward_norm, config.ppo_config().ent_coef) == (32, "rollout_std", 0.003)
     assert config.ppo_config().n_envs == 16  # the budget's PPO settings kept beside the flags'
     with pytest.raises(SystemExit):
-        parser.parse_args("--game breakout --reward disagreement --reward-norm max".split())
+        _minatar_parser().parse_args("--game breakout --reward disagreement --reward-norm max".split())
 
 
 def _run(reward, seed, final, game="breakout", **settings):

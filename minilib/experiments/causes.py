@@ -39,6 +39,7 @@ from minilib.experiments.minatar import (
     VARIED_SETTINGS,
     MinAtarConfig,
     MinAtarRun,
+    changed_from_grid,
     final_score,
     first_steps,
     scoring_reward_ratio,
@@ -228,9 +229,8 @@ def tuned_settings(runs: list[Run], reward: str, seeds: tuple[int, ...] = CAUSES
     runs, chosen = [run for run in runs if run.config.seed in seeds], {}
     for setting, values in TUNING_GRID.items():
         totals = []
-        for i, value in enumerate(values):
-            varied = {} if i == 0 else {VARIED_SETTINGS[setting][0]: value}
-            per_game = [cell(runs, game, reward, False, final_score, **varied) for game in SCALE_GAMES]
+        for value in values:
+            per_game = [cell(runs, game, reward, False, final_score, **tuned_parts({setting: value})) for game in SCALE_GAMES]
             if any(len(scores) != len(seeds) for scores in per_game):
                 raise ValueError(
                     f"H2's tuning of {reward} lacks runs of {setting}={value} on seeds {seeds}: "
@@ -259,8 +259,8 @@ def h2_verdict(tuned_gap: statistics.Interval, margin: float) -> str:
 
 def tuned_parts(settings: dict[str, object]) -> dict[str, object]:
     """A choice of `tuned_settings` (by TUNING_GRID's names) as `cell`'s `varied`: the values that differ from the
-    grid's, by their part of the run's name."""
-    return {VARIED_SETTINGS[setting][0]: value for setting, value in settings.items() if value != TUNING_GRID[setting][0]}
+    grid's (`changed_from_grid`), by their part of the run's name."""
+    return {VARIED_SETTINGS[setting][0]: value for setting, value in changed_from_grid(settings).items()}
 
 
 def tuned_claims(

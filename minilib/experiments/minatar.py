@@ -75,6 +75,11 @@ VARIED_SETTINGS = {
 }
 
 
+def changed_from_grid(settings: dict[str, object]) -> dict[str, object]:
+    """The settings of TUNING_GRID in `settings` whose value is not the grid's own (each setting's first)."""
+    return {setting: value for setting, value in settings.items() if value != TUNING_GRID[setting][0]}
+
+
 def sticky_probability(sticky: bool) -> float:
     """The probability of a sticky action on each agent step that the flag `sticky` means (read at each call, so that
     a notebook may set STICKY_PROBABILITY)."""

@@ -84,8 +84,8 @@ def same_settings(made: dict, config) -> bool:
 
 
 def settings_differences(made: dict, config) -> list[str]:
-    """Each setting in which a manifest's config `made` differs from `config`, as "field: made, asked" (rebuilt as
-    `same_settings` does); empty where they are the same."""
+    """Each setting in which a manifest's config `made` differs from `config`, as "<field> <made> made, <asked>
+    asked" (rebuilt as `same_settings` does); empty where they are the same."""
     rebuilt = _rebuilt(type(config), made)
     if rebuilt is None:
         return [f"settings that are not {type(config).__name__}'s"]

@@ -146,12 +146,7 @@ GRIDS: dict[str, list[list[str]]] = {
         for argv in _causes(
             "--no-sticky",
             minatar.CAUSES_SEEDS,
-            *(
-                flag
-                for setting, value in settings.items()
-                if value != minatar.TUNING_GRID[setting][0]
-                for flag in _flag(setting, value)
-            ),
+            *(flag for setting, value in minatar.changed_from_grid(settings).items() for flag in _flag(setting, value)),
             rewards=(reward,),
         )
     ],
