@@ -4,12 +4,29 @@ With a handful of seeds a mean hides how much the outcome varies. Every verdict 
 Welch t interval (Welch 1947, with Satterthwaite's degrees of freedom) for a contrast of the groups' means: a
 difference D - PE, or a change of a difference (D - PE with sticky actions) - (D - PE without). At 3 and 5
 seeds its coverage holds where the percentile bootstrap's does not (`benchmarks/interval_coverage.py`
-simulates both: the bootstrap resamples so few seeds that its spread is too narrow, and covers a known
-difference about 87% of the time at 5 seeds and 78% at 3 where 95% is asked). A ratio of how long two methods
-take to reach a goal is the same interval on the log scale (a ratio of geometric means).
+simulates both: the bootstrap resamples so few seeds that its spread is too narrow). A ratio of how long two
+methods take to reach a goal is the same interval on the log scale (a ratio of geometric means).
 
-A claim "A is larger than B" is supported when the interval of A - B lies above 0, reversed when it lies
-below, and undecided otherwise; "A and B are about equal" is supported when the interval lies within a margin.
+One rule reads every interval:
+
+- "A is larger than B": supported when the interval of A - B lies above 0, reversed when it lies below,
+  undecided otherwise (`Interval.above`);
+- "A is as good as B" (the paper's sanity checks): non-inferiority, supported when the interval lies above
+  -margin, reversed when it lies below it (`Interval.no_worse_than`); "A and B are about equal": equivalence,
+  supported when the interval lies within +-margin (`Interval.within`). The margin is stated with the claim,
+  before its verdict is read; "undecided" stays undecided, never "consistent". Reading a 95% interval against
+  the margins is two one-sided tests at 2.5% each (Schuirmann 1987), the TOST that `statsmodels` computes, which
+  the tests check it against; statsmodels is not needed to compute it.
+- Many windows of the same runs: one primary window (the last) gives a claim's verdict, and the windows are
+  read together through a band that holds over all of them at once (`simultaneous_level`, Bonferroni). Holm's
+  step-down is more powerful for decisions but gives no intervals, and a max-t band needs the windows'
+  correlation, which five seeds estimate too poorly; `benchmarks/interval_coverage.py` checks that the band
+  covers every window at once as often as it states, on windows as correlated as a learning curve's.
+- Times to a goal where some runs never reach it (censored at the runs' common length): every run censored at
+  the same length, the Kaplan-Meier restricted mean reduces to the mean of min(time, length), so no survival
+  library is needed; `ratio(..., censored_at=)` is the ratio of these restricted (geometric) means, an interval
+  of a statistic of the runs up to their length. It is not a bound on what longer runs would give (a longer
+  horizon moves it either way), and it is reported with its horizon.
 """
 
 from __future__ import annotations
@@ -31,10 +48,16 @@ class Interval:
     low: float
     high: float
     level: float = 0.95
+    horizon: float | None = None  # for a ratio of times to a goal: the length at which runs that never got there count
 
     def above(self, null: float = 0.0) -> str:
         """The verdict on "the statistic exceeds `null`" (0 for a difference, 1 for a ratio)."""
         return "supported" if self.low > null else "reversed" if self.high < null else "undecided"
+
+    def no_worse_than(self, margin: float) -> str:
+        """The verdict on "A is as good as B" for an interval of A - B: supported when the whole interval lies above
+        -margin (A is at most `margin` worse), reversed when it lies wholly below, undecided otherwise."""
+        return self.above(-margin)
 
     def within(self, margin: float) -> str:
         """The verdict on "the statistic is about 0": supported when the whole interval lies within +-margin,
@@ -44,7 +67,25 @@ class Interval:
         return "reversed" if self.low > margin or self.high < -margin else "undecided"
 
     def __str__(self) -> str:
-        return f"{self.estimate:+.3g} [{self.low:+.3g}, {self.high:+.3g}]"
+        restricted = "" if self.horizon is None else f" (runs that never got there count at {self.horizon:,.0f})"
+        return f"{self.estimate:+.3g} [{self.low:+.3g}, {self.high:+.3g}]{restricted}"
+
+
+def simultaneous_level(n_intervals: int, level: float = 0.95) -> float:
+    """The level of each of `n_intervals` intervals such that all of them hold at once with probability at least
+    `level` (Bonferroni): 1 - (1 - level) / n_intervals. Reading many windows of the same runs at this level, no
+    more than 1 - level of experiments show a verdict anywhere that chance alone made."""
+    if n_intervals < 1:
+        raise ValueError(f"a band needs at least one interval, got {n_intervals}")
+    return 1 - (1 - level) / n_intervals
+
+
+def share_of_gap(better: float, floor: float, share: float) -> float:
+    """A margin for "as good as": `share` of the gap between a floor (a random agent's score) and the better
+    method's score, so that the margin grows with what there is to lose and is stated before a verdict is read."""
+    if not 0 < share < 1:
+        raise ValueError(f"the share of the gap lies strictly between 0 and 1, got {share}")
+    return share * abs(better - floor)
 
 
 def _groups(groups) -> list[np.ndarray]:
@@ -94,33 +135,28 @@ def ratio(a, b, censored_at: float | None = None, level: float = 0.95) -> Interv
     """How many times b's typical value a's is, for positive values such as samples to reach a goal: the ratio of
     geometric means, exp of the Welch interval of mean(log a) - mean(log b).
 
-    A run that never reached the goal is given as inf and counts as having needed `censored_at` (its length), at
-    least what it needed: where a holds one, the ratio is at least the interval's low end and its high end is
-    inf; where b holds one, its low end is 0.
+    A run that never reached the goal is given as inf and counts as having needed `censored_at` (the runs' common
+    length): the ratio is then of restricted geometric means, min(time, censored_at), an interval for a statistic
+    of runs of that length and not a bound (see the module's docstring).
     """
     return ratio_contrast((1, -1), a, b, censored_at=censored_at, level=level)
 
 
 def change_of_ratio(a, b, c, d, censored_at: float | None = None, level: float = 0.95) -> Interval:
     """(a / b) / (c / d) of geometric means: how many times a setting multiplies a ratio, Welch's interval on the
-    log scale, censored runs as in `ratio`."""
+    log scale, runs that never reached the goal restricted as in `ratio`."""
     return ratio_contrast((1, -1, -1, 1), a, b, c, d, censored_at=censored_at, level=level)
 
 
 def ratio_contrast(weights: Sequence[float], *groups, censored_at: float | None = None, level: float = 0.95) -> Interval:
-    """prod_i gm(group_i)^w_i, exp of `contrast` on the logs, for positive values. A group holding a run that never
-    reached the goal (inf, counted at `censored_at`) makes the product a lower bound where its weight is positive
-    (the interval's high end inf) and an upper bound where it is negative (its low end 0)."""
+    """prod_i gm(group_i)^w_i, exp of `contrast` on the logs, for positive values; a run that never reached the goal
+    (inf) counts at `censored_at`, and the interval is of the restricted statistic (see `ratio`)."""
     groups = [np.asarray(g, dtype=float) for g in groups]
     if any((g <= 0).any() for g in groups):
         raise ValueError("a ratio of geometric means needs positive values")
-    censored = [bool(np.isinf(g).any()) for g in groups]
-    if any(censored):
-        if censored_at is None:
-            raise ValueError("a group holds a run that never reached the goal (inf): give the runs' length as censored_at")
-        groups = [np.where(np.isinf(g), censored_at, g) for g in groups]
+    if censored_at is None and any(np.isinf(g).any() for g in groups):
+        raise ValueError("a group holds a run that never reached the goal (inf): give the runs' length as censored_at")
+    if censored_at is not None:
+        groups = [np.minimum(g, censored_at) for g in groups]
     logs = contrast(weights, *(np.log(g) for g in groups), level=level)
-    lower_bound = any(c and w > 0 for c, w in zip(censored, weights))
-    upper_bound = any(c and w < 0 for c, w in zip(censored, weights))
-    low, high = (0.0 if upper_bound else np.exp(logs.low)), (np.inf if lower_bound else np.exp(logs.high))
-    return Interval(float(np.exp(logs.estimate)), float(low), float(high), level)
+    return Interval(*(float(np.exp(v)) for v in (logs.estimate, logs.low, logs.high)), level, horizon=censored_at)

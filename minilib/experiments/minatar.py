@@ -231,10 +231,13 @@ def cell_scores(
 
 
 def claims(
-    runs: list[Run], games: tuple[str, ...] = CLAIM_GAMES, score: Callable[[list[dict]], float] = final_score
+    runs: list[Run],
+    games: tuple[str, ...] = CLAIM_GAMES,
+    score: Callable[[list[dict]], float] = final_score,
+    level: float = 0.95,
 ) -> dict[str, statistics.Interval]:
     """The paper's two Atari claims on each game, as differences of final scores (or of `score(rows)`) over seeds
-    (Welch 95%, `statistics`), from the runs of `results.load_runs("minatar")` (or of "atari"):
+    (Welch intervals at `level`, `statistics`), from the runs of `results.load_runs("minatar")` (or of "atari"):
 
     - "sanity": section 5.1, on the deterministic game (sticky off) disagreement scores as high as prediction
       error: D - PE (above 0: disagreement higher; an interval across 0 is what "comparable" looks like);
@@ -248,9 +251,9 @@ def claims(
         (d_sticky, p_sticky), (d_plain, p_plain) = (
             [cell_scores(runs, game, r, s, score) for r in COMPARED_REWARDS] for s in (True, False)
         )
-        found[f"{game} sanity: D - PE, sticky off"] = statistics.difference(d_plain, p_plain)
-        found[f"{game} sticky: D - PE, sticky on"] = statistics.difference(d_sticky, p_sticky)
-        found[f"{game} sticky hurts PE more"] = statistics.change_of_difference(d_sticky, p_sticky, d_plain, p_plain)
+        found[f"{game} sanity: D - PE, sticky off"] = statistics.difference(d_plain, p_plain, level)
+        found[f"{game} sticky: D - PE, sticky on"] = statistics.difference(d_sticky, p_sticky, level)
+        found[f"{game} sticky hurts PE more"] = statistics.change_of_difference(d_sticky, p_sticky, d_plain, p_plain, level)
     return found
 
 
@@ -301,16 +304,19 @@ def windows(runs: list[Run], width: int = SCALE_WINDOW) -> list[tuple[int, int]]
 
 
 def claims_by_window(
-    runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW
+    runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW, band: bool = False
 ) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     """The scale curve: `claims` on the scores of the episodes that ended in each window (start, stop] of `width`
     steps, for every window all the runs of the two rewards on `games` reached (runs the claims do not read, of other
     rewards or games, do not shorten it): each claim's verdict at each budget. Written before the scale curve's runs
-    were made."""
+    were made. A claim's verdict is its last window's (the primary window); with `band`, every window's interval is
+    at `statistics.simultaneous_level` over the windows, so that all of them hold at once, and a verdict read
+    anywhere along the curve is one that chance alone gives in at most 5% of experiments."""
     compared = [run for run in runs if run.config.reward in COMPARED_REWARDS and run.config.game in games]
+    spans = windows(compared, width)
+    level = statistics.simultaneous_level(len(spans)) if band else 0.95
     return {
-        (start, stop): claims(compared, games, partial(window_score, start=start, stop=stop))
-        for start, stop in windows(compared, width)
+        (start, stop): claims(compared, games, partial(window_score, start=start, stop=stop), level) for start, stop in spans
     }
 
 
@@ -350,16 +356,18 @@ scoring_reward_ratio = partial(marked_reward_ratio, kind="scoring")  # the scori
 
 
 def mechanism_claims(
-    runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW
+    runs: list[Run], games: tuple[str, ...] = SCALE_GAMES, width: int = SCALE_WINDOW, band: bool = False
 ) -> dict[tuple[int, int], dict[str, statistics.Interval]]:
     """Where the paper's argument lives (section 3), on the sticky runs, at each window of `width` steps: the
     ratio `sticky_reward_ratio` of each reward over seeds (Welch 95%; above 1: the reward pays more for a
     transition whose outcome a sticky action made random), and the claim "prediction error pays more for the
     sticky transitions than disagreement does": PE's ratio - D's ratio, above 0. Written before the grid's runs
-    that log the ratio were made."""
+    that log the ratio were made. The primary window and `band` as in `claims_by_window`."""
     sticky = [run for run in runs if run.config.sticky and run.config.reward in COMPARED_REWARDS and run.config.game in games]
+    spans = windows(sticky, width)
+    level = statistics.simultaneous_level(len(spans)) if band else 0.95
     found = {}
-    for start, stop in windows(sticky, width):
+    for start, stop in spans:
         found[start, stop] = {}
         for game in games:
             ratios = {
@@ -367,9 +375,9 @@ def mechanism_claims(
                 for reward in COMPARED_REWARDS
             }
             for reward, values in ratios.items():
-                found[start, stop][f"{game} {reward}: sticky / other reward"] = statistics.mean(values)
+                found[start, stop][f"{game} {reward}: sticky / other reward"] = statistics.mean(values, level)
             found[start, stop][f"{game}: PE ratio - D ratio"] = statistics.difference(
-                ratios["prediction_error"], ratios["disagreement"]
+                ratios["prediction_error"], ratios["disagreement"], level
             )
     return found
 

@@ -452,8 +452,9 @@ def mean_interaction_rate(rows: list[dict]) -> float:
 
 
 RATE = 0.5  # the interaction rate whose first crossing the comparisons count samples to
+SENSITIVITY_RATES = (0.3, 0.4, 0.5, 0.6, 0.7)  # the goals at which a samples-to-RATE verdict is read again
 REPORTED_SAMPLES = 1000  # the length of every run of the sweeps
-NEVER = REPORTED_SAMPLES + SIZES["course"]["log_every"]  # where a run that never reached RATE is counted: a bound
+NEVER = REPORTED_SAMPLES + SIZES["course"]["log_every"]  # where a run that never reached RATE is counted (a restricted mean)
 
 
 def setup_settings(setup: str) -> dict:
@@ -545,15 +546,47 @@ def fresh_runs(
 
 
 def samples_to_rate(
-    runs: list[Run], table: str, method: str, setup: str = "course", seeds: tuple[int, ...] = REPORTED_SEEDS
+    runs: list[Run],
+    table: str,
+    method: str,
+    setup: str = "course",
+    seeds: tuple[int, ...] = REPORTED_SEEDS,
+    rate: float = RATE,
 ) -> np.ndarray:
-    """Samples to RATE of each seed's run of a method in a setup (`fresh_runs`), inf for a run that never got there."""
-    return np.array([samples_to_reach(run.rows, RATE) for run in fresh_runs(runs, table, method, setup, seeds)])
+    """Samples to `rate` of each seed's run of a method in a setup (`fresh_runs`), inf for a run that never got there."""
+    return np.array([samples_to_reach(run.rows, rate) for run in fresh_runs(runs, table, method, setup, seeds)])
 
 
 def _censored_ratio(a: np.ndarray, b: np.ndarray) -> statistics.Interval:
-    """`statistics.ratio` of samples to RATE, a run that never got there counted one logged block past the end."""
+    """`statistics.ratio` of samples to RATE, a run that never got there counted one logged block past the end (a
+    ratio of restricted means, not a bound)."""
     return statistics.ratio(a, b, censored_at=NEVER)
+
+
+def threshold_sensitivity(
+    runs: list[Run], table: str, slower: str, faster: str, setup: str = "course", rates: tuple[float, ...] = SENSITIVITY_RATES
+) -> dict[float, statistics.Interval]:
+    """The ratio of `slower`'s samples to a rate over `faster`'s (as in `claims`) at each of `rates`: a samples-to-goal
+    ratio counts the first logged block whose noisy rate crosses the goal, so its verdict is read beside how it
+    moves with the goal."""
+    return {
+        rate: statistics.ratio(
+            *(samples_to_rate(runs, table, method, setup, rate=rate) for method in (slower, faster)), censored_at=NEVER
+        )
+        for rate in rates
+    }
+
+
+def sensitivity_summary(by_rate: dict[float, statistics.Interval], null: float = 1.0) -> str:
+    """One line for `threshold_sensitivity`: the range of the ratio and of its interval's low end over the rates, and
+    the verdict against `null` at each rate, one letter a rate (statistics.VERDICT_LETTERS)."""
+    estimates, lows = [i.estimate for i in by_rate.values()], [i.low for i in by_rate.values()]
+    letters = "".join(statistics.VERDICT_LETTERS[i.above(null)] for i in by_rate.values())
+    rates = list(by_rate)
+    return (
+        f"at goals {rates[0]:.1f}-{rates[-1]:.1f}: ratio {min(estimates):.2f}-{max(estimates):.2f}, "
+        f"low end {min(lows):.2f}-{max(lows):.2f}, verdicts {letters}"
+    )
 
 
 def claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
@@ -597,7 +630,7 @@ def setup_claims(
 ) -> dict[tuple[str, str], tuple[statistics.Interval, str]]:
     """Whether a setup that may favour REINFORCE made the tabletop's verdict: in each new setup of the 2D table
     (of `setups`), the ratio of the samples REINFORCE curiosity needs to RATE over those the straight-through policy
-    needs, a ratio of geometric means over the fresh seeds (a run that never got there a bound), and whether the
+    needs, a ratio of geometric means over the fresh seeds (a run that never got there counted at NEVER), and whether the
     setup widens the gap (`statistics.change_of_ratio` over the course setup's). Keys (setup, claim); values
     (interval, verdict)."""
     unknown = [setup for setup in setups if setup not in SETUPS or setup == "course"]
