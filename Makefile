@@ -5,7 +5,7 @@ STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup run test lint unit notebooks site student student-site lab benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
+.PHONY: setup run test lint unit notebooks site student student-site lab results-text benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
@@ -79,6 +79,10 @@ student-site: student
 
 lab: $(STAMP)
 	$(PYTHON) -m jupyter lab notebooks/
+
+# The README's results table and data/README's provenance, written from the runs (make test fails where they are stale)
+results-text: $(STAMP)
+	$(PYTHON) -m minilib.experiments.results_text
 
 benchmark: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PYTHON) "$$b" || exit 1; done

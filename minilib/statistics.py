@@ -31,7 +31,7 @@ One rule reads every interval:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -49,6 +49,16 @@ class Interval:
     high: float
     level: float = 0.95
     horizon: float | None = None  # for a ratio of times to a goal: the length at which runs that never got there count
+    standard_error: float = 0.0  # of the contrast, on the log scale for a ratio
+    dof: float = np.inf  # Welch-Satterthwaite degrees of freedom
+    log_scale: bool = False  # a ratio: the interval is exp of one on the logs
+
+    def at_level(self, level: float) -> "Interval":
+        """The same statistic's interval at another level (for instance `simultaneous_level`)."""
+        half = stats.t.ppf((1 + level) / 2, self.dof) * self.standard_error
+        centre = np.log(self.estimate) if self.log_scale else self.estimate
+        ends = (np.exp(centre - half), np.exp(centre + half)) if self.log_scale else (centre - half, centre + half)
+        return replace(self, low=float(ends[0]), high=float(ends[1]), level=level)
 
     def above(self, null: float = 0.0) -> str:
         """The verdict on "the statistic exceeds `null`" (0 for a difference, 1 for a ratio)."""
@@ -113,7 +123,9 @@ def contrast(weights: Sequence[float], *groups, level: float = 0.95) -> Interval
         return Interval(estimate, estimate, estimate, level)
     dof = variance**2 / sum(p**2 / (len(g) - 1) for p, g in zip(parts, groups))
     half = stats.t.ppf((1 + level) / 2, dof) * np.sqrt(variance)
-    return Interval(estimate, float(estimate - half), float(estimate + half), level)
+    return Interval(
+        estimate, float(estimate - half), float(estimate + half), level, None, float(np.sqrt(variance)), float(dof)
+    )
 
 
 def difference(a, b, level: float = 0.95) -> Interval:
@@ -159,4 +171,5 @@ def ratio_contrast(weights: Sequence[float], *groups, censored_at: float | None 
     if censored_at is not None:
         groups = [np.minimum(g, censored_at) for g in groups]
     logs = contrast(weights, *(np.log(g) for g in groups), level=level)
-    return Interval(*(float(np.exp(v)) for v in (logs.estimate, logs.low, logs.high)), level, horizon=censored_at)
+    ends = (float(np.exp(v)) for v in (logs.estimate, logs.low, logs.high))
+    return Interval(*ends, level, censored_at, logs.standard_error, logs.dof, log_scale=True)

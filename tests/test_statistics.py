@@ -80,6 +80,17 @@ def test_a_change_of_ratio_is_the_ratio_of_two_ratios():
     assert statistics.change_of_ratio(even, fast, slow, fast).above(1.0) == "reversed"
 
 
+def test_an_interval_at_another_level_is_the_one_computed_at_that_level():
+    a, b = [3.0, 5.0, 4.0, 6.0, 2.0], [1.0, 0.5, 2.0, 1.5, 1.0]
+    for found, direct in (
+        (statistics.difference(a, b).at_level(0.99), statistics.difference(a, b, level=0.99)),
+        (statistics.ratio(a, b).at_level(0.99), statistics.ratio(a, b, level=0.99)),
+    ):
+        assert (found.estimate, found.low, found.high, found.level) == pytest.approx(
+            (direct.estimate, direct.low, direct.high, 0.99)
+        )
+
+
 def test_as_good_as_is_non_inferiority_against_the_margin():
     assert statistics.Interval(-0.5, -1.5, 0.5).no_worse_than(2.0) == "supported"  # at most 1.5 worse
     assert statistics.Interval(-0.5, -2.5, 1.5).no_worse_than(2.0) == "undecided"  # holds 0 and -2: not "consistent"

@@ -1,18 +1,42 @@
 """The synthesis of notebook 10: what each verdict reads as against the paper, and notebook 01's claims as intervals."""
 
 import numpy as np
+import pytest
 
-from minilib.experiments import noisy_mnist, synthesis
+from minilib import statistics
+from minilib.experiments import noisy_mnist, results_text, synthesis
 from minilib.statistics import Interval
 
 
-def test_an_undecided_sanity_check_reads_consistent_while_an_undecided_lead_is_not_shown():
+def test_each_kind_of_claim_reads_its_interval_by_its_own_rule_and_undecided_stays_undecided():
     across = Interval(-1.0, -3.0, 1.0)
-    as_well = synthesis.Verdict("game score", "03", "sanity", "as well", across, across.above())
-    better = synthesis.Verdict("game score", "03", "sticky", "better", across, across.above())
-    assert (as_well.reading, better.reading) == ("consistent", "not shown")
-    below = Interval(-2.0, -3.0, -1.0)
-    assert synthesis.Verdict("game score", "03", "sanity", "as well", below, below.above()).reading == "reversed"
+    as_good_as = synthesis.Verdict("game score", "03", "sanity", "as good as", across, margin=2.0)
+    larger = synthesis.Verdict("game score", "03", "sticky", "larger", across, margin=2.0)
+    assert (as_good_as.verdict, larger.verdict) == ("undecided", "undecided")
+    assert (as_good_as.reading, larger.reading) == ("not shown", "not shown")
+    slightly_behind = Interval(-0.5, -1.5, -0.2)  # behind, but by less than the margin
+    assert synthesis.Verdict("game score", "03", "sanity", "as good as", slightly_behind, margin=2.0).verdict == "supported"
+    assert synthesis.Verdict("game score", "03", "sticky", "larger", slightly_behind, margin=2.0).verdict == "reversed"
+    close = Interval(0.02, -0.05, 0.08)
+    assert synthesis.Verdict("game score", "02", "about", "about equal", close, margin=0.1).verdict == "supported"
+
+
+def test_a_ratio_claim_is_read_against_its_null_and_its_margin_is_a_factor():
+    ratio = Interval(2.0, 1.6, 2.5, log_scale=True)
+    faster = synthesis.Verdict("tabletop", "04", "fewer samples", "larger", ratio, margin=1.25, null=1.0)
+    tenfold = synthesis.Verdict("tabletop", "04", "ten times fewer", "larger", ratio, margin=1.25, null=10.0)
+    assert (faster.verdict, tenfold.verdict) == ("supported", "reversed")
+    # the forest plot's scale: log distances from the null in units of log 1.25
+    assert faster.in_margins() == tuple(np.log([2.0, 1.6, 2.5]) / np.log(1.25))
+
+
+def test_every_claim_read_at_once_is_decided_no_more_often_than_one_at_a_time():
+    wide = synthesis.Verdict(
+        "game score", "03", "a", "larger", statistics.difference([1.0, 2.0, 3.0, 2.5, 1.5], [0.0, 0.5, 1.0, 0.2, 0.4]), 1.0
+    )
+    found = synthesis.family_verdicts([wide] * 40)
+    assert wide.verdict == "supported" and set(found.values()) == {"undecided"}  # 40 claims at once need more
+    assert synthesis.chance_verdicts([wide] * 40) == pytest.approx(2.0)
 
 
 def _result(pe_deterministic, pe_stochastic, disagreement_end):
@@ -36,3 +60,17 @@ def test_noisy_mnists_claims_are_supported_only_where_every_seed_shows_them_by_a
     # prediction error the same on both classes, disagreement not falling: neither claim holds
     flat = synthesis.noisy_mnist_verdicts(_result([0.08, 0.07, 0.09], [0.07, 0.09, 0.08], [1.1, 0.9, 1.0]))
     assert not any(v.verdict == "supported" for v in flat) and all(v.notebook == "01" for v in flat)
+
+
+def test_every_claim_not_reproduced_names_its_cause_and_test_and_the_committed_results_text_is_what_the_runs_give():
+    # one test, so that the runs are read once: the causes, then the README's table and data/README's provenance
+    # regenerated and compared, so that a rerun that moves a number fails here
+    verdicts = synthesis.paper_verdicts()
+    not_reproduced = [v for v in verdicts if v.reading != "reproduced"]
+    missing = [v.claim for v in not_reproduced if synthesis.cause_of(v) is None]
+    assert not missing, f"no cause in synthesis.CAUSES for {missing}"
+    assert {synthesis.cause_of(v).kind for v in not_reproduced} <= {"method", "budget", "setup", "seeds"}
+    assert all(synthesis.cause_of(v).falsifier for v in not_reproduced if synthesis.cause_of(v).kind == "budget")
+    assert all(v.sensitivity for v in verdicts if "samples than" in v.claim), "every samples-to-goal ratio its sensitivity"
+    stale = [path.name for path, text in results_text.written(verdicts).items() if path.read_text() != text]
+    assert not stale, f"{stale} differ from what the runs give: run make results-text and commit it"
