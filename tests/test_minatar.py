@@ -382,3 +382,22 @@ def test_the_scale_runs_are_read_from_their_own_folder_and_only_once_all_40_reac
     monkeypatch.setattr(minatar, "load_runs", doubled)
     with pytest.raises(ValueError, match="40 of .* 1 is made twice, the first breakout prediction_error no sticky seed 5"):
         minatar.scale_runs(tmp_path)
+
+
+def test_the_sanity_claim_is_read_against_a_fifth_of_the_gap_above_a_random_agent_and_the_sticky_claim_against_0():
+    # disagreement at 9 and prediction error at 10 on every seed, a random agent at 0: the margin is 0.2 x 10 = 2, so
+    # a lag of 1 is "as good as" (supported) while the same lag with sticky actions reverses "larger"
+    scores = {("disagreement", False): 9.0, ("prediction_error", False): 10.0, ("disagreement", True): 4.0}
+    scores[("prediction_error", True)] = 5.0
+    runs = [
+        _run(_rows([score + 0.1 * seed] * 10), reward=reward, sticky=sticky, seed=seed)
+        for (reward, sticky), score in scores.items()
+        for seed in range(1, 6)
+    ]
+    margins = minatar.sanity_margins(runs, {"breakout": 0.0})
+    assert margins == {"breakout": pytest.approx(0.2 * (10.3 - 0.0))}  # the mean of 10.1, ..., 10.5
+    verdicts = minatar.claim_verdicts(minatar.claims(runs, games=("breakout",)), margins)
+    assert verdicts["breakout sanity: D - PE, sticky off"] == "supported"
+    assert verdicts["breakout sticky: D - PE, sticky on"] == "reversed"
+    far_behind = minatar.claim_verdicts(minatar.claims(runs, games=("breakout",)), {"breakout": 0.5})
+    assert far_behind["breakout sanity: D - PE, sticky off"] == "reversed"  # a lag of 1 is more than a margin of 0.5

@@ -74,3 +74,12 @@ def test_every_claim_not_reproduced_names_its_cause_and_test_and_the_committed_r
     assert all(v.sensitivity for v in verdicts if "samples than" in v.claim), "every samples-to-goal ratio its sensitivity"
     stale = [path.name for path, text in results_text.written(verdicts).items() if path.read_text() != text]
     assert not stale, f"{stale} differ from what the runs give: run make results-text and commit it"
+
+
+def test_the_generated_text_replaces_only_what_lies_between_its_markers_and_asks_for_them_by_name(tmp_path):
+    begin, end = results_text.BEGIN.format("results table"), results_text.END.format("results table")
+    text = f"# prose kept\n{begin}\n| an old number 1.23 |\n{end}\nmore prose\n"
+    written = results_text._between_markers(text, "results table", "| the runs' number 4.56 |", tmp_path)
+    assert written == f"# prose kept\n{begin}\n| the runs' number 4.56 |\n{end}\nmore prose\n"
+    with pytest.raises(ValueError, match="needs one line"):
+        results_text._between_markers("# no markers\n", "results table", "| a |", tmp_path)

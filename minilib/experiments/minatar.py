@@ -240,11 +240,12 @@ def claims(
     (Welch intervals at `level`, `statistics`), from the runs of `results.load_runs("minatar")` (or of "atari"):
 
     - "sanity": section 5.1, on the deterministic game (sticky off) disagreement scores as high as prediction
-      error: D - PE (above 0: disagreement higher; an interval across 0 is what "comparable" looks like);
+      error: D - PE, read against the margin of `sanity_margins` (`claim_verdicts`);
     - "sticky": section 5.2 C, with sticky actions disagreement scores higher than prediction error: D - PE;
     - "sticky hurts PE more": the sticky actions lower prediction error's score more than disagreement's:
       (D - PE with sticky) - (D - PE without).
-    Written, with the verdict rule `Interval.above()`, before the grid's runs were made.
+    Written, with the verdict rule `Interval.above()`, before the grid's runs were made; the sanity claim's margin
+    was added after them (`claim_verdicts`).
     """
     found = {}
     for game in games:
@@ -255,6 +256,31 @@ def claims(
         found[f"{game} sticky: D - PE, sticky on"] = statistics.difference(d_sticky, p_sticky, level)
         found[f"{game} sticky hurts PE more"] = statistics.change_of_difference(d_sticky, p_sticky, d_plain, p_plain, level)
     return found
+
+
+SHARE_OF_GAP = 0.2  # "as good as": at most a fifth of what the better reward gains over a random agent
+
+
+def sanity_margins(
+    runs: list[Run], floors: dict[str, float], score: Callable[[list[dict]], float] = final_score
+) -> dict[str, float]:
+    """The margin of each game's sanity claim ("as good as", sticky off): SHARE_OF_GAP of the gap between the game's
+    floor (a random agent's mean score, `floors[game]`) and the better reward's mean score, fixed by this rule before
+    the verdicts are read (`statistics.share_of_gap`)."""
+    margins = {}
+    for game, floor in floors.items():
+        means = [np.mean(cell_scores(runs, game, reward, False, score)) for reward in COMPARED_REWARDS]
+        margins[game] = statistics.share_of_gap(max(means), floor, SHARE_OF_GAP)
+    return margins
+
+
+def claim_verdicts(found: dict[str, statistics.Interval], margins: dict[str, float]) -> dict[str, str]:
+    """The verdict of each claim of `claims`: a sanity claim is non-inferiority against its game's margin
+    (`sanity_margins`), every other claim "above 0"."""
+    return {
+        name: interval.no_worse_than(margins[name.split(" ")[0]]) if " sanity: " in name else interval.above()
+        for name, interval in found.items()
+    }
 
 
 def differentiable_claims(

@@ -56,6 +56,16 @@ def _margin(verdict: synthesis.Verdict) -> str:
     return f"{verdict.kind}: {'above -margin' if verdict.kind == 'as good as' else 'within +-margin'} (margin {unit})"
 
 
+def cost_text(cause: synthesis.Cause) -> str:
+    """A decisive test's cost in the unit that reads best: days, hours or minutes, or "made" for a test already run."""
+    hours = cause.hours()
+    if cause.runs == 0:
+        return "made"
+    if hours > 48:
+        return f"{hours / 24:.0f} days"
+    return f"{hours:.1f} h" if hours >= 1 else f"{hours * 60:.0f} min" if hours * 60 >= 1 else "under a minute"
+
+
 def verdicts_table(verdicts: list[synthesis.Verdict]) -> str:
     """The README's table: every claim's interval, margin, verdict, verdict among all claims at once, and for every
     claim not reproduced its cause, decisive test and that test's cost on the course's laptop."""
@@ -78,10 +88,7 @@ def verdicts_table(verdicts: list[synthesis.Verdict]) -> str:
         cause = synthesis.cause_of(verdict) if verdict.reading != "reproduced" else None
         why = ""
         if cause is not None:
-            hours = cause.hours()
-            cost = (
-                f"{hours / 24:.0f} days" if hours > 48 else f"{hours:.1f} h" if hours >= 1 else f"{max(hours * 60, 1):.0f} min"
-            )
+            cost = cost_text(cause)
             why = f"**{cause.kind}**: {cause.evidence}. Test: {cause.test} ({cost})"
             why += f". Would have falsified it: {cause.falsifier}" if cause.falsifier else ""
         lines.append(

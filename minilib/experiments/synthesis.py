@@ -6,7 +6,7 @@ that does not reproduce its cause as the evidence stands and the cheapest test t
 committed runs' own wall times.
 
 The margins (the smallest difference that would matter), fixed in this module before its verdicts were read:
-- game scores: SHARE_OF_GAP of the gap between a random agent's score and the better method's (`share_of_gap`);
+- game scores: `minatar.SHARE_OF_GAP` of the gap between a random agent's score and the better method's (`share_of_gap`);
 - rates and shares (success, remote presses, held-out touches): RATE_MARGIN;
 - ratios (samples to a goal, Noisy MNIST's errors): a factor of RATIO_MARGIN either way;
 - the mechanism's reward ratios: MECHANISM_MARGIN.
@@ -26,11 +26,9 @@ from minilib import statistics
 from minilib.experiments import atari, minatar, noisy_mnist, noisy_tv, sweep, tabletop
 from minilib.experiments.results import RESULTS_DIR, load_runs
 
-SHARE_OF_GAP = 0.2  # "as good as": at most a fifth of what the better method gains over a random agent
 RATE_MARGIN = noisy_tv.ABOUT_AS_WELL  # a tenth of the steps, episodes or touches
 RATIO_MARGIN = 1.25  # a quarter more or less
 MECHANISM_MARGIN = 0.1  # a tenth more reward on a replaced step than on the others, relative to the other reward's
-RANDOM_EPISODES = 16  # a random agent's episodes for the floor of a game's margin
 CORES = 2  # the laptop of the course: a test's cost is its runs' wall time over this many runs at once
 READINGS = {"supported": "reproduced", "undecided": "not shown", "reversed": "reversed"}  # the verdict against the paper
 KINDS = ("larger", "as good as", "about equal")  # how a claim reads its interval (`Verdict.verdict`)
@@ -51,12 +49,17 @@ class Verdict:
     null: float = 0.0  # what "larger" is read against (0 for a difference, 1 or 10 for a ratio)
     sensitivity: str = ""  # how the verdict moves with a threshold it hinges on, where one does
 
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown kind of claim {self.kind!r}: choose one of {', '.join(KINDS)}")
+
     @property
     def verdict(self) -> str:
         """supported, reversed or undecided, by the claim's kind (`statistics`' one rule)."""
         return self.read(self.interval)
 
     def read(self, interval: statistics.Interval) -> str:
+        """`interval` (this claim's, or the same statistic's at another level) read by the claim's kind."""
         if self.kind == "larger":
             return interval.above(self.null)
         scaled = interval if not interval.log_scale else _logs(interval)
@@ -83,9 +86,9 @@ def _logs(interval: statistics.Interval) -> statistics.Interval:
 
 @cache
 def random_score(suite: str, game: str) -> float:
-    """A uniformly random agent's mean score over RANDOM_EPISODES episodes, sticky off: the floor of a game's margin."""
-    returns = (minatar if suite == "MinAtar" else atari).random_agent_returns(game, False, RANDOM_EPISODES)
-    return float(np.mean(returns))
+    """A uniformly random agent's mean score, sticky off, over as many episodes as notebook 03's at the course budget
+    (each suite's default): the floor of a game's margin."""
+    return float(np.mean((minatar if suite == "MinAtar" else atari).random_agent_returns(game, False)))
 
 
 def _noisy_tv() -> list[Verdict]:
@@ -104,16 +107,20 @@ def _noisy_tv() -> list[Verdict]:
 
 
 def _score_verdicts(runs, games, suite: str, notebook: str) -> list[Verdict]:
-    """The sanity ("as good as", its margin a share of the random-to-better gap) and sticky ("larger") claims."""
+    """The sanity ("as good as", against `minatar.sanity_margins`) and sticky ("larger") claims of `minatar.claims`."""
+    margins = minatar.sanity_margins(runs, {game: random_score(suite, game) for game in games})
     verdicts = []
     for name, interval in minatar.claims(runs, games=games).items():
         if "hurts PE more" in name:  # this project's contrast, not one of the paper's two claims
             continue
         game, sticky = name.split(" ")[0], "sticky on" in name
-        means = [np.mean(minatar.cell_scores(runs, game, reward, sticky)) for reward in minatar.COMPARED_REWARDS]
-        margin = statistics.share_of_gap(max(means), random_score(suite, game), SHARE_OF_GAP)
+        if sticky:  # the forest plot's unit: the same share of the same gap, with sticky actions
+            means = [np.mean(minatar.cell_scores(runs, game, reward, True)) for reward in minatar.COMPARED_REWARDS]
+            margin = statistics.share_of_gap(max(means), random_score(suite, game), minatar.SHARE_OF_GAP)
         kind = "larger" if sticky else "as good as"
-        verdicts.append(Verdict("game score", notebook, f"{suite} {name}", kind, interval, margin))
+        verdicts.append(
+            Verdict("game score", notebook, f"{suite} {name}", kind, interval, margin if sticky else margins[game])
+        )
     return verdicts
 
 
@@ -219,7 +226,7 @@ def _ppo_term() -> list[Verdict]:
             for score in minatar.cell_scores(arm, game, "disagreement", True, partial(minatar.final_score, share=1.0))
         )
         floor = random_score("ALE" if game == "Enduro" else "MinAtar", game) if scored else 0.0
-        margin = statistics.share_of_gap(max(means), floor, SHARE_OF_GAP) if scored else 0.0  # no arm scored: no gap
+        margin = statistics.share_of_gap(max(means), floor, minatar.SHARE_OF_GAP) if scored else 0.0  # no arm scored: no gap
         verdicts.append(Verdict("PPO term", "06", f"weight {coef:g}, {name}", "larger", interval, margin))
     return verdicts
 
@@ -281,28 +288,31 @@ class Cause:
     factor: float = 1.0  # a run of the test's wall time over one of `like`'s, at least, where it is larger
 
     def hours(self) -> float:
-        """The test's cost on the course's laptop: its runs' median wall time over CORES runs at once; a run at the
-        paper's budget priced by `benchmarks/paper_budget_cost.py`."""
+        """The test's cost on the course's laptop: its runs at the mean wall time of the runs it repeats (`like`, as
+        many of each method as the test makes), CORES at once; a run at the paper's budget priced by
+        `benchmarks/paper_budget_cost.py`."""
         experiment, where = self.like
         if experiment == "paper":
             found = json.loads((BENCHMARK_RESULTS / "paper_budget_cost.json").read_text())["results"]
             return self.runs * found["days_per_paper_run"] * 24 / CORES
         seconds = [run.manifest["wall_seconds"] for run in load_runs(experiment, **where)]
-        return self.runs * self.factor * float(np.median(seconds)) / 3600 / CORES
+        return self.runs * self.factor * float(np.mean(seconds)) / 3600 / CORES
 
 
 SCALE_FALSIFIER = "a window of the scale curve's band to 3,000,000 steps (notebook 08) whose interval lay above 0"
 PAPER_RUN = ("paper", {})
 MINATAR_RUN = ("minatar", {"seed": minatar.REPORTED_SEEDS, "total_steps": minatar.GRID_STEPS})
+FRESH_PAIR = {"method": ("differentiable", "reinforce_curiosity"), "seed": tabletop.REPORTED_SEEDS}  # one of each
+MECHANISM_CAUSE = Cause(
+    "setup",
+    "notebook 08, figure 08_mechanism_grid: in the random features a sticky action moves the next observation by a "
+    "few per cent of a step's change, so neither reward has much to pay for",
+    "a MinAtar game with a noisy-TV-like distractor, five seeds of each reward",
+    10,
+    MINATAR_RUN,
+)
 CAUSES = {  # a claim's opening words: its cause; every claim that does not reproduce has one (tests/test_synthesis.py)
-    "MinAtar breakout: PE ratio": Cause(
-        "setup",
-        "notebook 08, figure 08_mechanism_grid: in the random features a sticky action moves the next observation by a "
-        "few per cent of a step's change, so neither reward has much to pay for",
-        "a MinAtar game with a noisy-TV-like distractor, five seeds of each reward",
-        10,
-        MINATAR_RUN,
-    ),
+    **{f"MinAtar {game}: PE ratio": MECHANISM_CAUSE for game in minatar.CLAIM_GAMES},
     "noisy TV: with the TV, disagreement reaches": Cause(
         "seeds",
         "notebook 02, figure 02_noisy_tv_five_rewards: one disagreement seed of five never reaches the goal, the others do "
@@ -366,12 +376,6 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
         PAPER_RUN,
         "disagreement ahead of prediction error on either game at 1M frames",
     ),
-    "MinAtar freeway: PE ratio": Cause(
-        "setup", "as Breakout's: notebook 08, figure 08_mechanism_grid", "as Breakout's", 10, MINATAR_RUN
-    ),
-    "MinAtar space_invaders: PE ratio": Cause(
-        "setup", "as Breakout's: notebook 08, figure 08_mechanism_grid", "as Breakout's", 10, MINATAR_RUN
-    ),
     "tabletop": Cause(
         "setup",
         "notebook 07, figure 07_ratio_by_setting: four times the actions gave the straight-through policy its one lead, "
@@ -379,7 +383,7 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
         "the tabletop at 262,144 actions (128 px), five seeds of each method, priced at four times the 65,536-action "
         "runs' wall time",
         10,
-        ("tabletop", tabletop.setup_settings("large_actions")),
+        ("tabletop", {**tabletop.setup_settings("large_actions"), **FRESH_PAIR}),
         factor=4.0,
     ),
     "tabletop, plain REINFORCE": Cause(
@@ -388,14 +392,14 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
         "supported at the goals 0.6-0.7",
         "ten more seeds of plain REINFORCE and of the straight-through policy on both tables",
         40,
-        ("tabletop", {**tabletop.setup_settings("course"), "method": ("reinforce_plain", "differentiable")}),
+        ("tabletop", {**tabletop.setup_settings("course"), **FRESH_PAIR, "method": ("reinforce_plain", "differentiable")}),
     ),
     "tabletop, random features": Cause(
         "seeds",
         "notebook 07: one run of each method never reaches the goal, so the interval spans a factor of 13",
         "ten more seeds of each method in the random features' setup",
         20,
-        ("tabletop", tabletop.setup_settings("random_features")),
+        ("tabletop", {**tabletop.setup_settings("random_features"), **FRESH_PAIR}),
     ),
     "tabletop 3d: held out, REINFORCE curiosity": Cause(
         "setup",
@@ -409,7 +413,7 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
         "method",
         "notebook 06, figure 06_minatar_differentiable: at the surrogate's weight the term drives the policy's entropy "
         "to 0 within tens of thousands of steps",
-        "the tuned weight on fresh seeds: made (the rows of weight 0.1)",
+        "the tuned weight on fresh seeds, whose claims are the rows of weight 0.1",
         0,
         MINATAR_RUN,
     ),

@@ -577,6 +577,24 @@ def threshold_sensitivity(
     }
 
 
+def gap_change_sensitivity(
+    runs: list[Run],
+    setup: str,
+    slower: str = "reinforce_curiosity",
+    faster: str = "differentiable",
+    rates: tuple[float, ...] = SENSITIVITY_RATES,
+) -> dict[float, statistics.Interval]:
+    """`setup_claims`' "the setup widens the gap" (the ratio in `setup` over the course setup's, 2D table) at each of
+    `rates`, as `threshold_sensitivity` reads a ratio."""
+    groups = [(method, chosen) for chosen in (setup, "course") for method in (slower, faster)]
+    return {
+        rate: statistics.change_of_ratio(
+            *(samples_to_rate(runs, "2d", method, chosen, rate=rate) for method, chosen in groups), censored_at=NEVER
+        )
+        for rate in rates
+    }
+
+
 def sensitivity_summary(by_rate: dict[float, statistics.Interval], null: float = 1.0) -> str:
     """One line for `threshold_sensitivity`: the range of the ratio and of its interval's low end over the rates, and
     the verdict against `null` at each rate, one letter a rate (statistics.VERDICT_LETTERS)."""

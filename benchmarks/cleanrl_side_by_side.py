@@ -1,0 +1,190 @@
+"""minilib's PPO side by side with CleanRL's `ppo_atari.py` on the same CPU, at CleanRL's sizes, with the compute-only
+limit of minilib's networks at those sizes.
+
+CleanRL (Huang et al. 2022) is the field's reference for a readable single-file PPO. Its script is read at run time
+from a CleanRL git checkout at a pinned commit (CLEANRL_COMMIT; `git clone https://github.com/vwxyzjn/cleanrl` and pass
+its folder), never copied into this repository, and run as it is, in a process of its own, with three adaptations
+that change no arithmetic: gymnasium 1.4's names for two wrappers it calls by their old names (GrayScaleObservation,
+FrameStack), a `tyro` that returns the arguments given here instead of parsing a command line, and a SummaryWriter
+that records the time of each iteration's "charts/SPS" instead of writing TensorBoard files (neither package is a
+dependency of the project). Its speed is agent steps over iterations 2 and after (the first holds the start-up).
+
+The sizes are CleanRL's defaults: Breakout without sticky actions, 8 envs x 128 steps, the Nature CNN and its 512-unit
+layer, 4 epochs x 4 minibatches. minilib's plain PPO (`ppo.PPOTrainer` without a reward module: the extrinsic reward,
+one value head) at the same sizes runs on its own ALE vector env, in each layout; the compute-only limit is the same
+trainer on observations replayed at no cost (`_lib.replay`). The three take turns, one measurement each a round in a
+rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and the median of
+the rounds is reported.
+
+Run: .venv/bin/python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds]
+(writes benchmarks/results/cleanrl_side_by_side.json; about two minutes a round on a 2-core laptop).
+"""
+
+import multiprocessing
+import subprocess
+import sys
+import time
+import types
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from _lib.record import write_results
+from _lib.replay import ReplayedObservations
+
+CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
+CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
+MINILIB_UPDATES = 5  # after one warm-up update
+LAYOUTS = {"fp32 NCHW": False, "fp32 channels_last": True}
+GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
+
+
+def git_file(checkout: Path, path: str) -> str:
+    """A file of CleanRL at CLEANRL_COMMIT, read from the checkout's history."""
+    found = subprocess.run(["git", "-C", str(checkout), "show", f"{CLEANRL_COMMIT}:{path}"], capture_output=True, text=True)
+    if found.returncode != 0:
+        raise SystemExit(f"{checkout} holds no {path} at CleanRL's commit {CLEANRL_COMMIT}: {found.stderr.strip()}")
+    return found.stdout
+
+
+def cleanrl_worker(checkout: str, connection) -> None:
+    """CleanRL's ppo_atari.py, run as `python ppo_atari.py` would run it, with the three adaptations of the docstring."""
+    import ale_py
+    import gymnasium as gym
+
+    gym.register_envs(ale_py)
+    gym.wrappers.GrayScaleObservation = gym.wrappers.GrayscaleObservation  # gymnasium 1.x's names
+    gym.wrappers.FrameStack = gym.wrappers.FrameStackObservation
+    utils = types.ModuleType("cleanrl_utils")
+    utils.__path__ = []
+    wrappers = types.ModuleType("cleanrl_utils.atari_wrappers")
+    exec(compile(git_file(Path(checkout), "cleanrl_utils/atari_wrappers.py"), "atari_wrappers.py", "exec"), wrappers.__dict__)
+    iteration_ends = []
+
+    class SummaryWriter:
+        def __init__(self, *args, **kwargs): ...
+
+        def add_text(self, *args, **kwargs): ...
+
+        def add_scalar(self, tag, value, step):
+            if tag == "charts/SPS":
+                iteration_ends.append((step, time.perf_counter()))
+
+        def close(self): ...
+
+    tensorboard = types.ModuleType("torch.utils.tensorboard")
+    tensorboard.SummaryWriter = SummaryWriter
+    tyro = types.ModuleType("tyro")
+    tyro.cli = lambda args_class: args_class(total_timesteps=CLEANRL_ITERATIONS * 8 * 128, cuda=False)
+    sys.modules.update({"cleanrl_utils": utils, "cleanrl_utils.atari_wrappers": wrappers, "tyro": tyro})
+    sys.modules["torch.utils.tensorboard"] = tensorboard
+    script = git_file(Path(checkout), "cleanrl/ppo_atari.py")
+    while connection.recv() == "measure":
+        iteration_ends.clear()
+        exec(compile(script, "ppo_atari.py", "exec"), {"__name__": "__main__", "__file__": "ppo_atari.py"})
+        (first_step, first_time), (last_step, last_time) = iteration_ends[0], iteration_ends[-1]
+        connection.send((last_step - first_step) / (last_time - first_time))
+
+
+def minilib_config():
+    from minilib import nets, ppo
+
+    return ppo.PPOConfig(
+        n_envs=8,
+        n_steps=128,
+        epochs=4,
+        n_minibatches=4,
+        lr=2.5e-4,
+        ext_coef=1.0,
+        int_coef=0.0,
+        conv=nets.REFERENCE_CONV,
+        hidden=512,
+        total_steps=1_000_000,
+    )
+
+
+def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
+    """minilib's plain PPO at CleanRL's sizes on ALE Breakout (sticky off), or on its replayed observations."""
+    from minilib import ppo
+    from minilib.envs.atari import AtariVector
+
+    envs = AtariVector("Breakout", 8, sticky=False)
+    trainer = ppo.PPOTrainer(
+        ReplayedObservations(envs) if replayed else envs, replace(minilib_config(), channels_last=channels_last)
+    )
+    trainer.run_update()  # warm-up
+    while connection.recv() == "measure":
+        start = time.perf_counter()
+        for _ in range(MINILIB_UPDATES):
+            trainer.run_update()
+        connection.send(MINILIB_UPDATES * trainer.config.batch_size / (time.perf_counter() - start))
+
+
+def main(checkout: str, rounds: int = 3) -> None:
+    git_file(Path(checkout), "cleanrl/ppo_atari.py")  # refuse a checkout without the pinned commit before any work
+    spawn = multiprocessing.get_context("spawn")
+    targets = {"CleanRL ppo_atari.py": (cleanrl_worker, (checkout,))}
+    targets |= {f"minilib plain PPO, {label}": (minilib_worker, (last, False)) for label, last in LAYOUTS.items()}
+    targets["compute-only limit (minilib's networks, default layout)"] = (minilib_worker, (True, True))
+    workers = {}
+    for name, (target, args) in targets.items():  # built one at a time, so that no build competes for the cores
+        ours, theirs = spawn.Pipe()
+        process = spawn.Process(target=target, args=(*args, theirs), daemon=True)
+        process.start()
+        theirs.close()
+        workers[name] = (process, ours)
+    speeds = {name: [] for name in targets}
+    order = list(targets)
+    for round_ in range(rounds):
+        for name in order:
+            workers[name][1].send("measure")
+            speeds[name].append(workers[name][1].recv())
+            print(f"round {round_ + 1}: {name:56s} {speeds[name][-1]:6.0f} agent steps/s", flush=True)
+        order = order[1:] + order[:1]
+    for process, connection in workers.values():
+        connection.send("stop")
+        process.join()
+    cleanrl = np.array(speeds["CleanRL ppo_atari.py"])
+    limit = np.array(speeds["compute-only limit (minilib's networks, default layout)"])
+    results = {"speeds": speeds, "median_ratio_to_cleanrl": {}, "median_share_of_limit": {}}
+    for label in LAYOUTS:
+        ours = np.array(speeds[f"minilib plain PPO, {label}"])
+        results["median_ratio_to_cleanrl"][label] = float(np.median(ours / cleanrl))
+        results["median_share_of_limit"][label] = float(np.median(ours / limit))
+    limit_ratio = float(np.median(limit / cleanrl))
+    best = max(LAYOUTS, key=lambda label: results["median_ratio_to_cleanrl"][label])
+    ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
+    results["limit_over_cleanrl"] = limit_ratio
+    results["goal"] = (
+        f"{'met' if ratio >= GOAL else 'not met'}: {ratio:.2f}x CleanRL (goal {GOAL:g}x)"
+        if limit_ratio >= GOAL
+        else f"{'met' if share >= 0.8 else 'not met'}: the limit is {limit_ratio:.2f}x CleanRL, below {GOAL:g}x, and "
+        f"plain PPO runs at {share:.2f} of it (goal 0.8)"
+    )
+    for label in LAYOUTS:
+        print(
+            f"minilib plain PPO, {label}: {results['median_ratio_to_cleanrl'][label]:.2f}x CleanRL (median of the rounds' "
+            f"ratios), {results['median_share_of_limit'][label]:.2f} of the compute-only limit"
+        )
+    print(f"compute-only limit: {limit_ratio:.2f}x CleanRL; goal {results['goal']}")
+    write_results(
+        __file__,
+        results,
+        {
+            "cleanrl_commit": CLEANRL_COMMIT,
+            "sizes": "Breakout, sticky off, 8 envs x 128 steps, Nature CNN + 512, 4 epochs x 4 minibatches",
+            "cleanrl_iterations": CLEANRL_ITERATIONS,
+            "minilib_updates": MINILIB_UPDATES,
+            "rounds": rounds,
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        },
+    )
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        raise SystemExit(
+            f"usage: python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds] (commit {CLEANRL_COMMIT})"
+        )
+    main(sys.argv[1], *map(int, sys.argv[2:3]))
