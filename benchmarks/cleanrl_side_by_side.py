@@ -80,6 +80,7 @@ def cleanrl_worker(checkout: str, connection) -> None:
     sys.modules.update({"cleanrl_utils": utils, "cleanrl_utils.atari_wrappers": wrappers, "tyro": tyro})
     sys.modules["torch.utils.tensorboard"] = tensorboard
     script = git_file(Path(checkout), "cleanrl/ppo_atari.py")
+    connection.send("ready")
     while connection.recv() == "measure":
         iteration_ends.clear()
         exec(compile(script, "ppo_atari.py", "exec"), {"__name__": "__main__", "__file__": "ppo_atari.py"})
@@ -114,6 +115,7 @@ def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
         ReplayedObservations(envs) if replayed else envs, replace(minilib_config(), channels_last=channels_last)
     )
     trainer.run_update()  # warm-up
+    connection.send("ready")
     while connection.recv() == "measure":
         start = time.perf_counter()
         for _ in range(MINILIB_UPDATES):
@@ -132,7 +134,9 @@ def main(checkout: str, rounds: int = 3) -> None:
         ours, theirs = spawn.Pipe()
         process = spawn.Process(target=target, args=(*args, theirs), daemon=True)
         process.start()
-        theirs.close()
+        theirs.close()  # the worker's end: closed here, so that a worker that dies ends recv() with EOFError
+        if ours.recv() != "ready":
+            raise RuntimeError(f"the {name!r} worker did not start")
         workers[name] = (process, ours)
     speeds = {name: [] for name in targets}
     order = list(targets)

@@ -64,6 +64,7 @@ def run_resumable(
         results.write_manifest(
             start_row=run.rows_done,
             resumed=run.RESUMED,
+            arithmetic=run.arithmetic(),
             experiment=experiment,
             run=run_name,
             seed=config.seed,

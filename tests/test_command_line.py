@@ -483,6 +483,16 @@ def test_every_replaced_file_is_synced_to_the_disk_and_so_is_its_folder_and_sess
     assert results.csv in synced  # each row as it is appended
     session = json.loads(results.manifest.read_text())["sessions"][-1]
     assert session["torch_threads"] == torch.get_num_threads()
+    assert session["arithmetic"] == {"cpu_capability": torch.backends.cpu.get_cpu_capability()}  # no layout to choose
+
+
+def test_a_ppo_runs_sessions_record_the_layout_and_precision_it_computed_in(tmp_path):
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+    main([*dirs, "minatar", "--game", "breakout", "--reward", "prediction_error", "--no-sticky"])
+    (manifest,) = (tmp_path / "r").rglob("*.json")
+    arithmetic = json.loads(manifest.read_text())["sessions"][-1]["arithmetic"]
+    # the defaults: channels-last paid on the AVX512 Xeons and is level on an AVX2 EPYC (benchmarks/), bf16 only with AMX
+    assert arithmetic == {"cpu_capability": torch.backends.cpu.get_cpu_capability(), "channels_last": True, "bf16": False}
 
 
 def test_a_committed_tabletop_csv_that_lost_its_last_row_is_refused_by_its_samples(tmp_path):

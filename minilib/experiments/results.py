@@ -488,10 +488,13 @@ class ResultsFile:
             ) from None
         return saved["state"]
 
-    def write_manifest(self, start_row: int | None = None, resumed: str | None = None, **fields) -> None:
+    def write_manifest(
+        self, start_row: int | None = None, resumed: str | None = None, arithmetic: dict | None = None, **fields
+    ) -> None:
         """Merge `fields` into the manifest. With `start_row` (a run starting or resuming at that CSV row),
-        also record the session: its command, the commit of the code that makes the rows from there on and,
-        for a resume, how it differs from an unbroken run (`resumed`); `git_commit` stays the first session's."""
+        also record the session: its command, the commit of the code that makes the rows from there on, the CPU's
+        vector capability and the run's `arithmetic` (its layout and precision) and, for a resume, how it differs
+        from an unbroken run (`resumed`); `git_commit` stays the first session's."""
         previous = self.read_manifest()
         manifest = {**previous, **fields, "versions": versions()}
         if start_row is not None:
@@ -501,6 +504,7 @@ class ResultsFile:
                 "from_row": start_row,
                 # a run resumed under another thread count goes on with other rounding: not bit for bit
                 "torch_threads": torch.get_num_threads(),
+                "arithmetic": {"cpu_capability": torch.backends.cpu.get_cpu_capability(), **(arithmetic or {})},
             }
             if start_row and resumed:
                 session["resumed"] = resumed

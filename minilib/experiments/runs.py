@@ -226,6 +226,11 @@ class ResumableRun:
         """What the manifest records at the end of the run, beyond its length and time."""
         return {}
 
+    def arithmetic(self) -> dict:
+        """How the run computes where a setting changes the rounding but not the method (a layout, a precision), for
+        each session of the manifest: nothing where no such setting applies."""
+        return {}
+
     def postfix(self, row: dict) -> dict:
         """What the progress bar shows of the row just made."""
         return {}
@@ -268,6 +273,11 @@ class PPORun(ResumableRun):
     def length(self) -> dict:
         """How long the run was, for the manifest."""
         return {"steps": self.trainer.steps_done, "updates": self.trainer.updates_done}
+
+    def arithmetic(self) -> dict:
+        """The policy CNN's layout and the networks' precision: the defaults that pay on the CPU at hand
+        (`benchmarks/cleanrl_side_by_side.py`, `benchmarks/ppo_speed.py`), the same numbers either way up to rounding."""
+        return {"channels_last": self.trainer.config.channels_last, "bf16": self.trainer.config.bf16}
 
     def metrics(self) -> dict:
         """The experiment's own numbers for the update just made."""
