@@ -84,15 +84,15 @@ CAMERA_NOISE = 8.0  # the camera noise of the random-features setup: intensity l
 SETUPS = {
     "course": {},
     "random_features": {"outcome": "random_features", "camera_noise": CAMERA_NOISE},
-    # 65,536 actions, 4 times the course's; 64 px x 16 orientations (131,072) costs about 2.4 hours a
-    # straight-through run of 1,000 samples on one core here (a policy step 2.0 s, 16 a round of 4 samples)
+    # 65,536 actions, 4 times the course's: the straight-through policy's cost grows with the actions (its wall
+    # times a run: data/README's provenance table), so larger spaces are left to notebook 07's "going further"
     "large_actions": {"size": 64, "rotations": 8},
 }
 # In each new setup, the methods whose policy steps a round are tuned there over POLICY_STEPS_GRID as POLICY_STEPS
 # was (seeds 0-2 of the 2D table, `make tabletop-setups-tuning`), and the steps chosen (`best_policy_steps`
 # with the setup; notebook 07 checks them against the runs). In the large action space the straight-through
-# policy keeps the course's 16 untuned (a tuning run costs about half an hour there), so REINFORCE alone is
-# tuned: a choice that can only favour REINFORCE.
+# policy keeps the course's 16 untuned (its runs there are the course's slowest), so REINFORCE alone is tuned:
+# a choice that can only favour REINFORCE.
 SETUP_TUNED = {"random_features": ("differentiable", "reinforce_curiosity"), "large_actions": ("reinforce_curiosity",)}
 SETUP_POLICY_STEPS = {
     "random_features": {"differentiable": 16, "reinforce_curiosity": 4},
