@@ -20,7 +20,7 @@ One rule reads every interval:
 - Many windows of the same runs: one primary window (the last) gives a claim's verdict, and the windows are
   read together through a band that holds over all of them at once (`simultaneous_level`, Bonferroni). Holm's
   step-down is more powerful for decisions but gives no intervals, and a max-t band needs the windows'
-  correlation, which five seeds estimate too poorly; `benchmarks/interval_coverage.py` checks that the band
+  correlation, which five seeds estimate too poorly; `benchmarks/verdict_rules_coverage.py` checks that the band
   covers every window at once as often as it states, on windows as correlated as a learning curve's.
 - Times to a goal where some runs never reach it (censored at the runs' common length): every run censored at
   the same length, the Kaplan-Meier restricted mean reduces to the mean of min(time, length), so no survival

@@ -26,7 +26,8 @@ BEGIN, END = "<!-- {} written by `make results-text` from the runs: do not edit 
 
 def _coverage_paragraph() -> str:
     difference = json.loads((synthesis.BENCHMARK_RESULTS / "interval_coverage.json").read_text())["results"]
-    rules = json.loads((synthesis.BENCHMARK_RESULTS / "verdict_rules_coverage.json").read_text())["results"]
+    rules_file = json.loads((synthesis.BENCHMARK_RESULTS / "verdict_rules_coverage.json").read_text())
+    rules, windows = rules_file["results"], rules_file["settings"]["windows"]
     cover = lambda setting, method: f"{difference[setting][method]:.0%}"  # noqa: E731
     normal, runs = "normal, spreads 1 and 2, {} seeds", "the runs' residuals, their cells' quartile spreads, {} seeds"
     band = rules["all_windows_covered"]
@@ -36,7 +37,7 @@ def _coverage_paragraph() -> str:
         "How often each rule covers a known truth (`benchmarks/interval_coverage.py`, "
         "`benchmarks/verdict_rules_coverage.py`, simulated): a difference, the percentile bootstrap "
         f"{bootstrap[0]} at 3 seeds and {bootstrap[1]} at 5 on normal noise ({bootstrap[2]} and {bootstrap[3]} on the "
-        f"runs' noise), Welch's {welch[0]} and {welch[1]} ({welch[2]} and {welch[3]}); all 30 windows of a learning "
+        f"runs' noise), Welch's {welch[0]} and {welch[1]} ({welch[2]} and {welch[3]}); all {windows} windows of a learning "
         f"curve at once, pointwise 95% intervals {band['pointwise 95%']:.0%}, the band "
         f"{band['band (Bonferroni over the windows)']:.0%}; a ratio of restricted times to a goal, "
         f"{rules['restricted_ratio']['coverage']:.0%}."
@@ -58,9 +59,9 @@ def _margin(verdict: synthesis.Verdict) -> str:
 
 def cost_text(cause: synthesis.Cause) -> str:
     """A decisive test's cost in the unit that reads best: days, hours or minutes, or "made" for a test already run."""
-    hours = cause.hours()
     if cause.runs == 0:
         return "made"
+    hours = cause.hours()
     if hours > 48:
         return f"{hours / 24:.0f} days"
     return f"{hours:.1f} h" if hours >= 1 else f"{hours * 60:.0f} min" if hours * 60 >= 1 else "under a minute"

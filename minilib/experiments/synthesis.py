@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import cache, partial
+from functools import cache
 
 import numpy as np
 
@@ -45,13 +45,15 @@ class Verdict:
     claim: str
     kind: str  # one of KINDS
     interval: statistics.Interval
-    margin: float  # additive, or a factor for an interval on the log scale
+    margin: float  # additive, or a factor for a ratio (an interval on the log scale, read "larger" only)
     null: float = 0.0  # what "larger" is read against (0 for a difference, 1 or 10 for a ratio)
     sensitivity: str = ""  # how the verdict moves with a threshold it hinges on, where one does
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"unknown kind of claim {self.kind!r}: choose one of {', '.join(KINDS)}")
+        if self.interval.log_scale and self.kind != "larger":
+            raise ValueError(f"a ratio's claim reads 'larger' against its null, not {self.kind!r}")
 
     @property
     def verdict(self) -> str:
@@ -62,9 +64,7 @@ class Verdict:
         """`interval` (this claim's, or the same statistic's at another level) read by the claim's kind."""
         if self.kind == "larger":
             return interval.above(self.null)
-        scaled = interval if not interval.log_scale else _logs(interval)
-        margin = np.log(self.margin) if interval.log_scale else self.margin
-        return scaled.no_worse_than(margin) if self.kind == "as good as" else scaled.within(margin)
+        return interval.no_worse_than(self.margin) if self.kind == "as good as" else interval.within(self.margin)
 
     @property
     def reading(self) -> str:
@@ -78,10 +78,6 @@ class Verdict:
         if self.interval.log_scale:
             return tuple((np.log(values) - np.log(self.null or 1.0)) / np.log(self.margin))
         return tuple((values - self.null) / (self.margin or 1.0))
-
-
-def _logs(interval: statistics.Interval) -> statistics.Interval:
-    return statistics.Interval(*(float(np.log(v)) for v in (interval.estimate, interval.low, interval.high)))
 
 
 @cache
@@ -113,14 +109,8 @@ def _score_verdicts(runs, games, suite: str, notebook: str) -> list[Verdict]:
     for name, interval in minatar.claims(runs, games=games).items():
         if "hurts PE more" in name:  # this project's contrast, not one of the paper's two claims
             continue
-        game, sticky = name.split(" ")[0], "sticky on" in name
-        if sticky:  # the forest plot's unit: the same share of the same gap, with sticky actions
-            means = [np.mean(minatar.cell_scores(runs, game, reward, True)) for reward in minatar.COMPARED_REWARDS]
-            margin = statistics.share_of_gap(max(means), random_score(suite, game), minatar.SHARE_OF_GAP)
-        kind = "larger" if sticky else "as good as"
-        verdicts.append(
-            Verdict("game score", notebook, f"{suite} {name}", kind, interval, margin if sticky else margins[game])
-        )
+        kind = "larger" if "sticky on" in name else "as good as"  # the sticky claim's forest unit: the game's margin
+        verdicts.append(Verdict("game score", notebook, f"{suite} {name}", kind, interval, margins[name.split(" ")[0]]))
     return verdicts
 
 
@@ -220,13 +210,11 @@ def _ppo_term() -> list[Verdict]:
             continue
         arms = (runs[0.0], runs[coef]) if game != "Enduro" else (enduro[0.0], enduro[1.0])
         means = [np.mean(minatar.cell_scores(arm, game, "disagreement", True)) for arm in arms]
-        scored = any(
-            score != 0
-            for arm in arms
-            for score in minatar.cell_scores(arm, game, "disagreement", True, partial(minatar.final_score, share=1.0))
-        )
-        floor = random_score("ALE" if game == "Enduro" else "MinAtar", game) if scored else 0.0
-        margin = statistics.share_of_gap(max(means), floor, minatar.SHARE_OF_GAP) if scored else 0.0  # no arm scored: no gap
+        if any(means):
+            floor = random_score("ALE" if game == "Enduro" else "MinAtar", game)
+            margin = statistics.share_of_gap(max(means), floor, minatar.SHARE_OF_GAP)
+        else:  # no arm scored (Enduro): no gap to take a share of
+            margin = 0.0
         verdicts.append(Verdict("PPO term", "06", f"weight {coef:g}, {name}", "larger", interval, margin))
     return verdicts
 
@@ -283,7 +271,7 @@ class Cause:
     evidence: str  # what supports it: the notebook and figure
     test: str  # the cheapest decisive test
     runs: int  # the runs it needs
-    like: tuple[str, dict]  # the committed runs (experiment, load_runs filter) whose median wall time prices one
+    like: tuple[str, dict]  # the committed runs (experiment, load_runs filter) whose mean wall time prices one
     falsifier: str = ""  # for a budget: what result would have falsified "not reproduced at this budget"
     factor: float = 1.0  # a run of the test's wall time over one of `like`'s, at least, where it is larger
 
@@ -311,8 +299,17 @@ MECHANISM_CAUSE = Cause(
     10,
     MINATAR_RUN,
 )
+HELD_OUT_CAUSE = Cause(
+    "setup",
+    "notebook 07: neither REINFORCE collapses here, the plain one of the paper's text neither; the paper's robot had "
+    "1.6 million actions and real objects",
+    "the held-out test of the 65,536-action runs, against a random agent's five runs at that size",
+    5,
+    ("tabletop", {"method": "random"}),
+)
 CAUSES = {  # a claim's opening words: its cause; every claim that does not reproduce has one (tests/test_synthesis.py)
     **{f"MinAtar {game}: PE ratio": MECHANISM_CAUSE for game in minatar.CLAIM_GAMES},
+    **{f"tabletop {table}: held out, REINFORCE curiosity": HELD_OUT_CAUSE for table in ("3d", "2d")},
     "noisy TV: with the TV, disagreement reaches": Cause(
         "seeds",
         "notebook 02, figure 02_noisy_tv_five_rewards: one disagreement seed of five never reaches the goal, the others do "
@@ -389,25 +386,17 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
     "tabletop, plain REINFORCE": Cause(
         "seeds",
         "notebook 07: one plain-REINFORCE run of five on each table never reaches the goal, and the verdict turns "
-        "supported at the goals 0.6-0.7",
+        "supported at the highest goals (the sensitivity beside it)",
         "ten more seeds of plain REINFORCE and of the straight-through policy on both tables",
         40,
         ("tabletop", {**tabletop.setup_settings("course"), **FRESH_PAIR, "method": ("reinforce_plain", "differentiable")}),
     ),
     "tabletop, random features": Cause(
         "seeds",
-        "notebook 07: one run of each method never reaches the goal, so the interval spans a factor of 13",
+        "notebook 07: one run of each method never reaches the goal, which widens the interval on both sides",
         "ten more seeds of each method in the random features' setup",
         20,
         ("tabletop", {**tabletop.setup_settings("random_features"), **FRESH_PAIR}),
-    ),
-    "tabletop 3d: held out, REINFORCE curiosity": Cause(
-        "setup",
-        "notebook 07: neither REINFORCE collapses here, the plain one of the paper's text neither; the paper's robot had "
-        "1.6 million actions and real objects",
-        "the held-out test of the 65,536-action runs, against a random agent's five runs at that size",
-        5,
-        ("tabletop", {"method": "random"}),
     ),
     "weight 1,": Cause(
         "method",
@@ -433,7 +422,6 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
         "a run of either arm that scored at 1M frames",
     ),
 }
-CAUSES["tabletop 2d: held out, REINFORCE curiosity"] = CAUSES["tabletop 3d: held out, REINFORCE curiosity"]
 
 
 def cause_of(verdict: Verdict) -> Cause | None:
