@@ -106,9 +106,8 @@ minatar-results: $(STAMP)
 
 # notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, sticky on and off, made
 # again from their start to SCALE_STEPS into a folder of their own (data/results/scale/), so that notebook 03's grid
-# keeps its runs; at the committed runs' speed a run takes 19 (prediction error) to 26 minutes (disagreement) on one
-# core of an AMD EPYC, 15 core-hours for the 40 (notebook 08 prints it), and a rerun of the target resumes the rest
-# from their checkpoints (data/checkpoints/scale/, on the machine that made them)
+# keeps its runs; notebook 08 prints what a run took on one core and the 40 runs' core-hours, and a rerun of the target
+# resumes the rest from their checkpoints (data/checkpoints/scale/, on the machine that made them)
 SCALE_STEPS ?= 3000000
 SCALE_WHERE = --results-dir data/results/scale --checkpoints-dir data/checkpoints/scale
 minatar-scale-results: $(STAMP)

@@ -7,10 +7,13 @@ from typing import Callable
 
 import numpy as np
 import torch
+from IPython.display import Markdown, display
+from scipy import stats
 
+from minilib.explanations import WHY
 from minilib.ppo import clipped_surrogate_loss, gae, reward_ratio_on
 from minilib.rewards import disagreement
-from minilib.statistics import Interval
+from minilib.statistics import Interval, difference, simultaneous_level
 
 
 # --- shared helpers ---
@@ -20,6 +23,8 @@ class CheckResult:
 
     passed: bool
     message: str
+    answered: bool = True  # False: not attempted yet, or the learner's function raised on the check's cases
+    why: str | None = None  # the exercise whose explanation (explanations.WHY) a right answer earns
 
     def __repr__(self) -> str:
         return self.message
@@ -29,7 +34,10 @@ class CheckResult:
 
 
 def _report(result: CheckResult) -> CheckResult:
+    """Print the outcome; a right answer also shows its exercise's explanation, rendered as Markdown in a notebook."""
     print(("PASS: " if result.passed else "TRY AGAIN: ") + result.message)
+    if result.passed and result.why is not None:
+        display(Markdown("**Why it comes out so.** " + WHY[result.why]))
     return result
 
 
@@ -39,9 +47,20 @@ def _attempt(candidate: Callable, *args, what: str = "your formula"):
     try:
         return candidate(*args), None
     except NotImplementedError:
-        return None, CheckResult(False, f"Not attempted yet: replace `raise NotImplementedError` with {what}.")
+        return None, CheckResult(False, f"Not attempted yet: replace `raise NotImplementedError` with {what}.", False)
     except Exception as error:  # a learner's code may fail in any way; say how
-        return None, CheckResult(False, f"Your function raised {type(error).__name__}: {error}")
+        return None, CheckResult(False, f"Your function raised {type(error).__name__}: {error}", False)
+
+
+def in_use(result: CheckResult, yours: Callable, library: Callable) -> tuple[Callable, str]:
+    """The function a notebook's live run uses for an exercise, and whose it is (for the figure's label).
+
+    The learner's as soon as it answers the check's cases, right or wrong, so that a wrong answer shows in what the
+    run draws beside its check's TRY AGAIN; the library's while the exercise is not attempted (or raises), so that
+    the notebook runs through before the learner has written anything."""
+    if result.answered:
+        return yours, "yours" if result.passed else "yours, which its check does not pass yet"
+    return library, "the library's, until you attempt the exercise"
 
 
 def _check_formula(
@@ -51,6 +70,7 @@ def _check_formula(
     mistakes: dict[str, tuple[Callable[..., float], str]],
     not_yet: Callable[..., str],
     correct: str,
+    why: str | None = None,
 ) -> CheckResult:
     """A learner's scalar formula against `expected` on every case; a known mistake is named with its hint."""
     for case in cases:
@@ -64,13 +84,15 @@ def _check_formula(
             if abs(answer - mistake(*case)) < 1e-9:
                 return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
         return _report(CheckResult(False, not_yet(answer, *case)))
-    return _report(CheckResult(True, correct))
+    return _report(CheckResult(True, correct, why=why))
 
 
 VERDICTS = ("supported", "reversed", "undecided")
 
 
-def check_verdict_reading(reading: Callable[[], str], interval: Interval, claim: str, null: float = 0.0) -> CheckResult:
+def check_verdict_reading(
+    reading: Callable[[], str], interval: Interval, claim: str, null: float = 0.0, why: str | None = None
+) -> CheckResult:
     """Check a learner's reading of an interval: `reading()` returns the verdict on `claim`, "the statistic exceeds
     `null`", that `interval` gives (one of VERDICTS), as every notebook's claim cells read theirs."""
     answer, failed = _attempt(reading, what=f"a return of one of {', '.join(VERDICTS)}")
@@ -81,7 +103,7 @@ def check_verdict_reading(reading: Callable[[], str], interval: Interval, claim:
     verdict = interval.above(null)
     where = f"the interval [{interval.low:.3g}, {interval.high:.3g}] for {claim!r}"
     if answer == verdict:
-        return _report(CheckResult(True, f"Correct: {where} gives {verdict}. {READING_NOTES[verdict]}"))
+        return _report(CheckResult(True, f"Correct: {where} gives {verdict}. {READING_NOTES[verdict]}", why=why))
     # each hint asks the question that the answer skipped, and names no verdict: the learner reads it off the interval
     if answer == "undecided":
         hint = f"undecided needs the interval to hold {null:g}: does it?"
@@ -136,6 +158,7 @@ def check_irreducible_error(candidate: Callable[[int, int], float]) -> CheckResu
         ),
         "Correct: (1 - 1/n) / d, 0.0875 for a 1 turning into one of 8 digits in 10 dims; from a 0, one outcome, it is 0. "
         "No amount of training takes a forward model below it.",
+        why="irreducible_error",
     )
 
 
@@ -226,10 +249,12 @@ def check_tv_noise_answer(prediction: Callable[[], str], pulls: dict[str, float]
     if answer != grows_most:
         return _report(
             CheckResult(
-                False, f"Not yet: the measurement says {grows_most} ({measured}). Hint: {TV_NOISE_HINTS.get(answer, '')}"
+                False,
+                f"Not yet: read each reward's growth in the measurement ({measured}). Which of the two looks at the "
+                "next image that actually happened, and what about a noisy image can no model learn?",
             )
         )
-    return _report(CheckResult(True, f"Correct ({measured}): {TV_NOISE_HINTS.get(answer, '')}"))
+    return _report(CheckResult(True, f"Correct ({measured}): " + " And ".join(TV_NOISE_HINTS.values())))
 
 
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float, episodic: bool) -> np.ndarray:
@@ -292,8 +317,10 @@ def check_returns(candidate: Callable[[np.ndarray, np.ndarray, float, bool], np.
     return _report(
         CheckResult(
             True,
-            "Correct: the episodic return forgets the next episode's rewards, the non-episodic one "
-            "does not; PPO (notebook 03) computes both with GAE, V_ext on the first, V_int on the second.",
+            "Correct: the episodic return forgets the next episode's rewards, the non-episodic one does not (rewards "
+            "[0, 0, 1, 0, 0, 5], the episode ending after step 2: step 0's episodic return is 0.9^2 = 0.81, the "
+            "non-episodic one adds the next episode's 5, discounted 5 steps); PPO (notebook 03) computes both with "
+            "GAE, this sum with the value function's estimates folded in, V_ext on the first, V_int on the second.",
         )
     )
 
@@ -342,6 +369,7 @@ def check_clipped_surrogate(candidate: Callable[[torch.Tensor, torch.Tensor, flo
                 True,
                 "Correct: the clip stops paying a step once the ratio has left [1 - eps, 1 + eps] on "
                 "the side the advantage favours, so one rollout cannot pull the policy far.",
+                why="clipped_loss",
             )
         )
     for name, (mistake, hint) in CLIPPED_SURROGATE_MISTAKES.items():
@@ -389,9 +417,9 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
             return _report(
                 CheckResult(
                     False,
-                    f"Not yet (disagreement {disagreement_value:.4g} at p = {p}): every member, trained "
-                    "with squared error on the same kind of outcomes, converges to the same mean "
-                    "prediction; what is left between members is their spread, and it goes to 0.",
+                    f"Not yet (disagreement {disagreement_value:.4g} at p = {p}): every member has converged to "
+                    "the squared-error optimum of the same outcomes. What is that optimum, and how far apart are the "
+                    "members then?",
                 )
             )
         if abs(prediction_error - p * (1 - p)) < 1e-9:
@@ -412,6 +440,7 @@ def check_sticky_rewards(candidate: Callable[[float], tuple[float, float]]) -> C
             "Correct: prediction error p(1 - p) (0.1875 at p = 0.25), for ever, wherever a new action "
             "is taken; disagreement 0 once the members have seen enough. Sticky actions pay the "
             "prediction-error agent for changing its mind, and the disagreement agent nothing.",
+            why="sticky_rewards",
         )
     )
 
@@ -605,6 +634,7 @@ def check_straight_through_direction(candidate: Callable[[torch.Tensor, torch.Te
             "Correct: 2 C pi, against the exact diag(C). They point alike when the covariances "
             "between different actions vanish and the policy is near uniform; where actions' "
             "predictions move together, the straight-through gradient spreads over them.",
+            why="st_direction",
         )
     )
 
@@ -681,7 +711,8 @@ def check_two_step_disagreement(candidate: Callable) -> CheckResult:
                 CheckResult(
                     True,
                     "Correct: the imagined trajectory is differentiable end to end, so the first action "
-                    "is pushed towards states where the models will disagree, not only where they do now.",
+                    "is pushed towards states where the models will disagree, not only where they do now. Detach "
+                    "the imagined x_1 and the value stays the same, but a_0 no longer learns from the second step.",
                 )
             )
         for name, (mistake, hint) in TWO_STEP_MISTAKES.items():
@@ -751,4 +782,197 @@ def check_scoring_ratio(candidate: Callable[[np.ndarray, np.ndarray], float]) ->
         SCORING_MISTAKES,
         lambda answer, r, e: f"Not yet: on a rollout whose ratio is {scoring_ratio(r, e):.4f} yours gives {answer:.4f}.",
         "Correct: above 1, the reward pays more for a transition that changed the score than for the others.",
+    )
+
+
+# --- notebook 06: the differentiable term in PPO ---
+def _welch_cases() -> list[tuple[np.ndarray, np.ndarray]]:
+    """Two groups of seeds' scores: equal sizes with unequal spreads (where pooling errs), then unequal sizes."""
+    rng = np.random.default_rng(6)
+    return [(rng.normal(3, 0.5, 5), rng.normal(2, 2.0, 5)), (rng.normal(1, 1.0, 5), rng.normal(1.5, 0.3, 3))]
+
+
+def _student_pooled(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
+    dof = len(a) + len(b) - 2
+    pooled = ((len(a) - 1) * a.var(ddof=1) + (len(b) - 1) * b.var(ddof=1)) / dof
+    half = stats.t.ppf(0.975, dof) * np.sqrt(pooled * (1 / len(a) + 1 / len(b)))
+    return a.mean() - b.mean(), a.mean() - b.mean() - half, a.mean() - b.mean() + half
+
+
+def _welch_with(a: np.ndarray, b: np.ndarray, quantile: float | None, ddof: int = 1) -> tuple[float, float, float]:
+    """Welch's interval with a given quantile (None: t at the Welch-Satterthwaite dof) and variances of `ddof`."""
+    parts = np.array([a.var(ddof=ddof) / len(a), b.var(ddof=ddof) / len(b)])
+    if quantile is None:
+        dof = parts.sum() ** 2 / (parts[0] ** 2 / (len(a) - 1) + parts[1] ** 2 / (len(b) - 1))
+        quantile = stats.t.ppf(0.975, dof)
+    half = quantile * np.sqrt(parts.sum())
+    return a.mean() - b.mean(), a.mean() - b.mean() - half, a.mean() - b.mean() + half
+
+
+WELCH_MISTAKES: dict[str, tuple[Callable[[np.ndarray, np.ndarray], tuple], str]] = {
+    "pooled variance": (
+        _student_pooled,
+        "that is Student's interval, which pools the two groups' variances; a run with the term need not vary as "
+        "much as one without: keep each group's variance over its own size.",
+    ),
+    "a normal quantile": (
+        lambda a, b: _welch_with(a, b, stats.norm.ppf(0.975)),
+        "1.96 is the normal's quantile; with five seeds a variance is itself uncertain: take Student's t at the "
+        "Welch-Satterthwaite degrees of freedom.",
+    ),
+    "the population variance": (
+        lambda a, b: _welch_with(a, b, None, ddof=0),
+        "the variance of a sample of seeds divides by n - 1 (ddof=1), not n.",
+    ),
+}
+
+
+def check_welch_difference(candidate: Callable[[np.ndarray, np.ndarray], tuple[float, float, float]]) -> CheckResult:
+    """Check a learner's `candidate(a, b) -> (estimate, low, high)`: mean(a) - mean(b) and its Welch 95% interval
+    (`statistics.difference`), as every claim of the course is read."""
+    for a, b in _welch_cases():
+        answer, failed = _attempt(candidate, a, b, what="the estimate and the interval's two ends")
+        if failed is not None:
+            return _report(failed)
+        try:
+            answer = np.asarray(answer, dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            return _report(CheckResult(False, f"return three numbers, (estimate, low, high); got {answer!r}"))
+        expected = difference(a, b)
+        if np.allclose(answer, (expected.estimate, expected.low, expected.high), atol=1e-9):
+            continue
+        if abs(answer[0] - expected.estimate) > 1e-9:
+            return _report(CheckResult(False, "Not yet: the estimate is the difference of the two groups' means."))
+        for name, (mistake, hint) in WELCH_MISTAKES.items():
+            if np.allclose(answer[1:], mistake(a, b)[1:], atol=1e-9):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(
+            CheckResult(
+                False,
+                "Not yet: the ends differ; the half-width is t(0.975, dof) x the standard error, dof by Welch-Satterthwaite.",
+            )
+        )
+    return _report(
+        CheckResult(True, "Correct: Welch's interval, each group with its own variance, as `statistics.difference` gives it.")
+    )
+
+
+# --- notebook 07: the tabletop's method or setup ---
+def _reach_cases() -> list[tuple[list[dict], float]]:
+    """Runs' rows of (samples, interaction_rate): one that reaches the goal and falls back, one that first meets it
+    exactly, one that never gets there."""
+
+    def rows(*rates: float) -> list[dict]:
+        return [{"samples": 40 * (i + 1), "interaction_rate": r} for i, r in enumerate(rates)]
+
+    return [(rows(0.1, 0.3, 0.6, 0.4, 0.7), 0.5), (rows(0.2, 0.5, 0.7, 0.9), 0.5), (rows(0.1, 0.3, 0.2), 0.5)]
+
+
+def _reached(rows: list[dict], rate: float) -> float:
+    return next((float(row["samples"]) for row in rows if row["interaction_rate"] >= rate), float("inf"))
+
+
+REACH_MISTAKES: dict[str, tuple[Callable[[list[dict], float], float], str]] = {
+    "the last crossing": (
+        lambda rows, rate: next(
+            (float(row["samples"]) for row in reversed(rows) if row["interaction_rate"] >= rate), float("inf")
+        ),
+        "the run reached the goal the first time it got there; a later dip does not undo it.",
+    ),
+    "strictly above": (
+        lambda rows, rate: next((float(row["samples"]) for row in rows if row["interaction_rate"] > rate), float("inf")),
+        "a block at exactly the goal's rate has reached it: >=, not >.",
+    ),
+    "zero for never": (
+        lambda rows, rate: _reached(rows, rate) if _reached(rows, rate) < float("inf") else 0.0,
+        "a run that never gets there needs more samples than it had, not none: return inf, which a ratio of "
+        "samples then treats as censored at the run's length.",
+    ),
+    "the row's index": (
+        lambda rows, rate: next((float(i) for i, row in enumerate(rows) if row["interaction_rate"] >= rate), float("inf")),
+        "count samples (the row's `samples`), not rows.",
+    ),
+}
+
+
+def check_samples_to_reach(candidate: Callable[[list[dict], float], float]) -> CheckResult:
+    """Check a learner's `candidate(rows, rate) -> float`: the samples after which a run's logged interaction rate
+    first reaches `rate`, inf if never (`tabletop.samples_to_reach`)."""
+    for rows, rate in _reach_cases():
+        answer, failed = _attempt(candidate, rows, rate)
+        if failed is not None:
+            return _report(failed)
+        if float(answer) == _reached(rows, rate):
+            continue
+        for name, (mistake, hint) in REACH_MISTAKES.items():
+            if float(answer) == mistake(rows, rate):
+                return _report(CheckResult(False, f"Not yet ({name}): {hint}"))
+        return _report(
+            CheckResult(
+                False,
+                f"Not yet: for the goal {rate} yours gives {float(answer):g}; walk the rows "
+                "in order and stop at the first one at or above the goal.",
+            )
+        )
+    return _report(CheckResult(True, "Correct: the first block at or above the goal, inf where a run never gets there."))
+
+
+# --- notebook 08: the scale curve read through a band ---
+BAND_MISTAKES: dict[str, tuple[Callable[[int, float], float], str]] = {
+    "the level shared out": (
+        lambda n, level: level / n,
+        "each interval must be *more* confident than one alone, not less: share out the error, 1 - level.",
+    ),
+    "the error multiplied": (
+        lambda n, level: 1 - (1 - level) * n,
+        "the error allowed in all of them together is 1 - level; each interval gets its n-th part of it.",
+    ),
+    "one interval's level": (
+        lambda n, level: level,
+        "at one interval's level, each of n windows may show a chance verdict: about n (1 - level) of them.",
+    ),
+}
+
+
+def check_band_level(candidate: Callable[[int, float], float]) -> CheckResult:
+    """Check a learner's `candidate(n_windows, level) -> float`: the level of each window's interval for all of
+    them to hold at once with probability at least `level`, Bonferroni's (`statistics.simultaneous_level`)."""
+    return _check_formula(
+        candidate,
+        [(30, 0.95), (4, 0.9), (1, 0.95)],
+        simultaneous_level,
+        BAND_MISTAKES,
+        lambda answer, n, level: (
+            f"Not yet: for {n} windows at {level} yours gives {answer:.6g}; the chance that "
+            "any one of n intervals misses is at most the sum of their chances."
+        ),
+        "Correct: 1 - (1 - level) / n, Bonferroni's: it needs no assumption on how the windows are correlated.",
+    )
+
+
+# --- notebook 10: what holds ---
+CHANCE_MISTAKES: dict[str, tuple[Callable[[int, float], float], str]] = {
+    "the level, not its error": (
+        lambda n, level: level * n,
+        "a claim whose effect is 0 is decided when its interval misses 0, which a 95% interval does 5% of the time.",
+    ),
+    "the chance of any": (
+        lambda n, level: 1 - level**n,
+        "that is the chance that at least one claim is decided (for independent claims); the question asks how many.",
+    ),
+}
+
+
+def check_chance_verdicts(candidate: Callable[[int, float], float]) -> CheckResult:
+    """Check a learner's `candidate(n_claims, level) -> float`: how many of n claims chance alone would decide, were
+    no effect real, each read by its own interval at `level` (`synthesis.chance_verdicts`)."""
+    return _check_formula(
+        candidate,
+        [(38, 0.95), (10, 0.9)],
+        lambda n, level: (1 - level) * n,  # synthesis.chance_verdicts (the test checks they agree)
+        CHANCE_MISTAKES,
+        lambda answer, n, level: (
+            f"Not yet: for {n} claims at {level} yours gives {answer:.4g}; what share of intervals misses a true 0?"
+        ),
+        "Correct: (1 - level) a claim, in expectation, whatever the claims' correlation.",
     )

@@ -48,12 +48,19 @@ def disagreement_map(maps: torch.Tensor) -> torch.Tensor:
 
 
 def straight_through_disagreement(
-    maps: torch.Tensor, logits: torch.Tensor, samples: int, generator: torch.Generator | None = None
+    maps: torch.Tensor,
+    logits: torch.Tensor,
+    samples: int,
+    generator: torch.Generator | None = None,
+    sample: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """`policy_disagreement` from `outcome_maps`, `samples` straight-through actions per state, [B, samples]:
-    f_k(x, a) = onehot(a) . F_k(x), so the maps are computed once for all the samples."""
+    f_k(x, a) = onehot(a) . F_k(x), so the maps are computed once for all the samples. `sample(logits)` draws the
+    straight-through actions (None: `nets.straight_through` from `generator`)."""
     batch, n_actions = logits.shape
-    actions = straight_through(logits.repeat_interleave(samples, 0), generator).view(batch, samples, n_actions)
+    repeated = logits.repeat_interleave(samples, 0)
+    drawn = straight_through(repeated, generator) if sample is None else sample(repeated)
+    actions = drawn.view(batch, samples, n_actions)
     preds = torch.einsum("bsa,kbad->kbsd", actions, maps).flatten(1, 2)
     return disagreement(preds).view(batch, samples)
 

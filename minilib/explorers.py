@@ -200,13 +200,16 @@ class DifferentiableDisagreement(ModelExplorer):
         if policy_samples is not None and policy_samples < 1:
             raise ValueError(f"policy_samples must be None (the exact expectation) or at least 1, got {policy_samples}")
         self.policy_batch, self.policy_samples = policy_batch, policy_samples
+        # draws the straight-through actions, logits [B, A] -> one-hot [B, A]; None: `nets.straight_through` from
+        # the explorer's generator (notebook 04 puts the learner's own here)
+        self.straight_through: Callable[[torch.Tensor], torch.Tensor] | None = None
 
     def objective(self, obs: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
         """The mean disagreement of the policy's actions on these states, differentiable in the logits."""
         maps = outcome_maps(self.models, obs)
         if self.policy_samples is None:
             return expected_disagreement(disagreement_map(maps), logits).mean()
-        return straight_through_disagreement(maps, logits, self.policy_samples, self.generator).mean()
+        return straight_through_disagreement(maps, logits, self.policy_samples, self.generator, self.straight_through).mean()
 
     def policy_step(self) -> float:
         """Eq. 2's second line on `policy_batch` states of the buffer: each state's gradient speaks for every

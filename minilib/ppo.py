@@ -250,6 +250,8 @@ class PPOTrainer:
                 f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}"
             )
         self.scaler = reward_scaler(config.reward_norm, config.gamma_int)
+        # step 5's policy loss, (ratio, advantage, clip) -> the scalar to minimise; notebook 03 puts the learner's here
+        self.surrogate_loss = clipped_surrogate_loss
         self.visits = StateVisits() if config.count_states else None
         self.updates_done, self.steps_done = 0, 0
         self.running_return = np.zeros(config.n_envs)
@@ -261,6 +263,7 @@ class PPOTrainer:
         if "visits" not in state:
             raise ValueError("the checkpoint was made before each row logged the scoring transitions; make the run anew")
         keep_freed_memory()
+        state.setdefault("surrogate_loss", clipped_surrogate_loss)  # a checkpoint from before the loss was an attribute
         self.__dict__.update(state)
 
     def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
@@ -413,7 +416,7 @@ class PPOTrainer:
         log_ratio = dist.log_prob(self._tensor(flat.action[index])) - self._tensor(flat.logp[index])
         ratio = log_ratio.exp()
         advantage = self._tensor(targets.advantage[index])
-        policy_loss = clipped_surrogate_loss(ratio, advantage, cfg.clip)
+        policy_loss = self.surrogate_loss(ratio, advantage, cfg.clip)
         value_loss = ((value_int - self._tensor(targets.return_int[index])) ** 2).mean()
         if value_ext is not None:
             value_loss = value_loss + ((value_ext.float() - self._tensor(targets.return_ext[index])) ** 2).mean()

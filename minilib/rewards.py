@@ -130,14 +130,16 @@ class DisagreementReward(IntrinsicReward):
         lr: float = 1e-4,
         device: str | torch.device = "cpu",
         init: str = "glorot",
+        eq1: Callable[[torch.Tensor], torch.Tensor] = disagreement,
     ):
         super().__init__(encoder, feat_dim, n_actions, lr, device)
         self.ensemble = ForwardEnsemble(k, feat_dim, n_actions, hidden, n_blocks, keep_prob, init=init)
         self._build_optimiser(self.ensemble)
+        self.eq1 = eq1  # the members' predictions [K, B, D] -> [B]; notebook 01 measures with the learner's own
 
     def reward_from_features(self, feat, act, next_feat=None) -> torch.Tensor:
         with torch.no_grad():
-            return disagreement(self.ensemble(feat, self.actions(act)))
+            return self.eq1(self.ensemble(feat, self.actions(act)))
 
     def differentiable_reward(self, feat: torch.Tensor, soft_actions: torch.Tensor) -> torch.Tensor:
         """Eq. 1 for float actions [B, n_actions] (a straight-through sample), differentiable in the actions

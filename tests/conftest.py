@@ -1,3 +1,6 @@
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -15,3 +18,16 @@ def mnist():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture(scope="session")
+def student_dir(tmp_path_factory):
+    """The student copies, as `make student` writes them with nbgrader."""
+    made, course = tmp_path_factory.mktemp("student"), tmp_path_factory.mktemp("nbgrader")
+    subprocess.run(
+        ["make", "--no-print-directory", "student", f"STUDENT_DIR={made}", f"STUDENT_COURSE={course}"],
+        cwd=Path(__file__).resolve().parents[1],
+        check=True,
+        capture_output=True,
+    )
+    return made

@@ -1,7 +1,9 @@
 import numpy as np
+import pytest
 import torch
 
-from minilib import checks
+from minilib import checks, statistics
+from minilib.experiments import synthesis, tabletop
 from minilib.rewards import disagreement
 
 
@@ -40,9 +42,11 @@ PULLS = {"prediction_error": 30.0, "disagreement": 1.5}
 
 def test_tv_noise_answer_right_wrong_and_malformed():
     right = checks.check_tv_noise_answer(lambda: "prediction_error", PULLS)
-    assert right.passed and "x30.0" in right.message
+    assert right.passed and "x30.0" in right.message and "same mean image" in right.message  # the why, once right
     wrong = checks.check_tv_noise_answer(lambda: "disagreement", PULLS)
-    assert not wrong.passed and "same mean image" in wrong.message
+    # a wrong answer is asked the question it skipped; the why stays for the right one
+    assert not wrong.passed and "Which of the two" in wrong.message
+    assert not any(hint in wrong.message for hint in checks.TV_NOISE_HINTS.values())
 
     def not_yet():
         raise NotImplementedError()  # nbgrader's stub in a student copy
@@ -87,7 +91,8 @@ def test_the_sticky_rewards_check_passes_the_right_formulas_and_names_each_mista
     for name, (mistake, _) in STICKY_ERROR_MISTAKES.items():
         result = check_sticky_rewards(lambda p, mistake=mistake: (mistake(p), 0.0))
         assert not result and name in result.message
-    assert "converges to the same mean" in check_sticky_rewards(lambda p: (p * (1 - p), p * (1 - p))).message
+    said = check_sticky_rewards(lambda p: (p * (1 - p), p * (1 - p))).message  # asked, not told, where the members end
+    assert "how far apart are the members" in said and "goes to 0" not in said
     assert "Not attempted" in check_sticky_rewards(lambda p: (_ for _ in ()).throw(NotImplementedError)).message
 
 
@@ -202,3 +207,41 @@ def test_the_scoring_ratio_check_passes_the_ratio_on_scoring_transitions_and_nam
         raise NotImplementedError
 
     assert "Not attempted" in checks.check_scoring_ratio(not_yet).message
+
+
+@pytest.mark.parametrize(
+    "check, right, mistakes",
+    [
+        (
+            checks.check_welch_difference,
+            lambda a, b: (lambda i: (i.estimate, i.low, i.high))(statistics.difference(a, b)),
+            checks.WELCH_MISTAKES,
+        ),
+        (checks.check_samples_to_reach, tabletop.samples_to_reach, checks.REACH_MISTAKES),
+        (checks.check_band_level, statistics.simultaneous_level, checks.BAND_MISTAKES),
+        (checks.check_chance_verdicts, synthesis.chance_verdicts, checks.CHANCE_MISTAKES),
+    ],
+    ids=["welch", "samples_to_reach", "band_level", "chance_verdicts"],
+)
+def test_the_measurement_checks_pass_the_librarys_function_and_name_each_mistake(check, right, mistakes):
+    # the right answer is the very function the notebook's claims use, so the check and the claims cannot drift apart
+    assert check(right).passed
+    for name, (mistake, _) in mistakes.items():
+        said = check(mistake)
+        assert not said.passed and said.answered and f"({name})" in said.message, name
+
+
+def test_a_live_run_uses_the_learners_function_once_attempted_right_or_wrong_and_the_librarys_before():
+    def yours(n, level):
+        return level / n  # a wrong answer: the run must use it, so that the figure shows it
+
+    def not_yet(n, level):
+        raise NotImplementedError()
+
+    def crashing(n, level):
+        return undefined_name  # noqa: F821
+
+    for candidate, uses in ((yours, yours), (not_yet, "library"), (crashing, "library")):
+        used, whose = checks.in_use(checks.check_band_level(candidate), candidate, "library")
+        assert used is uses and whose.startswith("yours" if uses is yours else "the library's")
+    assert checks.in_use(checks.check_band_level(statistics.simultaneous_level), 1, 2)[1] == "yours"

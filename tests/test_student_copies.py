@@ -3,28 +3,16 @@ every exercise's check answers "not attempted yet" (no traceback) while every ot
 
 import json
 import re
-import subprocess
 from pathlib import Path
 
 import nbformat
 import pytest
 from nbclient import NotebookClient
 
+from minilib.checks import VERDICTS
+
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted(p.name for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
-
-
-@pytest.fixture(scope="module")
-def student_dir(tmp_path_factory):
-    made = tmp_path_factory.mktemp("student")
-    course = tmp_path_factory.mktemp("nbgrader")
-    subprocess.run(
-        ["make", "--no-print-directory", "student", f"STUDENT_DIR={made}", f"STUDENT_COURSE={course}"],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-    )
-    return made
 
 
 def solutions(notebook: dict) -> list[tuple[int, str, str]]:
@@ -77,7 +65,7 @@ def test_each_copy_says_what_it_is(student_dir):
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
-def test_no_assert_after_an_exercise_gives_its_answer_away_in_the_student_copy(student_dir, name):
+def test_no_assert_or_print_after_an_exercise_gives_its_answer_away_in_the_student_copy(student_dir, name):
     # a claim cell's expected verdicts are nbgrader's hidden tests: in the teacher's copy, not in the student's
     teacher = json.loads((ROOT / "notebooks" / name).read_text())["cells"]
     student = json.loads((student_dir / name).read_text())["cells"]
@@ -87,9 +75,13 @@ def test_no_assert_after_an_exercise_gives_its_answer_away_in_the_student_copy(s
         answer = source.split("### BEGIN SOLUTION")[1].split("### END SOLUTION")[0]
         for literal in re.findall(r'return\s+("[^"]+")', answer):  # an answer that is a word: a verdict, a reward
             for k, cell in enumerate(student[i + 1 :], start=i + 1):
-                asserted = [line for line in "".join(cell["source"]).split("\n") if literal in line]
-                assert cell["cell_type"] != "code" or not asserted or "assert" not in "".join(cell["source"]), (
-                    name,
-                    k,
-                    asserted,
-                )
+                if cell["cell_type"] != "code":
+                    continue
+                stated = [
+                    line
+                    for line in "".join(cell["source"]).split("\n")
+                    if literal.strip('"') in line
+                    and ("assert" in line or "print(" in line)
+                    and not all(verdict in line for verdict in VERDICTS)  # a legend of every verdict states none
+                ]
+                assert not stated, (name, k, stated)

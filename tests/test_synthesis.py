@@ -36,7 +36,7 @@ def test_every_claim_read_at_once_is_decided_no_more_often_than_one_at_a_time():
     )
     found = synthesis.family_verdicts([wide] * 40)
     assert wide.verdict == "supported" and set(found.values()) == {"undecided"}  # 40 claims at once need more
-    assert synthesis.chance_verdicts([wide] * 40) == pytest.approx(2.0)
+    assert synthesis.chance_verdicts(40) == pytest.approx(2.0)
 
 
 def _result(pe_deterministic, pe_stochastic, disagreement_end):

@@ -8,6 +8,7 @@ intervals both rewards are measured on held-out class-0 and class-1 images.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import torch
@@ -113,8 +114,15 @@ def irreducible_error(next_features: torch.Tensor) -> float:
     return float(next_features.var(dim=0, unbiased=False).mean())
 
 
-def run_seed(config: NoisyMnistConfig, seed: int, mnist: tuple[np.ndarray, np.ndarray], progress=None):
-    """One seed: returns `(curves[method][class] -> [n_points], irreducible error per class, accuracy)`."""
+def run_seed(
+    config: NoisyMnistConfig,
+    seed: int,
+    mnist: tuple[np.ndarray, np.ndarray],
+    progress=None,
+    eq1: Callable[[torch.Tensor], torch.Tensor] = rewards.disagreement,
+):
+    """One seed: returns `(curves[method][class] -> [n_points], irreducible error per class, accuracy)`; the
+    ensemble's reward is measured by `eq1` (eq. 1, from the members' predictions [K, B, D] to [B])."""
     seed_everything(seed)
     features, accuracy = classification_features(config, mnist)
     shared = dict(
@@ -126,7 +134,7 @@ def run_seed(config: NoisyMnistConfig, seed: int, mnist: tuple[np.ndarray, np.nd
         lr=config.lr,
     )
     models = {
-        "disagreement": rewards.make("disagreement", k=config.k, keep_prob=config.keep_prob, **shared),
+        "disagreement": rewards.make("disagreement", k=config.k, keep_prob=config.keep_prob, eq1=eq1, **shared),
         "prediction_error": rewards.make("prediction_error", **shared),
     }
 
@@ -157,14 +165,19 @@ def run_seed(config: NoisyMnistConfig, seed: int, mnist: tuple[np.ndarray, np.nd
     return curves, irreducible, accuracy
 
 
-def run(config: NoisyMnistConfig | None = None, mnist: tuple[np.ndarray, np.ndarray] | None = None) -> NoisyMnistResult:
-    """Every seed of the experiment, with one progress bar over all updates."""
+def run(
+    config: NoisyMnistConfig | None = None,
+    mnist: tuple[np.ndarray, np.ndarray] | None = None,
+    eq1: Callable[[torch.Tensor], torch.Tensor] = rewards.disagreement,
+) -> NoisyMnistResult:
+    """Every seed of the experiment, with one progress bar over all updates; `eq1` measures the ensemble's
+    reward (notebook 01 passes the learner's own, so that a wrong eq. 1 shows in its figure)."""
     config = config or NoisyMnistConfig.for_budget()
     mnist = mnist if mnist is not None else load_mnist()
     per_seed, irreducible, accuracy = [], [], []
     with tqdm(total=config.n_updates * len(config.seeds), desc="Noisy MNIST updates", unit="update") as progress:
         for seed in config.seeds:
-            curves, floor, acc = run_seed(config, seed, mnist, progress)
+            curves, floor, acc = run_seed(config, seed, mnist, progress, eq1)
             per_seed.append(curves)
             irreducible.append(floor)
             accuracy.append(acc)

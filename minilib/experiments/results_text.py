@@ -75,7 +75,7 @@ def verdicts_table(verdicts: list[synthesis.Verdict]) -> str:
         _coverage_paragraph(),
         "",
         f"{len(verdicts)} claims are read here at 95%; were none of their effects real, chance alone would decide about "
-        f'{synthesis.chance_verdicts(verdicts):.1f} of them. The column "all at once" reads every claim at the '
+        f'{synthesis.chance_verdicts(len(verdicts)):.1f} of them. The column "all at once" reads every claim at the '
         f"Bonferroni level over the {len(verdicts)} (`synthesis.family_verdicts`): "
         f"{sum(v != 'undecided' for v in family.values())} verdicts decide there, against "
         f"{sum(v.verdict != 'undecided' for v in verdicts)} one at a time. A cost is the "

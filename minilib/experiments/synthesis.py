@@ -258,9 +258,10 @@ def family_verdicts(verdicts: list[Verdict]) -> dict[str, str]:
     return {v.claim: v.read(v.interval.at_level(level)) for v in verdicts}
 
 
-def chance_verdicts(verdicts: list[Verdict], level: float = 0.95) -> float:
-    """How many of `verdicts` chance alone would decide, were no claim's effect real: (1 - level) a claim."""
-    return (1 - level) * len(verdicts)
+def chance_verdicts(n_claims: int, level: float = 0.95) -> float:
+    """How many of `n_claims` claims chance alone would decide, were no claim's effect real, each read by its own
+    interval at `level`: (1 - level) a claim, in expectation, however the claims are correlated."""
+    return (1 - level) * n_claims
 
 
 @dataclass(frozen=True)
@@ -366,8 +367,8 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
     ),
     "ALE": Cause(
         "budget",
-        "notebook 03, figure 03_ale: 1M frames, a quarter of a per cent of the paper's 4e8; the same reversal as MinAtar's "
-        "Space Invaders, whose cause notebook 09 narrows",
+        "notebook 03, figure 03_ale: 1M frames, a quarter of a per cent of the paper's 4e8; where a claim is reversed, "
+        "the reversal is MinAtar Space Invaders', whose cause notebook 09 narrows",
         "the paper's length, three seeds of each reward on a GPU node",
         6,
         PAPER_RUN,
@@ -408,7 +409,7 @@ CAUSES = {  # a claim's opening words: its cause; every claim that does not repr
     ),
     "weight 0.1,": Cause(
         "seeds",
-        "notebook 06: at the tuned weight the difference is a tenth of a point either way",
+        "notebook 06, the verdicts at weight 0.1: no interval above 0, and five seeds leave most of them undecided",
         "ten more seeds of each arm at the tuned weight",
         40,
         MINATAR_RUN,
