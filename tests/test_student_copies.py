@@ -85,3 +85,14 @@ def test_no_assert_or_print_after_an_exercise_gives_its_answer_away_in_the_stude
                     and not all(verdict in line for verdict in VERDICTS)  # a legend of every verdict states none
                 ]
                 assert not stated, (name, k, stated)
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_every_notebook_is_a_lab_of_at_least_two_checked_exercises(name):
+    cells = json.loads((ROOT / "notebooks" / name).read_text())["cells"]
+    checked = [
+        i
+        for i, kind, source in solutions({"cells": cells})
+        if kind == "code" and "checks.check_" in "".join(cells[i]["source"]) + "".join(cells[i + 1]["source"])
+    ]
+    assert len(checked) >= 2, (name, checked)
