@@ -96,3 +96,33 @@ def test_every_notebook_is_a_lab_of_at_least_two_checked_exercises(name):
         if kind == "code" and "checks.check_" in "".join(cells[i]["source"]) + "".join(cells[i + 1]["source"])
     ]
     assert len(checked) >= 2, (name, checked)
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_each_written_why_has_an_explanation_that_a_passing_check_shows(name, capsys):
+    # a student copy stubs the written "why" answers; the learner reaches the course's explanation through the check
+    from minilib import checks
+    from minilib.explanations import WHY
+
+    cells = json.loads((ROOT / "notebooks" / name).read_text())["cells"]
+    for i, cell in enumerate(cells):
+        grade_id = cell["metadata"].get("nbgrader", {}).get("grade_id", "")
+        if cell["cell_type"] != "markdown" or not grade_id.endswith("_why"):
+            continue
+        exercise = grade_id.removesuffix("_why")
+        above = "".join(next(c for c in reversed(cells[:i]) if c["cell_type"] == "code")["source"])
+        assert exercise in WHY, (name, exercise)
+        assert f'why="{exercise}"' in above or f'why="{exercise}"' in Path(checks.__file__).read_text(), (name, exercise)
+        assert WHY[exercise] not in "".join(cell["source"])  # not a second copy of it in the cell the student's lacks
+
+
+def test_a_passing_check_shows_its_explanation_and_a_failing_one_does_not(monkeypatch):
+    from minilib import checks
+    from minilib.explanations import WHY
+
+    shown = []
+    monkeypatch.setattr(checks, "display", lambda markdown: shown.append(markdown.data))
+    checks.check_irreducible_error(lambda n, d: 0.0)
+    assert shown == []
+    checks.check_irreducible_error(lambda n, d: (1 - 1 / n) / d)
+    assert len(shown) == 1 and WHY["irreducible_error"] in shown[0]

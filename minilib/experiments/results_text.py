@@ -1,8 +1,10 @@
-"""The results text written by the runs: the README's table of verdicts and data/README's provenance of the runs.
+"""The results text written by the runs: the README's table of verdicts, data/README's provenance of the runs and the
+engineering page's notebook times.
 
 `python -m minilib.experiments.results_text` (`make results-text`) writes each between its two marker lines, from
-`synthesis.paper_verdicts` and the committed benchmarks' results (the README) and from the runs' manifests
-(data/README); the prose around the markers is the authors'. With `--check` it writes nothing and exits 1 where
+`synthesis.paper_verdicts` and the committed benchmarks' results (the README), from the runs' manifests
+(data/README) and from `benchmarks/notebook_times.py`'s record of the notebooks' executions (docs/engineering.md); the
+prose around the markers is the authors'. With `--check` it writes nothing and exits 1 where
 the committed text differs from what the runs give, which `make test` runs, so that a rerun that moves a number
 cannot leave the text behind.
 """
@@ -124,6 +126,20 @@ def provenance_table() -> str:
     return "\n".join(lines)
 
 
+def notebook_times_text() -> str:
+    """The engineering page's sentence of each notebook's time at the course budget, from its own execution record."""
+    record = json.loads((synthesis.BENCHMARK_RESULTS / "notebook_times.json").read_text())
+    times = []
+    for name, seconds in record["results"]["execution_seconds"].items():
+        minutes, rest = divmod(round(seconds), 60)
+        times.append(f"{name[:2]} {f'{minutes} min ' if minutes else ''}{rest} s")
+    machine = record["machine"]
+    return (  # indented: a continuation of the page's list item
+        f"  At the course budget, read on {record['date'][:10]} from notebooks executed one at a time on a "
+        f"{machine['cores']}-core {machine['cpu']} ({', '.join(machine['cpu_flags'])}): {', '.join(times)}."
+    )
+
+
 def _between_markers(text: str, name: str, body: str, path: Path) -> str:
     begin, end = BEGIN.format(name), END.format(name)
     if text.count(begin) != 1 or text.count(end) != 1:
@@ -134,11 +150,12 @@ def _between_markers(text: str, name: str, body: str, path: Path) -> str:
 
 def written(verdicts: list[synthesis.Verdict] | None = None) -> dict[Path, str]:
     """Each file's text with the generated parts as the runs give them now (`verdicts`: `synthesis.paper_verdicts()`)."""
-    readme, data_readme = REPO / "README.md", REPO / "data" / "README.md"
+    readme, data_readme, engineering = REPO / "README.md", REPO / "data" / "README.md", REPO / "docs" / "engineering.md"
     table = verdicts_table(synthesis.paper_verdicts() if verdicts is None else verdicts)
     return {
         readme: _between_markers(readme.read_text(), "results table", table, readme),
         data_readme: _between_markers(data_readme.read_text(), "provenance table", provenance_table(), data_readme),
+        engineering: _between_markers(engineering.read_text(), "notebook times", notebook_times_text(), engineering),
     }
 
 
