@@ -298,3 +298,73 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_the_same_command_completes_it(tm
     assert err.strip().splitlines()[-1] == "python -m minilib: stopped; run the same command to resume"
     subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
     assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)]
+
+
+@pytest.mark.parametrize("server", ["http", "silent"])
+def test_an_address_that_answers_but_not_as_a_ray_head_is_one_line_within_seconds(tmp_path, server):
+    import http.server
+    import threading
+
+    if server == "http":
+        listening = http.server.HTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
+        threading.Thread(target=listening.serve_forever, daemon=True).start()
+        port = listening.server_address[1]
+    else:  # accepts every connection and never says a word
+        listening = socket.socket()
+        listening.bind(("127.0.0.1", 0))
+        listening.listen(8)
+        port = listening.getsockname()[1]
+    started = time.time()
+    done = subprocess.run(
+        sweep_command(tmp_path, "smoke", "--address", f"127.0.0.1:{port}"), cwd=ROOT, capture_output=True, text=True
+    )
+    listening.shutdown() if server == "http" else listening.close()
+    assert done.returncode == 2 and time.time() - started < 60
+    assert done.stderr.strip().splitlines() == [
+        f"python -m minilib: 127.0.0.1:{port} answers, but not as a Ray head (no gRPC reply within 10 s): give the "
+        "address that `ray start --head` printed, or leave --address out to run on this machine's cores"
+    ]
+
+
+@pytest.mark.parametrize("share", ["1.5", "0.000001", "0.12345", "-1", "nan"])
+def test_a_gpu_share_that_ray_cannot_grant_is_refused_with_the_valid_ones(capsys, share):
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "smoke", "--gpus-per-run", share])
+    said = capsys.readouterr().err.strip().splitlines()[-1]
+    assert stop.value.code == 2 and ("a whole number of GPUs" in said or "at least 0" in said), said
+
+
+def test_the_gpu_shares_that_ray_grants_are_taken():
+    from minilib.experiments.command import gpu_share
+
+    assert [gpu_share(text) for text in ("0", "0.25", "0.0001", "1", "2")] == [0, 0.25, 0.0001, 1, 2]
+
+
+@pytest.mark.parametrize("option", ["--results-dir", "--checkpoints-dir", "--budget", "--restart"])
+def test_an_option_of_every_run_given_after_the_grids_name_is_refused_before_any_run(capsys, tmp_path, option):
+    argv = [option] if option == "--restart" else [option, "quick" if option == "--budget" else str(tmp_path / "x")]
+    with pytest.raises(SystemExit) as stop:
+        main(["sweep", "smoke", *argv])
+    said = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 2 and len(said) == 1 and f"{option} after the grid's name would reach every run" in said[0]
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_run_whose_ray_worker_died_is_a_failed_run_of_its_own_not_the_sweeps_end():
+    import ray
+
+    from minilib.experiments.sweep import outcome
+
+    def died(task):
+        raise ray.exceptions.WorkerCrashedError()
+
+    assert outcome("task", lambda task: (0, "")) == (0, "")
+    status, said = outcome("task", died)
+    assert status == 1 and "WorkerCrashedError" in said and "run the sweep again to resume it" in said
+
+
+def test_a_length_past_what_the_counters_hold_is_one_line(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--budget", "quick", "minatar", "--game", "breakout", "--reward", "disagreement", "--steps", "1" + "0" * 400])
+    said = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 2 and "must be a whole number from 1 to 1000000000000" in said[-1], said

@@ -90,7 +90,21 @@ def step_size(text: str) -> float:
     return _finite(text, lambda value: value > 0, "above 0")
 
 
-SEED, LENGTH = at_least(0, MAX_SEED), at_least(1)
+# a run's length: no machine makes 10^12 steps, frames or samples, and every count below it fits numpy's int64, which
+# the rows and the schedules are computed in (a longer one would overflow there, mid-run)
+MAX_LENGTH = 10**12
+SEED, LENGTH = at_least(0, MAX_SEED), at_least(1, MAX_LENGTH)
+
+
+def gpu_share(text: str) -> float:
+    """An argparse type: the GPUs a run asks of a Ray cluster, as Ray can grant them: 0, a share of one GPU down to
+    a ten-thousandth (Ray's resolution), or a whole number of GPUs (Ray grants no fraction above one)."""
+    value = _finite(text, lambda value: value >= 0, "of at least 0")
+    if value and not (value >= 1e-4 and round(value, 4) == value and (value <= 1 or value.is_integer())):
+        raise argparse.ArgumentTypeError(
+            f"must be 0, a share of one GPU from 0.0001 to 1 in steps of 0.0001, or a whole number of GPUs, got {text!r}"
+        )
+    return value
 
 
 def folder(text: str) -> Path:

@@ -24,12 +24,13 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
+from typing import Callable
 
 from tqdm.auto import tqdm
 
 from minilib import rewards
 from minilib.experiments import minatar, tabletop
-from minilib.experiments.command import coefficient
+from minilib.experiments.command import gpu_share
 from minilib.experiments.results import RunRefused
 from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SEEDS, TUNING_SEEDS
 
@@ -248,13 +249,28 @@ def run_sweep(
             while pending:
                 (ready,), _ = ray.wait(list(pending), num_returns=1)
                 command = pending.pop(ready)
-                outcomes[command] = ray.get(ready)
+                outcomes[command] = outcome(ready, ray.get)
                 if outcomes[command][0] != 0:
                     tqdm.write(f"failed (exit status {outcomes[command][0]}): {command}: {outcomes[command][1]}")
                 bar.update(1)
     finally:
         ray.shutdown()
     return outcomes
+
+
+def outcome(task, get: Callable) -> tuple[int, str]:
+    """A finished task's (exit status, last line); a task whose Ray worker died (killed, out of memory) is a failed
+    run of its own, so that the sweep reports it and goes on with the others (its run resumes on the next sweep)."""
+    import ray
+
+    try:
+        return get(task)
+    except ray.exceptions.RayError as error:
+        return 1, f"its Ray worker died ({type(error).__name__}): run the sweep again to resume it"
+
+
+# how long a head may take to answer Ray's own protocol: a live head answers in well under a second
+HANDSHAKE_SECONDS = 10
 
 
 def connect(address: str | None) -> None:
@@ -276,7 +292,32 @@ def connect(address: str | None) -> None:
             f"nothing answers at {head} ({error.strerror or error}): start a Ray head there "
             f"(ray start --head --port {port}), or leave --address out to run on this machine's cores"
         ) from None
+    if not speaks_grpc(head, HANDSHAKE_SECONDS):  # ray.init would wait on it for minutes, deaf to SIGTERM
+        raise RunRefused(
+            f"{head} answers, but not as a Ray head (no gRPC reply within {HANDSHAKE_SECONDS} s): give the address "
+            "that `ray start --head` printed, or leave --address out to run on this machine's cores"
+        )
     ray.init(address=head, log_to_driver=False)
+
+
+def speaks_grpc(head: str, seconds: float) -> bool:
+    """Whether the server at `head` answers an HTTP/2 client's greeting with its own SETTINGS frame within `seconds`, as
+    every gRPC server (a Ray head's GCS) does; an HTTP/1 server, or a port that accepts and stays silent, does not."""
+    host, _, port = head.rpartition(":")
+    preface = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])  # then an empty SETTINGS
+    try:
+        with socket.create_connection((host, int(port)), timeout=seconds) as connection:
+            connection.settimeout(seconds)
+            connection.sendall(preface)
+            header = b""
+            while len(header) < 9:  # a frame's header: length (3 bytes), type, flags, stream (4)
+                received = connection.recv(9 - len(header))
+                if not received:
+                    return False
+                header += received
+    except OSError:  # a timeout is one
+        return False
+    return header[3] == 4  # SETTINGS
 
 
 def _auto_address() -> str:
@@ -326,7 +367,12 @@ def _add_own_options(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="a Ray cluster's address (e.g. auto, or <head>:6379); default: a local Ray on this machine's cores",
     )
-    parser.add_argument("--gpus-per-run", type=coefficient, default=0, help="GPUs each run asks of the cluster (default 0)")
+    parser.add_argument(
+        "--gpus-per-run",
+        type=gpu_share,
+        default=0,
+        help="GPUs each run asks of the cluster: 0 (default), a share, or whole GPUs",
+    )
 
 
 def _take_own_options(args: argparse.Namespace) -> list[str]:
@@ -339,7 +385,18 @@ def _take_own_options(args: argparse.Namespace) -> list[str]:
         _, for_runs = own.parse_known_args(args.extra[:cut], namespace=args)
     except argparse.ArgumentError as error:
         raise RunRefused(f"sweep: {error}") from None
-    return for_runs + args.extra[cut + 1 :]
+    for_runs += args.extra[cut + 1 :]
+    shared = sorted({option.split("=")[0] for option in for_runs} & set(SHARED_OPTIONS))
+    if shared:  # each run would take it as its own, after the sweep's: refused there, or runs that collapse into one
+        raise RunRefused(
+            f"{', '.join(shared)} after the grid's name would reach every run as its own: give it before the "
+            f"sweep, e.g. python -m minilib {shared[0]} <value> sweep {args.grid}"
+        )
+    return for_runs
+
+
+# the command line's options that the sweep hands to every run itself (`run_grid`): before `sweep`, never after the grid
+SHARED_OPTIONS = ("--budget", "--results-dir", "--checkpoints-dir", "--restart")
 
 
 def run_grid(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
