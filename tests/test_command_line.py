@@ -394,7 +394,7 @@ class CountConfig:
     @classmethod
     def add_flags(cls, parser):
         parser.add_argument("--seed", type=command.SEED, default=0)
-        parser.add_argument("--rows", type=command.LENGTH, default=None)
+        parser.add_argument("--rows", type=command.RUN_LENGTH, default=None)
 
     @classmethod
     def from_flags(cls, flags, budget_name):

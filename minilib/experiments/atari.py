@@ -57,7 +57,10 @@ class AtariConfig(GameExplorationConfig):
     @classmethod
     def add_length_flag(cls, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
-            "--frames", type=command.LENGTH, default=None, help="raw frames in all, 4 per agent step (default: the budget's)"
+            "--frames",
+            type=command.RUN_LENGTH,
+            default=None,
+            help="raw frames in all, 4 per agent step (default: the budget's)",
         )
 
     @classmethod

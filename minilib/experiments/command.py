@@ -93,7 +93,7 @@ def step_size(text: str) -> float:
 # a run's length: no machine makes 10^12 steps, frames or samples, and every count below it fits numpy's int64, which
 # the rows and the schedules are computed in (a longer one would overflow there, mid-run)
 MAX_LENGTH = 10**12
-SEED, LENGTH = at_least(0, MAX_SEED), at_least(1, MAX_LENGTH)
+SEED, COUNT, RUN_LENGTH = at_least(0, MAX_SEED), at_least(1), at_least(1, MAX_LENGTH)
 
 
 def gpu_share(text: str) -> float:

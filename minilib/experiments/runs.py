@@ -86,7 +86,9 @@ class PPOExperimentConfig:
 
     @classmethod
     def add_length_flag(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--steps", type=command.LENGTH, default=None, help="agent steps in all (default: the budget's)")
+        parser.add_argument(
+            "--steps", type=command.RUN_LENGTH, default=None, help="agent steps in all (default: the budget's)"
+        )
 
     @classmethod
     def length_from_flags(cls, flags: argparse.Namespace) -> dict:

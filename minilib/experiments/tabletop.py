@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -175,14 +176,14 @@ class TabletopConfig:
                 f"reinforce_plain takes one policy step a round and no entropy bonus by its definition, "
                 f"got policy_steps {self.policy_steps} and entropy_coef {self.entropy_coef}: use reinforce_curiosity for those"
             )
+        if self.size < MIN_SIZE:
+            raise ValueError(f"size must be at least {MIN_SIZE} pixels, got {self.size}")
         if not 0 <= self.camera_shift < self.size // 4:
             raise ValueError(
                 f"camera_shift must lie in [0, {self.size // 4 - 1}] pixels at size {self.size}, got {self.camera_shift}"
             )
         if not self.lr_policy > 0:
             raise ValueError(f"lr_policy must be above 0, got {self.lr_policy}")
-        if self.size < MIN_SIZE:
-            raise ValueError(f"size must be at least {MIN_SIZE} pixels, got {self.size}")
         if self.policy_steps < 1 or self.model_steps < 1:
             raise ValueError(
                 f"policy_steps and model_steps must be at least 1, got {self.policy_steps} and {self.model_steps}"
@@ -230,9 +231,9 @@ class TabletopConfig:
         """(field, argparse type, help) of each flag that, left out, keeps the budget's (or the method's) value."""
         steps = ", ".join(f"{m} {n}" for m, n in POLICY_STEPS.items() if m != "random")
         return (
-            ("samples", command.LENGTH, "actions on the table in all (default: the budget's)"),
-            ("size", command.LENGTH, "pixels a side of the image and the action grid (default: the budget's)"),
-            ("rotations", command.LENGTH, "orientations of each primitive (default: the budget's)"),
+            ("samples", command.RUN_LENGTH, "actions on the table in all (default: the budget's)"),
+            ("size", command.COUNT, "pixels a side of the image and the action grid (default: the budget's)"),
+            ("rotations", command.COUNT, "orientations of each primitive (default: the budget's)"),
             ("camera_noise", command.coefficient, "std of the camera's pixel noise, intensity levels of 255 (default: 0)"),
             ("camera_shift", command.at_least(0), "the most pixels the camera's image moves each way at random (default: 0)"),
             (
@@ -243,7 +244,7 @@ class TabletopConfig:
             ),
             (
                 "policy_steps",
-                command.LENGTH,
+                command.COUNT,
                 f"the policy's steps after each round of samples (default: the method's tuned ones, {steps})",
             ),
         )
@@ -251,13 +252,15 @@ class TabletopConfig:
     @classmethod
     def from_flags(cls, flags: argparse.Namespace, budget_name: str) -> "TabletopConfig":
         optional = ["outcome", *(field for field, _, _ in cls._optional_flags())]
-        return cls.for_budget(
+        config = cls.for_budget(
             budget_name,
             table=flags.table,
             method=flags.method,
             seed=flags.seed,
             **command.given(flags, **{field: field for field in optional}),
         )
+        refuse_beyond_memory(config)  # before the run's files are made or anything is built
+        return config
 
     def env_kwargs(self, **overrides) -> dict:
         return {
@@ -328,6 +331,27 @@ def _step(tables: gym.vector.SyncVectorEnv, actions: np.ndarray) -> tuple[np.nda
         next_obs[ended] = np.stack(info["final_obs"][ended])
         touched[ended] = np.asarray(info["final_info"]["interaction"], dtype=bool)[ended]
     return next_obs, obs, touched
+
+
+def least_memory(config: TabletopConfig) -> int:
+    """Bytes a run cannot do without, whatever else it allocates: its replay buffer's images (RGB-D, a byte a channel,
+    an image and its next for every sample) and one policy step's outcome maps (float32, every member's prediction of
+    every action's outcome for each of its states), both growing with the square of the size."""
+    image = 4 * config.size**2
+    actions = 2 * config.rotations * config.size**2
+    maps = 4 * config.k * config.policy_batch * actions * FEATURE_DIM  # FEATURE_DIM: either outcome's numbers
+    return 2 * image * max(config.samples, config.batch_size) + maps
+
+
+def refuse_beyond_memory(config: TabletopConfig) -> None:
+    """Refuse a run that this machine's memory cannot hold, before it is built (rather than fail in the building)."""
+    needed, physical = least_memory(config), os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if needed > physical:
+        raise ValueError(
+            f"size {config.size} needs at least {needed / 2**30:,.1f} GiB (the replay buffer's images and one policy "
+            f"step's outcome maps), more than this machine's {physical / 2**30:.1f} GiB: give a smaller --size "
+            f"(the paper's is 224)"
+        )
 
 
 class TabletopRun(ResumableRun):
