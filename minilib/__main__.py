@@ -154,6 +154,11 @@ def _make_rows(results: ResultsFile, run: ResumableRun) -> None:
             raise Stopped(
                 f"stopped after row {len(results.rows())} of {run.rows_total} of {results.csv}; resume with the same command"
             ) from None
+        except FloatingPointError as error:  # a NaN or inf in training: resumed, the same settings diverge again
+            raise RunRefused(
+                f"training diverged in row {len(results.rows()) + 1} of {run.rows_total} of {results.csv}: {error}; "
+                "lower the learning rate or coefficient that drove it (another run: its flags name it)"
+            ) from None
 
 
 def run_experiment(experiment: Experiment, args: argparse.Namespace) -> ResultsFile:

@@ -288,7 +288,7 @@ class Reinforce(ModelExplorer):
 
 def _step(optimiser: torch.optim.Optimizer, loss: torch.Tensor, name: str) -> None:
     if not torch.isfinite(loss):
-        raise FloatingPointError(f"the {name} is {loss.item()}; lower the learning rate or check the inputs")
+        raise FloatingPointError(f"the {name} is {loss.item()}")
     optimiser.zero_grad(set_to_none=True)
     loss.backward()
     optimiser.step()

@@ -412,6 +412,7 @@ class PPOTrainer:
         with self._precision():
             logits, value_ext, value_int = self.agent(self._tensor(flat.obs[index]))
         logits, value_int = logits.float(), value_int.float()
+        self._check_finite("policy's logits", logits)  # where a diverged policy shows first
         dist = Categorical(logits=logits)
         log_ratio = dist.log_prob(self._tensor(flat.action[index])) - self._tensor(flat.logp[index])
         ratio = log_ratio.exp()

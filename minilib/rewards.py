@@ -103,9 +103,7 @@ class IntrinsicReward(nn.Module):
     def _step(self, total: torch.Tensor, **losses: torch.Tensor) -> dict[str, float]:
         for name, value in losses.items():
             if not torch.isfinite(value):
-                raise FloatingPointError(
-                    f"{type(self).__name__}: the {name} is {value.item()}; lower the learning rate or check the inputs"
-                )
+                raise FloatingPointError(f"{type(self).__name__}: the {name} is {value.item()}")
         self.optimiser.zero_grad(set_to_none=True)
         with torch.autocast(self.device.type, enabled=False):  # a bf16 forward pass (PPOConfig.bf16) still steps in fp32
             total.backward()
