@@ -122,7 +122,7 @@ def test_a_ppo_run_whose_disk_filled_mid_row_resumes_to_the_rows_of_an_unbroken_
     unbroken = ResultsFile("noisy_tv", "prediction_error-tv-seed0", "quick", tmp_path / "unbroken" / "r")
     results = ResultsFile("noisy_tv", "prediction_error-tv-seed0", "quick", tmp_path / "r", tmp_path / "c")
     with monkeypatch.context() as patched:
-        fill_disk_at(patched, lambda path: path == results.csv, 9)
+        fill_disk_at(patched, lambda path: path == results.csv, 8)  # row 9: row 1 goes in with the header, renamed
         status, _, err = run_in(capsys, tmp_path, *maze)
     assert status == 2 and "no space left writing" in last_line(err) and len(results.rows()) == 8
     status, _, _ = run_in(capsys, tmp_path, *maze)
@@ -212,3 +212,23 @@ def test_a_folder_that_cannot_be_written_is_one_line_naming_it_before_the_run_is
     line = last_line(capsys.readouterr().err)
     assert status == 2 and line.startswith("python -m minilib: cannot write ") and hint in line
     assert str(named) in line
+
+
+@pytest.mark.parametrize("left", ["as the failed write left it", "a 0-byte CSV, as a kill right after its creation left it"])
+def test_a_disk_full_at_the_first_row_leaves_no_csv_that_reads_as_one_with_rows(capsys, tmp_path, monkeypatch, left):
+    """The header and the first row are one write: no file that holds the one without the other, nor an empty file
+    that the next start would append row 1 to as if it were the header."""
+    results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+    with monkeypatch.context() as patched:
+        fill_disk_at(patched, lambda path: path.name.startswith(results.csv.name), 1)
+        status, results, err = run_in(capsys, tmp_path, *RANDOM_RUN)
+    assert status == 2 and last_line(err).startswith(f"python -m minilib: no space left writing {results.csv}")
+    if left.startswith("a 0-byte CSV"):
+        results.csv.unlink(missing_ok=True)
+        results.csv.touch()
+    else:
+        assert not results.csv.exists() and not list(results.csv.parent.glob("*.tmp"))
+    status, results, _ = run_in(capsys, tmp_path, *RANDOM_RUN)
+    _, unbroken, _ = run_in(capsys, tmp_path / "unbroken", *RANDOM_RUN)
+    assert status is None and results.status() == "complete"
+    assert results.header() == unbroken.header() and measured(results) == measured(unbroken)

@@ -8,8 +8,9 @@ mismatch; no row is deleted or overwritten except by an explicit `restart()`.
 
 Faults of the disk end a run with one line naming the file (`RunRefused`, exit status 2), never half a row: the
 folders are tried before the run is built (read-only, a file where a folder belongs, a name too long), a row
-is written in one piece and taken back if the disk fills during it, a torn last row that a killed process
-left is cut on resume and made again, and a full disk during a checkpoint leaves the last one in place.
+is written in one piece and taken back if the disk fills during it (the first, with the header, renamed into
+place whole), a torn last row that a killed process left is cut on resume and made again, and a full disk
+during a checkpoint leaves the last one in place.
 
 Checkpoints pickle whole runs (trainer, reward module, envs), so they are loaded with
 `torch.load(weights_only=False)`, which can run code: load only checkpoints you made.
@@ -398,13 +399,15 @@ class ResultsFile:
             self._write(written[: len(rows)], self.header())
 
     def append(self, row: dict) -> None:
-        """Add one row (and the header, to a new file) in one write; if the disk fills during it, the file is cut
-        back to where it was, so that it still ends on a whole row."""
+        """Add one row in one write; if the disk fills during it, the file is cut back to where it was, so that it
+        still ends on a whole row. The first row comes with the header, in a file that is renamed into place whole
+        (`_write`): no file holds the header without a row, and a 0-byte CSV (a kill after an older version created
+        it, before its first write) is no CSV at all, not one whose header row 1 would be taken for."""
+        if not self.csv.exists() or self.csv.stat().st_size == 0:
+            self._write([row], list(row))
+            return
         text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=list(row))
-        if not self.csv.exists():
-            writer.writeheader()
-        writer.writerow(row)
+        csv.DictWriter(text, fieldnames=list(row)).writerow(row)
         with _writing(self.csv), self.csv.open("ab") as handle:
             whole = handle.tell()
             try:
