@@ -5,6 +5,9 @@ import numpy as np
 import pytest
 import torch
 
+from minilib.__main__ import main
+from minilib.experiments.results import ResultsFile
+
 torch.set_num_threads(1)
 
 
@@ -31,3 +34,20 @@ def student_dir(tmp_path_factory):
         capture_output=True,
     )
     return made
+
+
+@pytest.fixture
+def cli(tmp_path, capsys):
+    """main() at the quick budget in tmp_path: returns (exit status or None, the files, stderr)."""
+    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+
+    def run(*argv):
+        status = None
+        try:
+            main([*dirs, *argv])
+        except SystemExit as stop:
+            status = stop.code
+        results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+        return status, results, capsys.readouterr().err
+
+    return run

@@ -22,23 +22,6 @@ ROOT = Path(__file__).resolve().parents[1]
 RANDOM_RUN = ["tabletop", "--table", "2d", "--method", "random"]
 
 
-@pytest.fixture
-def cli(tmp_path, capsys):
-    """main() at the quick budget in tmp_path: returns (exit status or None, the files, stderr)."""
-    dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
-
-    def run(*argv):
-        status = None
-        try:
-            main([*dirs, *argv])
-        except SystemExit as stop:
-            status = stop.code
-        results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
-        return status, results, capsys.readouterr().err
-
-    return run
-
-
 def snapshot(results):
     return results.csv.read_text(), results.manifest.read_text()
 

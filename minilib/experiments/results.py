@@ -151,7 +151,8 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
             f"choose of {', '.join(sorted(fields))}"
         )
     runs = []
-    for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.csv")):
+    # by their manifests: a complete one whose CSV is gone is refused, not skipped as if the run had never been made
+    for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.json")):
         results = ResultsFile(experiment, path.stem, budget, results_dir)
         manifest = results.read_manifest()
         if manifest.get("status") != "complete":
@@ -322,7 +323,12 @@ class ResultsFile:
 
     def verify_complete(self) -> None:
         """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
-        its manifest records, or other bytes than its checksum (recorded since the checksum was added)."""
+        its manifest records, or other bytes than its checksum (recorded since the checksum was added), or none."""
+        if not self.csv.exists():
+            raise RunRefused(
+                f"{self.csv} is missing, but {self.manifest} says its run is complete: restore it from git "
+                f"(git checkout -- {self.csv}), or pass --restart to make the run anew"
+            )
         manifest, rows = self.read_manifest(), self.rows()
         # the rows the run ended with: recorded since `rows` was added; a PPO run's before it, one row an update
         ended_with = manifest.get("rows", manifest.get("updates"))
