@@ -2,10 +2,14 @@
 committed runs read back, folders shared or of the wrong kind, manifests that cannot be parsed, line ends, read-only
 media. Each fault is refused in one line naming the file (exit status 2), or, where nothing is wrong, simply works."""
 
+import json
+import subprocess
+from pathlib import Path
+
 import pytest
 from test_command_line import RANDOM_RUN
 
-from minilib.experiments.results import RunRefused, load_runs
+from minilib.experiments.results import RESULTS_DIR, ROOT, ResultsFile, RunRefused, load_runs
 
 
 def test_a_complete_manifest_whose_csv_was_deleted_is_refused_by_load_runs_not_skipped(cli, tmp_path):
@@ -13,3 +17,35 @@ def test_a_complete_manifest_whose_csv_was_deleted_is_refused_by_load_runs_not_s
     results.csv.unlink()
     with pytest.raises(RunRefused, match=f"{results.csv} is missing, but {results.manifest} says its run is complete"):
         load_runs("tabletop", "quick", tmp_path / "r")
+
+
+def committed_runs() -> list[ResultsFile]:
+    """The files of every run committed under data/results (<experiment>/<budget>/, or a results folder of its own
+    such as scale/ or causes/ above them), by git's list of its CSVs."""
+    listed = subprocess.run(["git", "ls-files", "data/results/*.csv"], cwd=ROOT, capture_output=True, text=True, check=True)
+    runs = []
+    for name in listed.stdout.split():
+        *folder, experiment, budget, run = Path(name).relative_to("data/results").parts
+        runs.append(ResultsFile(experiment, Path(run).stem, budget, RESULTS_DIR.joinpath(*folder)))
+    return runs
+
+
+def test_every_committed_runs_manifest_records_its_csvs_checksum():
+    runs = committed_runs()
+    unrecorded = [str(run.manifest) for run in runs if "csv_sha256" not in run.read_manifest()]
+    assert len(runs) > 400 and not unrecorded, f"{len(unrecorded)} manifests without csv_sha256, e.g. {unrecorded[:3]}"
+    assert [run.csv for run in runs if run.read_manifest()["csv_sha256"] != run.checksum()] == []
+
+
+def test_an_edited_value_in_a_committed_run_made_before_checksums_is_refused(tmp_path):
+    """An Atari run of the first grid: its manifest counts its updates (its rows), and since the backfill its checksum."""
+    committed = ResultsFile("atari", "breakout-disagreement-nosticky-seed0", "course")
+    copy = ResultsFile("atari", "breakout-disagreement-nosticky-seed0", "course", tmp_path)
+    copy.csv.parent.mkdir(parents=True)
+    copy.manifest.write_bytes(committed.manifest.read_bytes())
+    lines = committed.csv.read_text().splitlines(keepends=True)
+    first_cell, rest = lines[1].split(",", 1)
+    copy.csv.write_text("".join([lines[0], f"{int(first_cell) + 1},{rest}", *lines[2:]]))  # the same rows, one value edited
+    assert json.loads(committed.manifest.read_text())["updates"] == len(lines) - 1  # its rows count as they were
+    with pytest.raises(RunRefused, match=f"{copy.csv} is not the file its run ended with"):
+        load_runs("atari", results_dir=tmp_path)
