@@ -49,3 +49,27 @@ def test_an_edited_value_in_a_committed_run_made_before_checksums_is_refused(tmp
     assert json.loads(committed.manifest.read_text())["updates"] == len(lines) - 1  # its rows count as they were
     with pytest.raises(RunRefused, match=f"{copy.csv} is not the file its run ended with"):
         load_runs("atari", results_dir=tmp_path)
+
+
+@pytest.mark.parametrize(
+    "forge, recorded",
+    [
+        (lambda manifest, files: manifest.update(seed=1), '"seed" 1'),  # the manifest's own seed, not its config's
+        (lambda manifest, files: manifest.update(run="2d-random-1steps-seed1"), "\"run\" '2d-random-1steps-seed1'"),
+        (lambda manifest, files: files.rename(files.with_name("course")), "\"budget\" 'quick'"),  # another budget's
+    ],
+)
+def test_a_manifest_that_records_another_run_than_its_file_name_and_folder_is_refused_by_load_runs(
+    cli, tmp_path, forge, recorded
+):
+    _, results, _ = cli(*RANDOM_RUN)
+    manifest = json.loads(results.manifest.read_text())
+    forge(manifest, results.csv.parent)
+    budget = "course" if not results.csv.exists() else "quick"
+    folder = tmp_path / "r" / "tabletop" / budget
+    (folder / results.manifest.name).write_text(json.dumps(manifest))
+    with pytest.raises(
+        RunRefused, match=f"{folder / results.manifest.name}: its {recorded} .*not those of its file"
+    ) as refused:
+        load_runs("tabletop", budget, tmp_path / "r")
+    assert len(str(refused.value).splitlines()) == 1

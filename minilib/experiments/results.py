@@ -161,10 +161,18 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
         config = _rebuilt(config_class, manifest.get("config", {}))
         if config is None:
             raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
-        if config.run_name != path.stem or manifest.get("run", path.stem) != path.stem:  # another run's files renamed
+        if config.run_name != path.stem:  # another run's files renamed
             raise RunRefused(
                 f"{results.manifest}: its settings are those of the run {config.run_name!r}, not of {path.stem!r}; "
                 "restore it from git"
+            )
+        # what the manifest records of its run beside the settings: those its file name and folder say
+        named = {"run": path.stem, "seed": config.seed, "experiment": experiment, "budget": budget}
+        recorded = [f'"{key}" {manifest[key]!r}' for key, value in named.items() if manifest.get(key, value) != value]
+        if recorded:
+            raise RunRefused(
+                f"{results.manifest}: its {', '.join(recorded)} are not those of its file name and folder "
+                f"({path.stem!r} in {experiment}/{budget}); restore it from git"
             )
         run = Run(
             path.stem, config, [{name: _typed(value) for name, value in row.items()} for row in results.rows()], manifest
