@@ -95,11 +95,13 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
         if not differences:
             print(f"python -m minilib: {results.csv} is complete ({len(results.rows())} rows); nothing to do", file=sys.stderr)
             return results
-        # a finished result, perhaps a committed one: say what differs, and offer what keeps it
+        # a finished result, perhaps a committed one made under older defaults that no flag sets: say what differs
+        # and what made it, and offer what keeps it, never the flag that deletes it
+        made_by = f"`{manifest['command']}`" if "command" in manifest else "another command"
         raise RunRefused(
-            f"{results.csv} holds a complete run made with other settings ({'; '.join(differences)}) and there is no "
-            f"checkpoint {results.checkpoint} to go on from; it is kept: ask for the settings it was made with, or "
-            "give another --results-dir for a run with these"
+            f"{results.csv} holds a complete run made with other settings ({'; '.join(differences)}), by {made_by} at "
+            f"commit {manifest.get('git_commit', 'unknown')}, and there is no checkpoint {results.checkpoint} to go on "
+            f"from; it is kept: {_KEEPING}"
         )
     raise RunRefused(
         f"{results.csv} holds {len(results.rows())} rows of a run unfinished, and there is no checkpoint "
@@ -107,20 +109,35 @@ def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     )
 
 
+# what a refusal of other settings offers for a complete run: ways that keep it (--restart would delete it)
+_KEEPING = "ask for the settings it was made with, or give another --results-dir for a run with these"
+
+
 def _go_on_as_asked(results: ResultsFile, run: ResumableRun, config) -> None:
     """Extend the checkpoint's run to the asked length, refusing other settings or a length its rows exceed."""
     length = getattr(config, run.LENGTH)
+    # --restart is offered only for an unfinished run: for a complete one it would delete a finished result
+    complete = results.status() == "complete"
     if dataclasses.replace(run.config, **{run.LENGTH: length}) != config:
         raise RunRefused(
-            f"the checkpoint {results.checkpoint} was made with other settings ({run.config}); pass the same "
-            "arguments to resume it, or --restart to run it again with these"
+            f"the checkpoint {results.checkpoint} was made with other settings ({run.config}); "
+            + (
+                f"its run is complete and kept: {_KEEPING}"
+                if complete
+                else "pass the same arguments to resume it, or --restart to run it again with these"
+            )
         )
     made = getattr(run.config, run.LENGTH)
     run.extend(length)
     if run.rows_done > run.rows_total:
         raise RunRefused(
             f"{results.csv} holds {run.rows_done} rows already (of a run of {run.LENGTH} {made}), more than "
-            f"{run.LENGTH} {length} makes; ask for at least as many, or pass --restart"
+            f"{run.LENGTH} {length} makes; ask for at least as many"
+            + (
+                ", or give another --results-dir for a shorter run (it is complete and kept)"
+                if complete
+                else ", or pass --restart"
+            )
         )
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from test_command_line import RANDOM_RUN
 
+from minilib.__main__ import main
 from minilib.experiments.results import RESULTS_DIR, ROOT, ResultsFile, RunRefused, load_runs
 
 
@@ -73,3 +74,33 @@ def test_a_manifest_that_records_another_run_than_its_file_name_and_folder_is_re
     ) as refused:
         load_runs("tabletop", budget, tmp_path / "r")
     assert len(str(refused.value).splitlines()) == 1
+
+
+def test_a_fresh_clones_committed_run_made_under_older_defaults_is_kept_with_what_differs_and_what_made_it(tmp_path, capsys):
+    """A noisy-TV run committed before forward_init became a setting (it used PyTorch's init, which no flag asks for):
+    the refusal says what differs and the command that made it, and offers only what keeps the result."""
+    committed = ResultsFile("noisy_tv", "disagreement-tv-seed0", "course")
+    copy = ResultsFile("noisy_tv", "disagreement-tv-seed0", "course", tmp_path / "r", tmp_path / "c")
+    copy.csv.parent.mkdir(parents=True)
+    for part in ("csv", "manifest"):
+        getattr(copy, part).write_bytes(getattr(committed, part).read_bytes())
+    with pytest.raises(SystemExit) as stop:
+        main(["--budget", "course", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+             + ["noisy_tv", "--reward", "disagreement", "--tv", "--seed", "0"])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert stop.value.code == 2 and len(err.splitlines()) == 1, err
+    made_by = json.loads(committed.manifest.read_text())["command"]
+    assert "forward_init 'pytorch' made, 'glorot' asked" in err and f"by `{made_by}` at commit " in err
+    assert "--restart" not in err and "another --results-dir" in err
+    assert (
+        copy.csv.read_bytes() == committed.csv.read_bytes() and copy.manifest.read_bytes() == committed.manifest.read_bytes()
+    )
+
+
+def test_a_complete_run_with_its_checkpoint_asked_for_fewer_rows_is_never_pointed_at_restart(cli):
+    _, results, _ = cli(*RANDOM_RUN)
+    before = results.csv.read_bytes(), results.manifest.read_bytes()
+    status, _, err = cli(*RANDOM_RUN, "--samples", "80")
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "holds 5 rows already" in err, err
+    assert "--restart" not in err and "another --results-dir" in err
+    assert (results.csv.read_bytes(), results.manifest.read_bytes()) == before

@@ -365,6 +365,7 @@ def run_grid(args: argparse.Namespace) -> dict[str, tuple[int, str]]:
     )
     if failed:
         raise RunRefused(
-            f"{len(failed)} of {len(runs)} runs of the sweep failed (each named above); run the sweep again to resume them"
+            f"{len(failed)} of {len(runs)} runs of the sweep failed, each named above with what to do; those that "
+            "stopped resume when the sweep is run again"
         )
     return outcomes
