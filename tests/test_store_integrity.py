@@ -104,3 +104,13 @@ def test_a_complete_run_with_its_checkpoint_asked_for_fewer_rows_is_never_pointe
     assert status == 2 and len(err.strip().splitlines()) == 1 and "holds 5 rows already" in err, err
     assert "--restart" not in err and "another --results-dir" in err
     assert (results.csv.read_bytes(), results.manifest.read_bytes()) == before
+
+
+def test_one_folder_for_the_results_and_the_checkpoints_simply_works(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for samples in ("80", "200"):  # made, then resumed from its checkpoint in the same folder (spelled two ways) and extended
+        main(["--budget", "quick", "--results-dir", "both", "--checkpoints-dir", str(tmp_path / "both"), *RANDOM_RUN]
+             + ["--samples", samples])  # fmt: skip
+    results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "both", tmp_path / "both")
+    assert results.status() == "complete" and len(results.rows()) == 5 and results.checkpoint.exists()
+    assert "Traceback" not in capsys.readouterr().err

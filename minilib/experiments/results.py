@@ -241,8 +241,12 @@ class ResultsFile:
         self.csv = Path(results_dir or RESULTS_DIR) / experiment / budget / f"{run}.csv"
         self.manifest = self.csv.with_suffix(".json")
         self.checkpoint = Path(checkpoints_dir or CHECKPOINTS_DIR) / experiment / budget / f"{run}.pt"
-        # one beside the results, one beside the checkpoint: two processes on one run are refused whichever they share
-        self.lock_files = (self.csv.with_suffix(".lock"), self.checkpoint.with_suffix(".lock"))
+        # one beside the results, one beside the checkpoint: two processes on one run are refused whichever they share;
+        # one lock where both are in one folder, however it is spelled (a second flock of the same file, through another
+        # descriptor, would refuse this very process)
+        beside_results, beside_checkpoint = self.csv.with_suffix(".lock"), self.checkpoint.with_suffix(".lock")
+        one_folder = beside_results.resolve() == beside_checkpoint.resolve()
+        self.lock_files = (beside_results,) if one_folder else (beside_results, beside_checkpoint)
 
     def check_writable(self) -> None:
         """Make the run's two folders and try each file name it will write (its temporaries, the longest), refusing
