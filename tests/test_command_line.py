@@ -303,7 +303,6 @@ def test_a_manifest_of_the_wrong_shape_is_one_line_naming_it(cli, damage, messag
     [
         (lambda csv: csv.write_bytes(csv.read_bytes() + b"\xff\xfe,1\n"), "UnicodeDecodeError"),
         (lambda csv: csv.write_text(csv.read_text() + "1" * 200_000 + "\n"), "field larger than field limit"),
-        (lambda csv: (csv.unlink(), csv.mkdir()), "IsADirectoryError"),
     ],
 )
 def test_a_csv_that_cannot_be_read_is_one_line_naming_it(cli, damage, message):
@@ -311,14 +310,6 @@ def test_a_csv_that_cannot_be_read_is_one_line_naming_it(cli, damage, message):
     damage(results.csv)
     status, _, err = cli(*RANDOM_RUN, "--samples", "160")
     assert status == 2 and message in err and str(results.csv) in err and len(err.strip().splitlines()) == 1
-
-
-def test_a_folder_where_the_manifest_belongs_is_one_line_naming_it(cli):
-    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
-    results.manifest.unlink()
-    results.manifest.mkdir()
-    status, _, err = cli(*RANDOM_RUN, "--samples", "160")
-    assert status == 2 and "IsADirectoryError" in err and str(results.manifest) in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,8 @@ committed runs read back, folders shared or of the wrong kind, manifests that ca
 media. Each fault is refused in one line naming the file (exit status 2), or, where nothing is wrong, simply works."""
 
 import json
+import os
+import signal
 import subprocess
 from pathlib import Path
 
@@ -114,3 +116,42 @@ def test_one_folder_for_the_results_and_the_checkpoints_simply_works(tmp_path, c
     results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "both", tmp_path / "both")
     assert results.status() == "complete" and len(results.rows()) == 5 and results.checkpoint.exists()
     assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.fixture
+def no_hang():
+    """Fail a test whose run blocks for good (opening a FIFO that no process writes waits for one) instead of hanging."""
+
+    def hung(*_):
+        raise TimeoutError("the run blocked")
+
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.mark.parametrize("kind", ["FIFO", "folder"])
+@pytest.mark.parametrize("part", ["csv", "manifest", "checkpoint", "lock"])
+@pytest.mark.parametrize("restart", [[], ["--restart"]])
+def test_a_fifo_or_folder_in_a_runs_files_place_is_one_line_naming_it(cli, no_hang, kind, part, restart):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    path = results.lock_files[-1] if part == "lock" else getattr(results, part)
+    path.unlink(missing_ok=True)
+    os.mkfifo(path) if kind == "FIFO" else path.mkdir()
+    status, _, err = cli(*restart, *RANDOM_RUN, "--samples", "160")
+    refusal = f"python -m minilib: {path} is a {kind}, not a file: move it away, then run the same command again"
+    assert status == 2 and err.strip().splitlines() == [refusal]
+
+
+def test_a_manifest_nested_too_deeply_for_the_parser_is_one_line_naming_it(cli, tmp_path):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.manifest.write_text('{"a": ' * 200_000 + "1" + "}" * 200_000)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status == 2 and err.strip().splitlines() == [
+        f"python -m minilib: {results.manifest} is nested too deeply to be read (RecursionError); "
+        "restore it from git or pass --restart"
+    ]
+    with pytest.raises(RunRefused, match="is nested too deeply to be read"):
+        load_runs("tabletop", "quick", tmp_path / "r")

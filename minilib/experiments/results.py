@@ -32,6 +32,7 @@ import json
 import os
 import platform
 import random
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -184,14 +185,37 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
 
 @contextlib.contextmanager
 def _reading(path: Path):
-    """Turn what can go wrong reading a run's file (a folder in its place, no permission, bytes that are not UTF-8,
-    a field over the csv module's limit) into one line naming the file."""
+    """Turn what can go wrong reading a run's file (no permission, bytes that are not UTF-8, a field over the csv
+    module's limit) into one line naming the file."""
     try:
         yield
     except (OSError, UnicodeDecodeError, csv.Error) as error:
         raise RunRefused(
             f"{path} cannot be read ({type(error).__name__}: {error}); restore it from git or pass --restart"
         ) from None
+
+
+_KINDS = {
+    stat.S_ISDIR: "folder",
+    stat.S_ISFIFO: "FIFO",
+    stat.S_ISSOCK: "socket",
+    stat.S_ISCHR: "device",
+    stat.S_ISBLK: "device",
+}
+
+
+def _present(path: Path) -> bool:
+    """Whether a run's file is there: False where nothing is, True for a regular file (or a link to one). Anything
+    else in its place is refused in one line naming it, before it is opened: a FIFO would block the open for good,
+    and a folder would fail a read, a lock or --restart's delete with an error of its own."""
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return False
+    if stat.S_ISREG(mode):
+        return True
+    kind = next((name for test, name in _KINDS.items() if test(mode)), "special file")
+    raise RunRefused(f"{path} is a {kind}, not a file: move it away, then run the same command again")
 
 
 # what a write meets when the disk (or the process's file-size limit, or a quota) has no room for it
@@ -267,6 +291,8 @@ class ResultsFile:
         held, the temporary files of this run that a killed process left behind are deleted: only the process
         holding the locks writes them, so none of them is being written."""
         self.check_writable()
+        for path in (self.csv, self.manifest, self.checkpoint, *self.lock_files):  # before any is opened or deleted
+            _present(path)
         with contextlib.ExitStack() as held:
             for lock_file in self.lock_files:
                 with _writing(lock_file):
@@ -284,14 +310,14 @@ class ResultsFile:
             yield
 
     def header(self) -> list[str]:
-        if not self.csv.exists():
+        if not _present(self.csv):
             return []
         with _reading(self.csv), self.csv.open(newline="") as handle:
             return next(csv.reader(handle), [])
 
     def rows(self) -> list[dict[str, str]]:
         """The CSV's rows; a row with more or fewer cells than the header is refused."""
-        if not self.csv.exists():
+        if not _present(self.csv):
             return []
         with _reading(self.csv), self.csv.open(newline="") as handle:
             rows = list(csv.DictReader(handle, restkey="\0extra", restval="\0missing"))
@@ -305,7 +331,7 @@ class ResultsFile:
 
     def read_manifest(self) -> dict:
         """The manifest: a JSON object whose `config` (where present) is an object and `sessions` a list."""
-        if not self.manifest.exists():
+        if not _present(self.manifest):
             return {}
         with _reading(self.manifest):
             text = self.manifest.read_text()
@@ -313,6 +339,10 @@ class ResultsFile:
             manifest = json.loads(text)
         except json.JSONDecodeError as error:
             raise RunRefused(f"{self.manifest} is not valid JSON ({error}); restore it from git or pass --restart") from None
+        except RecursionError:  # valid JSON, nested deeper than the parser's recursion goes: no manifest the store wrote
+            raise RunRefused(
+                f"{self.manifest} is nested too deeply to be read (RecursionError); restore it from git or pass --restart"
+            ) from None
         expected = {"the manifest": (manifest, dict)}
         if isinstance(manifest, dict):
             expected |= {
@@ -336,7 +366,7 @@ class ResultsFile:
     def verify_complete(self) -> None:
         """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
         its manifest records, or other bytes than its checksum (recorded since the checksum was added), or none."""
-        if not self.csv.exists():
+        if not _present(self.csv):
             raise RunRefused(
                 f"{self.csv} is missing, but {self.manifest} says its run is complete: restore it from git "
                 f"(git checkout -- {self.csv}), or pass --restart to make the run anew"
@@ -421,7 +451,7 @@ class ResultsFile:
         still ends on a whole row. The first row comes with the header, in a file that is renamed into place whole
         (`_write`): no file holds the header without a row, and a 0-byte CSV (a kill after an older version created
         it, before its first write) is no CSV at all, not one whose header row 1 would be taken for."""
-        if not self.csv.exists() or self.csv.stat().st_size == 0:
+        if not _present(self.csv) or self.csv.stat().st_size == 0:
             self._write([row], list(row))
             return
         text = io.StringIO()
@@ -440,7 +470,7 @@ class ResultsFile:
     def cut_torn_row(self) -> None:
         """Cut a last row without its line end: a process killed while it wrote the row (`append` writes the line
         end last, and the checkpoint only after it, so the checkpoint does not hold that row and it is made again)."""
-        if not self.csv.exists():
+        if not _present(self.csv):
             return
         with _reading(self.csv):
             data = self.csv.read_bytes()
@@ -495,7 +525,7 @@ class ResultsFile:
     def load_checkpoint(self) -> object | None:
         """The saved state with the generators restored, or None when there is no checkpoint. It unpickles
         (weights_only=False, which can run code): load only checkpoints you made."""
-        if not self.checkpoint.exists():
+        if not _present(self.checkpoint):
             return None
         try:
             saved = torch.load(self.checkpoint, weights_only=False)
