@@ -38,6 +38,10 @@ def run_resumable(
     checkpointing after each (one per PPO update, or per logged block of tabletop samples) and once before the
     first, holding the run's lock throughout; a torn last row of an unfinished run is cut and made again."""
     results = ResultsFile(experiment, run_name, args.budget, args.results_dir, args.checkpoints_dir)
+    if not args.restart and results.status() == "complete" and not results.checkpoint.exists():
+        # a finished run with no checkpoint (a fresh clone, read-only media): it is only read, so neither lock
+        # nor folder need be writable; a damaged or lost CSV is refused, other settings kept
+        return _finished_without_checkpoint(results, config)
     with results.lock():
         if args.restart:
             results.restart()
@@ -47,11 +51,6 @@ def run_resumable(
         if run is None:
             if results.rows():
                 return _finished_without_checkpoint(results, config)
-            if results.read_manifest().get("status") == "complete":  # a finished result whose rows are gone
-                raise RunRefused(
-                    f"{results.manifest} says the run is complete, but {results.csv} holds no row and there is no "
-                    f"checkpoint: restore the CSV (git checkout -- {results.csv}), or pass --restart to make the run anew"
-                )
             results.restart()  # at most a manifest, of a run stopped before its first row: nothing to lose
             run = build(config)
             results.save_checkpoint(run)  # row 0's: a run killed before its first row's checkpoint resumes from it

@@ -2,6 +2,7 @@
 committed runs read back, folders shared or of the wrong kind, manifests that cannot be parsed, line ends, read-only
 media. Each fault is refused in one line naming the file (exit status 2), or, where nothing is wrong, simply works."""
 
+import errno
 import json
 import os
 import signal
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from test_command_line import RANDOM_RUN
+from test_disk_faults import refuse_to_open_in
 
 from minilib.__main__ import main
 from minilib.experiments.results import RESULTS_DIR, ROOT, ResultsFile, RunRefused, load_runs
@@ -155,3 +157,14 @@ def test_a_manifest_nested_too_deeply_for_the_parser_is_one_line_naming_it(cli, 
     ]
     with pytest.raises(RunRefused, match="is nested too deeply to be read"):
         load_runs("tabletop", "quick", tmp_path / "r")
+
+
+def test_a_complete_run_on_read_only_media_is_complete_and_nothing_is_written(cli, monkeypatch):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()  # as a committed result on a read-only mount
+    before = results.csv.read_bytes(), results.manifest.read_bytes()
+    for folder in (results.csv.parent, results.checkpoint.parent):
+        refuse_to_open_in(monkeypatch, folder, errno.EROFS)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status is None and "is complete (5 rows); nothing to do" in err
+    assert (results.csv.read_bytes(), results.manifest.read_bytes()) == before

@@ -210,8 +210,10 @@ def _present(path: Path) -> bool:
     and a folder would fail a read, a lock or --restart's delete with an error of its own."""
     try:
         mode = path.stat().st_mode
-    except (FileNotFoundError, NotADirectoryError):
-        return False
+    except OSError as error:  # no file there, or none can be (a name too long: the write names it, `_writing`)
+        if error.errno in (errno.ENOENT, errno.ENOTDIR, errno.ENAMETOOLONG):
+            return False
+        raise
     if stat.S_ISREG(mode):
         return True
     kind = next((name for test, name in _KINDS.items() if test(mode)), "special file")
@@ -366,12 +368,12 @@ class ResultsFile:
     def verify_complete(self) -> None:
         """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
         its manifest records, or other bytes than its checksum (recorded since the checksum was added), or none."""
-        if not _present(self.csv):
-            raise RunRefused(
-                f"{self.csv} is missing, but {self.manifest} says its run is complete: restore it from git "
-                f"(git checkout -- {self.csv}), or pass --restart to make the run anew"
-            )
         manifest, rows = self.read_manifest(), self.rows()
+        if not rows:
+            raise RunRefused(
+                f"{self.csv} {'holds no row' if _present(self.csv) else 'is missing'}, but {self.manifest} says its run "
+                f"is complete: restore it from git (git checkout -- {self.csv}), or pass --restart to make the run anew"
+            )
         # the rows the run ended with: recorded since `rows` was added; a PPO run's before it, one row an update
         ended_with = manifest.get("rows", manifest.get("updates"))
         if ended_with is not None and len(rows) != ended_with:
