@@ -8,8 +8,9 @@ mismatch; no row is deleted or overwritten except by an explicit `restart()`.
 
 Faults of the disk end a run with one line naming the file (`RunRefused`, exit status 2), never half a row: the
 folders are tried before the run is built (read-only, a file where a folder belongs, a name too long), a row
-is written in one piece and taken back if the disk fills during it, a torn last row that a killed process
-left is cut on resume and made again, and a full disk during a checkpoint leaves the last one in place.
+is written in one piece and taken back if the disk fills during it (the first, with the header, renamed into
+place whole), a torn last row that a killed process left is cut on resume and made again, and a full disk
+during a checkpoint leaves the last one in place.
 
 Checkpoints pickle whole runs (trainer, reward module, envs), so they are loaded with
 `torch.load(weights_only=False)`, which can run code: load only checkpoints you made.
@@ -31,6 +32,7 @@ import json
 import os
 import platform
 import random
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -150,7 +152,8 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
             f"choose of {', '.join(sorted(fields))}"
         )
     runs = []
-    for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.csv")):
+    # by their manifests: a complete one whose CSV is gone is refused, not skipped as if the run had never been made
+    for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.json")):
         results = ResultsFile(experiment, path.stem, budget, results_dir)
         manifest = results.read_manifest()
         if manifest.get("status") != "complete":
@@ -159,10 +162,18 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
         config = _rebuilt(config_class, manifest.get("config", {}))
         if config is None:
             raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
-        if config.run_name != path.stem or manifest.get("run", path.stem) != path.stem:  # another run's files renamed
+        if config.run_name != path.stem:  # another run's files renamed
             raise RunRefused(
                 f"{results.manifest}: its settings are those of the run {config.run_name!r}, not of {path.stem!r}; "
                 "restore it from git"
+            )
+        # what the manifest records of its run beside the settings: those its file name and folder say
+        named = {"run": path.stem, "seed": config.seed, "experiment": experiment, "budget": budget}
+        recorded = [f'"{key}" {manifest[key]!r}' for key, value in named.items() if manifest.get(key, value) != value]
+        if recorded:
+            raise RunRefused(
+                f"{results.manifest}: its {', '.join(recorded)} are not those of its file name and folder "
+                f"({path.stem!r} in {experiment}/{budget}); restore it from git"
             )
         run = Run(
             path.stem, config, [{name: _typed(value) for name, value in row.items()} for row in results.rows()], manifest
@@ -174,14 +185,39 @@ def load_runs(experiment: str, budget: str = "course", results_dir: Path | None 
 
 @contextlib.contextmanager
 def _reading(path: Path):
-    """Turn what can go wrong reading a run's file (a folder in its place, no permission, bytes that are not UTF-8,
-    a field over the csv module's limit) into one line naming the file."""
+    """Turn what can go wrong reading a run's file (no permission, bytes that are not UTF-8, a field over the csv
+    module's limit) into one line naming the file."""
     try:
         yield
     except (OSError, UnicodeDecodeError, csv.Error) as error:
         raise RunRefused(
             f"{path} cannot be read ({type(error).__name__}: {error}); restore it from git or pass --restart"
         ) from None
+
+
+_KINDS = {
+    stat.S_ISDIR: "folder",
+    stat.S_ISFIFO: "FIFO",
+    stat.S_ISSOCK: "socket",
+    stat.S_ISCHR: "device",
+    stat.S_ISBLK: "device",
+}
+
+
+def _present(path: Path) -> bool:
+    """Whether a run's file is there: False where nothing is, True for a regular file (or a link to one). Anything
+    else in its place is refused in one line naming it, before it is opened: a FIFO would block the open for good,
+    and a folder would fail a read, a lock or --restart's delete with an error of its own."""
+    try:
+        mode = path.stat().st_mode
+    except OSError as error:  # no file there, or none can be (a name too long: the write names it, `_writing`)
+        if error.errno in (errno.ENOENT, errno.ENOTDIR, errno.ENAMETOOLONG):
+            return False
+        raise
+    if stat.S_ISREG(mode):
+        return True
+    kind = next((name for test, name in _KINDS.items() if test(mode)), "special file")
+    raise RunRefused(f"{path} is a {kind}, not a file: move it away, then run the same command again")
 
 
 # what a write meets when the disk (or the process's file-size limit, or a quota) has no room for it
@@ -231,8 +267,12 @@ class ResultsFile:
         self.csv = Path(results_dir or RESULTS_DIR) / experiment / budget / f"{run}.csv"
         self.manifest = self.csv.with_suffix(".json")
         self.checkpoint = Path(checkpoints_dir or CHECKPOINTS_DIR) / experiment / budget / f"{run}.pt"
-        # one beside the results, one beside the checkpoint: two processes on one run are refused whichever they share
-        self.lock_files = (self.csv.with_suffix(".lock"), self.checkpoint.with_suffix(".lock"))
+        # one beside the results, one beside the checkpoint: two processes on one run are refused whichever they share;
+        # one lock where both are in one folder, however it is spelled (a second flock of the same file, through another
+        # descriptor, would refuse this very process)
+        beside_results, beside_checkpoint = self.csv.with_suffix(".lock"), self.checkpoint.with_suffix(".lock")
+        one_folder = beside_results.resolve() == beside_checkpoint.resolve()
+        self.lock_files = (beside_results,) if one_folder else (beside_results, beside_checkpoint)
 
     def check_writable(self) -> None:
         """Make the run's two folders and try each file name it will write (its temporaries, the longest), refusing
@@ -253,6 +293,8 @@ class ResultsFile:
         held, the temporary files of this run that a killed process left behind are deleted: only the process
         holding the locks writes them, so none of them is being written."""
         self.check_writable()
+        for path in (self.csv, self.manifest, self.checkpoint, *self.lock_files):  # before any is opened or deleted
+            _present(path)
         with contextlib.ExitStack() as held:
             for lock_file in self.lock_files:
                 with _writing(lock_file):
@@ -270,14 +312,14 @@ class ResultsFile:
             yield
 
     def header(self) -> list[str]:
-        if not self.csv.exists():
+        if not _present(self.csv):
             return []
         with _reading(self.csv), self.csv.open(newline="") as handle:
             return next(csv.reader(handle), [])
 
     def rows(self) -> list[dict[str, str]]:
         """The CSV's rows; a row with more or fewer cells than the header is refused."""
-        if not self.csv.exists():
+        if not _present(self.csv):
             return []
         with _reading(self.csv), self.csv.open(newline="") as handle:
             rows = list(csv.DictReader(handle, restkey="\0extra", restval="\0missing"))
@@ -291,7 +333,7 @@ class ResultsFile:
 
     def read_manifest(self) -> dict:
         """The manifest: a JSON object whose `config` (where present) is an object and `sessions` a list."""
-        if not self.manifest.exists():
+        if not _present(self.manifest):
             return {}
         with _reading(self.manifest):
             text = self.manifest.read_text()
@@ -299,6 +341,10 @@ class ResultsFile:
             manifest = json.loads(text)
         except json.JSONDecodeError as error:
             raise RunRefused(f"{self.manifest} is not valid JSON ({error}); restore it from git or pass --restart") from None
+        except RecursionError:  # valid JSON, nested deeper than the parser's recursion goes: no manifest the store wrote
+            raise RunRefused(
+                f"{self.manifest} is nested too deeply to be read (RecursionError); restore it from git or pass --restart"
+            ) from None
         expected = {"the manifest": (manifest, dict)}
         if isinstance(manifest, dict):
             expected |= {
@@ -321,8 +367,13 @@ class ResultsFile:
 
     def verify_complete(self) -> None:
         """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
-        its manifest records, or other bytes than its checksum (recorded since the checksum was added)."""
+        its manifest records, or other bytes than its checksum (recorded since the checksum was added), or none."""
         manifest, rows = self.read_manifest(), self.rows()
+        if not rows:
+            raise RunRefused(
+                f"{self.csv} {'holds no row' if _present(self.csv) else 'is missing'}, but {self.manifest} says its run "
+                f"is complete: restore it from git (git checkout -- {self.csv}), or pass --restart to make the run anew"
+            )
         # the rows the run ended with: recorded since `rows` was added; a PPO run's before it, one row an update
         ended_with = manifest.get("rows", manifest.get("updates"))
         if ended_with is not None and len(rows) != ended_with:
@@ -398,13 +449,15 @@ class ResultsFile:
             self._write(written[: len(rows)], self.header())
 
     def append(self, row: dict) -> None:
-        """Add one row (and the header, to a new file) in one write; if the disk fills during it, the file is cut
-        back to where it was, so that it still ends on a whole row."""
+        """Add one row in one write; if the disk fills during it, the file is cut back to where it was, so that it
+        still ends on a whole row. The first row comes with the header, in a file that is renamed into place whole
+        (`_write`): no file holds the header without a row, and a 0-byte CSV (a kill after an older version created
+        it, before its first write) is no CSV at all, not one whose header row 1 would be taken for."""
+        if not _present(self.csv) or self.csv.stat().st_size == 0:
+            self._write([row], list(row))
+            return
         text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=list(row))
-        if not self.csv.exists():
-            writer.writeheader()
-        writer.writerow(row)
+        csv.DictWriter(text, fieldnames=list(row)).writerow(row)
         with _writing(self.csv), self.csv.open("ab") as handle:
             whole = handle.tell()
             try:
@@ -419,7 +472,7 @@ class ResultsFile:
     def cut_torn_row(self) -> None:
         """Cut a last row without its line end: a process killed while it wrote the row (`append` writes the line
         end last, and the checkpoint only after it, so the checkpoint does not hold that row and it is made again)."""
-        if not self.csv.exists():
+        if not _present(self.csv):
             return
         with _reading(self.csv):
             data = self.csv.read_bytes()
@@ -474,7 +527,7 @@ class ResultsFile:
     def load_checkpoint(self) -> object | None:
         """The saved state with the generators restored, or None when there is no checkpoint. It unpickles
         (weights_only=False, which can run code): load only checkpoints you made."""
-        if not self.checkpoint.exists():
+        if not _present(self.checkpoint):
             return None
         try:
             saved = torch.load(self.checkpoint, weights_only=False)

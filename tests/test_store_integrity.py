@@ -1,0 +1,170 @@
+"""The results store's integrity, as the issue's faults meet it: files that lost their rows or were copied or edited,
+committed runs read back, folders shared or of the wrong kind, manifests that cannot be parsed, line ends, read-only
+media. Each fault is refused in one line naming the file (exit status 2), or, where nothing is wrong, simply works."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+from test_command_line import RANDOM_RUN
+from test_disk_faults import refuse_to_open_in
+
+from minilib.__main__ import main
+from minilib.experiments.results import RESULTS_DIR, ROOT, ResultsFile, RunRefused, load_runs
+
+
+def test_a_complete_manifest_whose_csv_was_deleted_is_refused_by_load_runs_not_skipped(cli, tmp_path):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.csv.unlink()
+    with pytest.raises(RunRefused, match=f"{results.csv} is missing, but {results.manifest} says its run is complete"):
+        load_runs("tabletop", "quick", tmp_path / "r")
+
+
+def committed_runs() -> list[ResultsFile]:
+    """The files of every run committed under data/results (<experiment>/<budget>/, or a results folder of its own
+    such as scale/ or causes/ above them), by git's list of its CSVs."""
+    listed = subprocess.run(["git", "ls-files", "data/results/*.csv"], cwd=ROOT, capture_output=True, text=True, check=True)
+    runs = []
+    for name in listed.stdout.split():
+        *folder, experiment, budget, run = Path(name).relative_to("data/results").parts
+        runs.append(ResultsFile(experiment, Path(run).stem, budget, RESULTS_DIR.joinpath(*folder)))
+    return runs
+
+
+def test_every_committed_runs_manifest_records_its_csvs_checksum():
+    runs = committed_runs()
+    unrecorded = [str(run.manifest) for run in runs if "csv_sha256" not in run.read_manifest()]
+    assert len(runs) > 400 and not unrecorded, f"{len(unrecorded)} manifests without csv_sha256, e.g. {unrecorded[:3]}"
+    assert [run.csv for run in runs if run.read_manifest()["csv_sha256"] != run.checksum()] == []
+
+
+def test_an_edited_value_in_a_committed_run_made_before_checksums_is_refused(tmp_path):
+    """An Atari run of the first grid: its manifest counts its updates (its rows), and since the backfill its checksum."""
+    committed = ResultsFile("atari", "breakout-disagreement-nosticky-seed0", "course")
+    copy = ResultsFile("atari", "breakout-disagreement-nosticky-seed0", "course", tmp_path)
+    copy.csv.parent.mkdir(parents=True)
+    copy.manifest.write_bytes(committed.manifest.read_bytes())
+    lines = committed.csv.read_text().splitlines(keepends=True)
+    first_cell, rest = lines[1].split(",", 1)
+    copy.csv.write_text("".join([lines[0], f"{int(first_cell) + 1},{rest}", *lines[2:]]))  # the same rows, one value edited
+    assert json.loads(committed.manifest.read_text())["updates"] == len(lines) - 1  # its rows count as they were
+    with pytest.raises(RunRefused, match=f"{copy.csv} is not the file its run ended with"):
+        load_runs("atari", results_dir=tmp_path)
+
+
+@pytest.mark.parametrize(
+    "forge, recorded",
+    [
+        (lambda manifest, files: manifest.update(seed=1), '"seed" 1'),  # the manifest's own seed, not its config's
+        (lambda manifest, files: manifest.update(run="2d-random-1steps-seed1"), "\"run\" '2d-random-1steps-seed1'"),
+        (lambda manifest, files: files.rename(files.with_name("course")), "\"budget\" 'quick'"),  # another budget's
+    ],
+)
+def test_a_manifest_that_records_another_run_than_its_file_name_and_folder_is_refused_by_load_runs(
+    cli, tmp_path, forge, recorded
+):
+    _, results, _ = cli(*RANDOM_RUN)
+    manifest = json.loads(results.manifest.read_text())
+    forge(manifest, results.csv.parent)
+    budget = "course" if not results.csv.exists() else "quick"
+    folder = tmp_path / "r" / "tabletop" / budget
+    (folder / results.manifest.name).write_text(json.dumps(manifest))
+    with pytest.raises(
+        RunRefused, match=f"{folder / results.manifest.name}: its {recorded} .*not those of its file"
+    ) as refused:
+        load_runs("tabletop", budget, tmp_path / "r")
+    assert len(str(refused.value).splitlines()) == 1
+
+
+def test_a_fresh_clones_committed_run_made_under_older_defaults_is_kept_with_what_differs_and_what_made_it(tmp_path, capsys):
+    """A noisy-TV run committed before forward_init became a setting (it used PyTorch's init, which no flag asks for):
+    the refusal says what differs and the command that made it, and offers only what keeps the result."""
+    committed = ResultsFile("noisy_tv", "disagreement-tv-seed0", "course")
+    copy = ResultsFile("noisy_tv", "disagreement-tv-seed0", "course", tmp_path / "r", tmp_path / "c")
+    copy.csv.parent.mkdir(parents=True)
+    for part in ("csv", "manifest"):
+        getattr(copy, part).write_bytes(getattr(committed, part).read_bytes())
+    with pytest.raises(SystemExit) as stop:
+        main(["--budget", "course", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
+             + ["noisy_tv", "--reward", "disagreement", "--tv", "--seed", "0"])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert stop.value.code == 2 and len(err.splitlines()) == 1, err
+    made_by = json.loads(committed.manifest.read_text())["command"]
+    assert "forward_init 'pytorch' made, 'glorot' asked" in err and f"by `{made_by}` at commit " in err
+    assert "--restart" not in err and "another --results-dir" in err
+    assert (
+        copy.csv.read_bytes() == committed.csv.read_bytes() and copy.manifest.read_bytes() == committed.manifest.read_bytes()
+    )
+
+
+def test_a_complete_run_with_its_checkpoint_asked_for_fewer_rows_is_never_pointed_at_restart(cli):
+    _, results, _ = cli(*RANDOM_RUN)
+    before = results.csv.read_bytes(), results.manifest.read_bytes()
+    status, _, err = cli(*RANDOM_RUN, "--samples", "80")
+    assert status == 2 and len(err.strip().splitlines()) == 1 and "holds 5 rows already" in err, err
+    assert "--restart" not in err and "another --results-dir" in err
+    assert (results.csv.read_bytes(), results.manifest.read_bytes()) == before
+
+
+def test_one_folder_for_the_results_and_the_checkpoints_simply_works(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for samples in ("80", "200"):  # made, then resumed from its checkpoint in the same folder (spelled two ways) and extended
+        main(["--budget", "quick", "--results-dir", "both", "--checkpoints-dir", str(tmp_path / "both"), *RANDOM_RUN]
+             + ["--samples", samples])  # fmt: skip
+    results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "both", tmp_path / "both")
+    assert results.status() == "complete" and len(results.rows()) == 5 and results.checkpoint.exists()
+    assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.fixture
+def no_hang():
+    """Fail a test whose run blocks for good (opening a FIFO that no process writes waits for one) instead of hanging."""
+
+    def hung(*_):
+        raise TimeoutError("the run blocked")
+
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.mark.parametrize("kind", ["FIFO", "folder"])
+@pytest.mark.parametrize("part", ["csv", "manifest", "checkpoint", "lock"])
+@pytest.mark.parametrize("restart", [[], ["--restart"]])
+def test_a_fifo_or_folder_in_a_runs_files_place_is_one_line_naming_it(cli, no_hang, kind, part, restart):
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    path = results.lock_files[-1] if part == "lock" else getattr(results, part)
+    path.unlink(missing_ok=True)
+    os.mkfifo(path) if kind == "FIFO" else path.mkdir()
+    status, _, err = cli(*restart, *RANDOM_RUN, "--samples", "160")
+    refusal = f"python -m minilib: {path} is a {kind}, not a file: move it away, then run the same command again"
+    assert status == 2 and err.strip().splitlines() == [refusal]
+
+
+def test_a_manifest_nested_too_deeply_for_the_parser_is_one_line_naming_it(cli, tmp_path):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.manifest.write_text('{"a": ' * 200_000 + "1" + "}" * 200_000)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status == 2 and err.strip().splitlines() == [
+        f"python -m minilib: {results.manifest} is nested too deeply to be read (RecursionError); "
+        "restore it from git or pass --restart"
+    ]
+    with pytest.raises(RunRefused, match="is nested too deeply to be read"):
+        load_runs("tabletop", "quick", tmp_path / "r")
+
+
+def test_a_complete_run_on_read_only_media_is_complete_and_nothing_is_written(cli, monkeypatch):
+    _, results, _ = cli(*RANDOM_RUN)
+    results.checkpoint.unlink()  # as a committed result on a read-only mount
+    before = results.csv.read_bytes(), results.manifest.read_bytes()
+    for folder in (results.csv.parent, results.checkpoint.parent):
+        refuse_to_open_in(monkeypatch, folder, errno.EROFS)
+    status, _, err = cli(*RANDOM_RUN)
+    assert status is None and "is complete (5 rows); nothing to do" in err
+    assert (results.csv.read_bytes(), results.manifest.read_bytes()) == before
