@@ -168,3 +168,22 @@ def test_a_complete_run_on_read_only_media_is_complete_and_nothing_is_written(cl
     status, _, err = cli(*RANDOM_RUN)
     assert status is None and "is complete (5 rows); nothing to do" in err
     assert (results.csv.read_bytes(), results.manifest.read_bytes()) == before
+
+
+@pytest.mark.parametrize("checkpoint", [True, False], ids=["with-checkpoint", "without"])
+def test_a_csv_whose_line_ends_were_converted_is_the_same_run_with_or_without_its_checkpoint(cli, tmp_path, checkpoint):
+    # the store writes CRLF (the csv module's line end); a checkout with autocrlf, or an editor, may leave LF: no value
+    # changed, so a resume (which compares parsed values) and a complete run's check (its checksum) take it alike
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "160")
+    data = results.csv.read_bytes()
+    assert data.count(b"\r\n") == data.count(b"\n") > 0
+    results.csv.write_bytes(data.replace(b"\r\n", b"\n"))
+    if not checkpoint:
+        results.checkpoint.unlink()
+    status, results, err = cli(*RANDOM_RUN, "--samples", "160")
+    assert status in (None, 0), err
+    assert [int(row["samples"]) for row in load_runs("tabletop", "quick", tmp_path / "r")[0].rows] == [40, 80, 120, 160]
+    edited = results.csv.read_bytes().replace(b"\n80,", b"\n81,", 1)  # a changed value is still caught, LF or not
+    results.csv.write_bytes(edited)
+    with pytest.raises(RunRefused, match="is not the file its run ended with|differs from the checkpoint"):
+        load_runs("tabletop", "quick", tmp_path / "r")

@@ -365,6 +365,15 @@ class ResultsFile:
         with _reading(self.csv):
             return hashlib.sha256(self.csv.read_bytes()).hexdigest()
 
+    def checksums_of_its_rows(self) -> set[str]:
+        """The checksum of the CSV as it is and as the store wrote it (CRLF, the csv module's line end): a checkout or
+        an editor that converted its line ends changed no value, and a resume from a checkpoint, which compares the
+        parsed values, takes it alike; so does the check of a complete run."""
+        with _reading(self.csv):
+            data = self.csv.read_bytes()
+        as_written = data.replace(b"\r\n", b"\n").replace(b"\n", b"\r\n")
+        return {hashlib.sha256(data).hexdigest(), hashlib.sha256(as_written).hexdigest()}
+
     def verify_complete(self) -> None:
         """Refuse, naming the file, a complete run's CSV that is not what the run ended with: fewer or more rows than
         its manifest records, or other bytes than its checksum (recorded since the checksum was added), or none."""
@@ -388,7 +397,7 @@ class ResultsFile:
                 f"{self.csv} ends at {last_samples} samples, but its run ended at {manifest['samples']} "
                 f"({self.manifest}): restore it from git or pass --restart"
             )
-        if "csv_sha256" in manifest and self.checksum() != manifest["csv_sha256"]:
+        if "csv_sha256" in manifest and manifest["csv_sha256"] not in self.checksums_of_its_rows():
             raise RunRefused(
                 f"{self.csv} is not the file its run ended with (its checksum differs from {self.manifest}'s): "
                 "restore it from git or pass --restart"
