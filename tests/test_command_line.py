@@ -151,7 +151,7 @@ def test_a_second_process_on_the_same_run_is_refused(cli, tmp_path):
     [
         (
             ["tabletop", "--table", "2d", "--method", "random", "--samples", "-40"],
-            "--samples: must be a whole number of at least 1",
+            "--samples: must be a whole number from 1 to 1000000000000",
         ),
         (["tabletop", "--table", "2d", "--method", "random", "--size", "0"], "--size: must be a whole number of at least 1"),
         (
@@ -165,8 +165,11 @@ def test_a_second_process_on_the_same_run_is_refused(cli, tmp_path):
         ),
         (["tabletop", "--table", "2d", "--method", "random", "--size", "16"], "size must be at least 32 pixels, got 16"),
         (["--results-dir", "", "tabletop", "--table", "2d", "--method", "random"], "must name a folder, got an empty path"),
-        (["noisy_tv", "--reward", "icm", "--steps", "0"], "--steps: must be a whole number of at least 1"),
-        (["atari", "--game", "Pong", "--reward", "icm", "--frames", "0"], "--frames: must be a whole number of at least 1"),
+        (["noisy_tv", "--reward", "icm", "--steps", "0"], "--steps: must be a whole number from 1 to 1000000000000"),
+        (
+            ["atari", "--game", "Pong", "--reward", "icm", "--frames", "0"],
+            "--frames: must be a whole number from 1 to 1000000000000",
+        ),
         (
             ["atari", "--game", "Pong", "--reward", "disagreement", "--differentiable-coef", "nan"],
             "must be a finite number of at least 0",
