@@ -187,3 +187,57 @@ def test_a_csv_whose_line_ends_were_converted_is_the_same_run_with_or_without_it
     results.csv.write_bytes(edited)
     with pytest.raises(RunRefused, match="is not the file its run ended with|differs from the checkpoint"):
         load_runs("tabletop", "quick", tmp_path / "r")
+
+
+@pytest.mark.parametrize("how", ["deleted", "replaced"])
+def test_a_run_whose_lock_was_deleted_or_replaced_stops_before_its_next_row(tmp_path, how):
+    # a lock is a file anyone can delete; a second process would then lock a new one and run the same run beside this
+    files = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+    with files.lock():
+        files.append({"samples": 40, "interaction_rate": 0.1})
+        for lock_file in files.lock_files:
+            lock_file.unlink()
+            if how == "replaced":
+                lock_file.write_text("")  # a second process's new lock, under the same name
+        with pytest.raises(RunRefused, match=f"was {how} while 2d-random-1steps-seed0 ran"):
+            files.append({"samples": 80, "interaction_rate": 0.2})
+    assert [row["samples"] for row in files.rows()] == ["40"]
+    with files.lock():  # a lock taken anew is held as its own file
+        files.append({"samples": 80, "interaction_rate": 0.2})
+    assert [row["samples"] for row in files.rows()] == ["40", "80"]
+
+
+def test_a_checkpoint_of_another_experiment_or_of_no_run_is_one_line_naming_it(cli, tmp_path):
+    import torch
+
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    own = torch.load(results.checkpoint, weights_only=False)
+    main(
+        [
+            "--budget",
+            "quick",
+            "--results-dir",
+            str(tmp_path / "m"),
+            "--checkpoints-dir",
+            str(tmp_path / "mc"),
+            "minatar",
+            "--game",
+            "breakout",
+            "--reward",
+            "prediction_error",
+            "--seed",
+            "0",
+            "--steps",
+            "2048",
+        ]
+    )
+    other = next((tmp_path / "mc").rglob("*.pt"))
+    for foreign, holds in ((other.read_bytes(), "holds MinAtarRun"), (None, "holds no run")):
+        if foreign is None:
+            torch.save({"state": 42, "rngs": own["rngs"]}, results.checkpoint)
+        else:
+            results.checkpoint.write_bytes(foreign)
+        status, _, err = cli(*RANDOM_RUN, "--samples", "120")
+        said = err.strip().splitlines()
+        assert status == 2 and holds in said[-1] and str(results.checkpoint) in said[-1], said
+        assert "Traceback" not in err and [int(row["samples"]) for row in results.rows()] == [40, 80]

@@ -204,6 +204,11 @@ _KINDS = {
 }
 
 
+def _identity(status: os.stat_result) -> tuple[int, int]:
+    """Which file it is, whatever its name: its device and inode."""
+    return status.st_dev, status.st_ino
+
+
 def _present(path: Path) -> bool:
     """Whether a run's file is there: False where nothing is, True for a regular file (or a link to one). Anything
     else in its place is refused in one line naming it, before it is opened: a FIFO would block the open for good,
@@ -273,6 +278,7 @@ class ResultsFile:
         beside_results, beside_checkpoint = self.csv.with_suffix(".lock"), self.checkpoint.with_suffix(".lock")
         one_folder = beside_results.resolve() == beside_checkpoint.resolve()
         self.lock_files = (beside_results,) if one_folder else (beside_results, beside_checkpoint)
+        self._held: dict[Path, tuple[int, int]] = {}  # each lock file this process holds: the file it locked
 
     def check_writable(self) -> None:
         """Make the run's two folders and try each file name it will write (its temporaries, the longest), refusing
@@ -306,6 +312,8 @@ class ResultsFile:
                         f"{self.csv.stem} is being run by another process (it holds {lock_file}); "
                         "wait for it, or stop it and run this command again"
                     ) from None
+                held.callback(self._held.pop, lock_file)
+                self._held[lock_file] = _identity(os.fstat(handle.fileno()))
             for path in (self.csv, self.manifest, self.checkpoint):
                 for left_behind in path.parent.glob(f"{path.name}.*.tmp"):
                     left_behind.unlink()
@@ -457,11 +465,27 @@ class ResultsFile:
         if len(written) > len(rows):
             self._write(written[: len(rows)], self.header())
 
+    def refuse_unless_still_locked(self) -> None:
+        """Stop before a write if a lock this process holds was deleted or replaced since it was taken: a lock is a file
+        anyone can delete, and a second process would then take a new one and run the same run beside this one."""
+        for lock_file, identity in self._held.items():
+            try:
+                now = _identity(lock_file.stat())
+            except FileNotFoundError:
+                now = None
+            if now != identity:
+                raise RunRefused(
+                    f"{lock_file} was {'deleted' if now is None else 'replaced'} while {self.csv.stem} ran, so another "
+                    f"process may be running it: this one stops before its next row (rows so far kept in {self.csv}); "
+                    "run the same command again once no other process runs it"
+                )
+
     def append(self, row: dict) -> None:
         """Add one row in one write; if the disk fills during it, the file is cut back to where it was, so that it
         still ends on a whole row. The first row comes with the header, in a file that is renamed into place whole
         (`_write`): no file holds the header without a row, and a 0-byte CSV (a kill after an older version created
         it, before its first write) is no CSV at all, not one whose header row 1 would be taken for."""
+        self.refuse_unless_still_locked()
         if not _present(self.csv) or self.csv.stat().st_size == 0:
             self._write([row], list(row))
             return
