@@ -12,6 +12,7 @@ LAYERS = {
     "memory": 0,
     "data": 0,
     "statistics": 0,
+    "explanations": 0,
     "visits": 0,
     "envs": 1,
     "nets": 1,
