@@ -56,10 +56,10 @@ def run_resumable(
             results.save_checkpoint(run)  # row 0's: a run killed before its first row's checkpoint resumes from it
         else:
             if not isinstance(run, ResumableRun) or type(run.config) is not type(config):
+                held = f"{type(run).__name__}, another experiment's run" if isinstance(run, ResumableRun) else "no run"
                 raise RunRefused(
-                    f"{results.checkpoint} holds {type(run).__name__ if isinstance(run, ResumableRun) else 'no run'} "
-                    f"of another experiment's, not a checkpoint of {results.csv.stem}: restore the run's own, or delete it "
-                    "and run again (its rows stay; a run without its checkpoint is not extended)"
+                    f"{results.checkpoint} holds {held}, not a checkpoint of {results.csv.stem}: restore the run's own, "
+                    "or delete it and run again (its rows stay; a run without its checkpoint is not extended)"
                 )
             results.agree_with_settings(run.config, run.LENGTH)
             _go_on_as_asked(results, run, config)

@@ -292,7 +292,7 @@ def connect(address: str | None) -> None:
             f"nothing answers at {head} ({error.strerror or error}): start a Ray head there "
             f"(ray start --head --port {port}), or leave --address out to run on this machine's cores"
         ) from None
-    if not speaks_grpc(head, HANDSHAKE_SECONDS):  # ray.init would wait on it for minutes, deaf to SIGTERM
+    if not speaks_http2(head, HANDSHAKE_SECONDS):  # ray.init would wait on it for minutes, deaf to SIGTERM
         raise RunRefused(
             f"{head} answers, but not as a Ray head (no gRPC reply within {HANDSHAKE_SECONDS} s): give the address "
             "that `ray start --head` printed, or leave --address out to run on this machine's cores"
@@ -300,7 +300,7 @@ def connect(address: str | None) -> None:
     ray.init(address=head, log_to_driver=False)
 
 
-def speaks_grpc(head: str, seconds: float) -> bool:
+def speaks_http2(head: str, seconds: float) -> bool:
     """Whether the server at `head` answers an HTTP/2 client's greeting with its own SETTINGS frame within `seconds`, as
     every gRPC server (a Ray head's GCS) does; an HTTP/1 server, or a port that accepts and stays silent, does not."""
     host, _, port = head.rpartition(":")
