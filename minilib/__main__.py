@@ -47,7 +47,7 @@ def run_resumable(
             results.restart()
         if results.status() != "complete":
             results.cut_torn_row()
-        run = results.load_checkpoint()
+        run = results.load_checkpoint(run_modules=(type(config).__module__,))  # the experiment's own module too
         if run is None:
             if results.rows():
                 return _finished_without_checkpoint(results, config)

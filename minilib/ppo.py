@@ -213,8 +213,8 @@ class PPOTrainer:
     """PPO over a vector env (autoreset in the same step); `run_update()` collects one rollout and learns from it.
 
     `reward_builder(obs_mean, obs_std, device=...)` builds the intrinsic reward on the trainer's device once the
-    observation statistics are known; None trains on the extrinsic reward alone. The trainer pickles whole
-    (torch.save), envs included, which is how the command line checkpoints and resumes.
+    observation statistics are known; None trains on the extrinsic reward alone. The trainer pickles whole,
+    envs included, which is how the command line checkpoints and resumes (`experiments.checkpoints`).
 
     Its methods read in the order one update calls them (`run_update`, then steps 1-5); helpers come last.
     """
@@ -258,12 +258,8 @@ class PPOTrainer:
         self.history: list[dict] = []
 
     def __setstate__(self, state: dict) -> None:
-        """A trainer loaded from a checkpoint (torch.load builds it without __init__) sets the allocator too; one
-        made before the rows logged the scoring transitions and the state counts would write rows wider than its CSV."""
-        if "visits" not in state:
-            raise ValueError("the checkpoint was made before each row logged the scoring transitions; make the run anew")
+        """A trainer loaded from a checkpoint (unpickling builds it without __init__) sets the allocator too."""
         keep_freed_memory()
-        state.setdefault("surrogate_loss", clipped_surrogate_loss)  # a checkpoint from before the loss was an attribute
         self.__dict__.update(state)
 
     def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:

@@ -111,9 +111,9 @@ def test_a_cut_or_garbled_csv_is_refused_on_resume_naming_the_file(cli, damage, 
 
 def test_a_row_written_just_before_a_stop_is_cut_and_made_again(cli):
     _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
-    saved = torch.load(results.checkpoint, weights_only=False)
+    saved = results.checkpoint.read_bytes()
     _, results, _ = cli(*RANDOM_RUN, "--samples", "120")
-    torch.save(saved, results.checkpoint)  # the checkpoint as it was before the last row: a stop between the two writes
+    results.checkpoint.write_bytes(saved)  # the checkpoint as it was before the last row: a stop between the two writes
     manifest = json.loads(results.manifest.read_text())
     results.manifest.write_text(json.dumps({**manifest, "status": "running"}))
     status, results, _ = cli(*RANDOM_RUN, "--samples", "120")

@@ -13,10 +13,9 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 from minilib.__main__ import main
-from minilib.experiments import tabletop
+from minilib.experiments import checkpoints, tabletop
 from minilib.experiments.results import ResultsFile
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,7 +108,7 @@ def test_a_disk_full_during_a_write_is_one_line_leaves_whole_files_and_the_same_
     )
     assert results.csv.read_bytes().endswith(b"\n") and len(results.rows()) == rows_left
     assert results.status() == "running" and not list(results.checkpoint.parent.glob("*.tmp"))
-    saved = torch.load(results.checkpoint, weights_only=False)["state"]  # the last checkpoint is whole
+    saved = checkpoints.load(results.checkpoint)["state"]  # the last checkpoint is whole
     assert saved.rows_done == checkpoint_rows
     status, results, err = run_in(capsys, tmp_path, *RANDOM_RUN)
     assert status is None and results.status() == "complete" and len(results.rows()) == 5

@@ -14,6 +14,7 @@ from test_command_line import RANDOM_RUN
 from test_disk_faults import refuse_to_open_in
 
 from minilib.__main__ import main
+from minilib.experiments import checkpoints
 from minilib.experiments.results import RESULTS_DIR, ROOT, ResultsFile, RunRefused, load_runs
 
 
@@ -208,10 +209,8 @@ def test_a_run_whose_lock_was_deleted_or_replaced_stops_before_its_next_row(tmp_
 
 
 def test_a_checkpoint_of_another_experiment_or_of_no_run_is_one_line_naming_it(cli, tmp_path):
-    import torch
-
     _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
-    own = torch.load(results.checkpoint, weights_only=False)
+    own = checkpoints.load(results.checkpoint)
     main(
         [
             "--budget",
@@ -234,10 +233,53 @@ def test_a_checkpoint_of_another_experiment_or_of_no_run_is_one_line_naming_it(c
     other = next((tmp_path / "mc").rglob("*.pt"))
     for foreign, holds in ((other.read_bytes(), "holds MinAtarRun"), (None, "holds no run")):
         if foreign is None:
-            torch.save({"state": 42, "rngs": own["rngs"]}, results.checkpoint)
+            results.checkpoint.write_bytes(checkpoints.save({"state": 42, "rngs": own["rngs"]}))
         else:
             results.checkpoint.write_bytes(foreign)
         status, _, err = cli(*RANDOM_RUN, "--samples", "120")
         said = err.strip().splitlines()
         assert status == 2 and holds in said[-1] and str(results.checkpoint) in said[-1], said
         assert "Traceback" not in err and [int(row["samples"]) for row in results.rows()] == [40, 80]
+
+
+class _RunsACommand:
+    """What a hostile checkpoint holds: unpickled by plain pickle, it runs a shell command."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_before_it_is_unpickled(cli, tmp_path):
+    import torch
+
+    _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
+    marker = tmp_path / "the-command-ran"
+    own = checkpoints.load(results.checkpoint)
+    torch.save({"state": _RunsACommand(marker), "rngs": own["rngs"]}, results.checkpoint)
+    status, _, err = cli(*RANDOM_RUN, "--samples", "120")
+    said = err.strip().splitlines()[-1]
+    assert status == 2 and not marker.exists() and "Traceback" not in err
+    assert f"names {os.system.__module__}.system" in said and str(results.checkpoint) in said
+    assert [int(row["samples"]) for row in results.rows()] == [40, 80]
+
+
+def test_a_checkpoint_may_name_what_a_run_holds_and_nothing_its_modules_import():
+    import torch
+
+    from minilib.ppo import PPOTrainer
+
+    assert checkpoints.permitted("minilib.ppo.PPOTrainer") is PPOTrainer
+    assert checkpoints.permitted("torch.nn.modules.linear.Linear") is torch.nn.Linear
+    for name in (
+        "posix.system",
+        "builtins.eval",
+        "minilib.experiments.minatar.load_runs",  # imported there from the results store, which writes files
+        "minilib.experiments.results.ResultsFile",
+        "minilib.ppo.torch.load",  # reached through a module the run-state module imports
+        "minilib.ppo.no_such_name",
+        "torch.load",
+    ):
+        assert checkpoints.permitted(name) is None, name

@@ -12,8 +12,8 @@ is written in one piece and taken back if the disk fills during it (the first, w
 place whole), a torn last row that a killed process left is cut on resume and made again, and a full disk
 during a checkpoint leaves the last one in place.
 
-Checkpoints pickle whole runs (trainer, reward module, envs), so they are loaded with
-`torch.load(weights_only=False)`, which can run code: load only checkpoints you made.
+Checkpoints pickle whole runs (trainer, reward module, envs) and are loaded by torch's weights-only unpickler
+(`checkpoints`): one naming a class or function that no run holds is refused unread, so it cannot run code.
 
 `load_runs` reads the finished runs back for the notebooks: each a `Run`, its config rebuilt as the
 experiment's config dataclass and its rows typed (numbers as numbers, as they were logged).
@@ -40,6 +40,8 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import torch
+
+from minilib.experiments import checkpoints
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "data" / "results"
@@ -553,20 +555,26 @@ class ResultsFile:
     def save_checkpoint(self, state: object) -> None:
         """Pickle `state` with the Python, NumPy and torch generators, replacing the last checkpoint atomically."""
         rngs = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
-        pickled = io.BytesIO()  # pickled in memory, so that a full disk is Python's OSError, not torch's own error
-        torch.save({"state": state, "rngs": rngs}, pickled)
-        self._replace(self.checkpoint, pickled.getvalue())
+        # pickled in memory, so that a full disk is Python's OSError, not torch's own error
+        self._replace(self.checkpoint, checkpoints.save({"state": state, "rngs": rngs}))
 
-    def load_checkpoint(self) -> object | None:
-        """The saved state with the generators restored, or None when there is no checkpoint. It unpickles
-        (weights_only=False, which can run code): load only checkpoints you made."""
+    def load_checkpoint(self, run_modules: tuple[str, ...] = ()) -> object | None:
+        """The saved state with the generators restored, or None when there is no checkpoint. Loaded weights-only
+        (`checkpoints.load`, with `run_modules` beside minilib's): a checkpoint naming what no run holds is
+        refused before it is unpickled."""
         if not _present(self.checkpoint):
             return None
         try:
-            saved = torch.load(self.checkpoint, weights_only=False)
+            saved = checkpoints.load(self.checkpoint, run_modules)
             random.setstate(saved["rngs"]["python"])
             np.random.set_state(saved["rngs"]["numpy"])
             torch.set_rng_state(saved["rngs"]["torch"])
+        except checkpoints.ForeignCheckpoint as foreign:
+            raise RunRefused(
+                f"the checkpoint {self.checkpoint} names {foreign}, which no run of minilib holds: it is not loaded, "
+                "since unpickling it could run code; restore the run's own, or delete it and run again (its rows stay; a run "
+                "without its checkpoint is not extended)"
+            ) from None
         except Exception as error:  # a damaged file can fail in many ways inside the unpickler
             raise RunRefused(
                 f"cannot read the checkpoint {self.checkpoint} ({type(error).__name__}); "

@@ -1,0 +1,141 @@
+"""Checkpoints that cannot run code: a whole run pickled, loaded back by torch's weights-only unpickler.
+
+A checkpoint holds the whole run (its trainer, reward module, envs and their generators), so that a resume
+makes the rows an unbroken run makes, bit for bit. Plain `torch.load` unpickles whatever a file names, and
+unpickling can call any function: a checkpoint from elsewhere could run code. `torch.load(weights_only=True)`
+builds only tensors, plain containers and the classes and functions it is told are safe. The safe ones are
+named by a rule, `permitted`: the classes and functions of minilib's run-state modules (networks, rewards,
+envs, trainers, the experiments' runs: none of them touches a file or starts a process) and the torch, NumPy,
+gymnasium and MinAtar types that a run holds. A checkpoint naming anything else (`os.system`, say) is refused
+before a byte of it is unpickled, with `ForeignCheckpoint` naming it.
+
+The weights-only unpickler fills no `defaultdict` (torch's optimizers keep their state in one), so a
+defaultdict is saved as its factory and its items and rebuilt by `_defaultdict`.
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib
+import inspect
+import io
+import pickle
+import sys
+
+import numpy as np
+import torch
+
+# where a run's state lives: packages and modules whose classes and functions are safe to build and call
+_RUN_STATE = (
+    "minilib.ensemble",
+    "minilib.envs",
+    "minilib.experiments.atari",
+    "minilib.experiments.minatar",
+    "minilib.experiments.noisy_tv",
+    "minilib.experiments.tabletop",
+    "minilib.explorers",
+    "minilib.nets",
+    "minilib.normalize",
+    "minilib.ppo",
+    "minilib.rewards",
+    "minilib.visits",
+    "torch.nn.modules",
+    "torch.optim",
+    "numpy.random",
+    "gymnasium.spaces",
+    "gymnasium.vector",
+    "minatar.environment",
+    "minatar.environments",
+)
+# single names a run's state holds outside those: containers, a NumPy array's own reconstruction, torch's generator
+_NAMED = {
+    "builtins.dict",
+    "functools.partial",
+    "numpy.dtype",
+    "numpy.ndarray",
+    "numpy._core.multiarray._reconstruct",
+    "numpy._core.multiarray.scalar",
+    "torch._C.Generator",
+    f"{__name__}._defaultdict",
+}
+
+
+# classes whose instances a named function makes (numpy.dtype a numpy.dtypes one, NumPy's generators' pickle
+# constructors a RandomState or Generator): the unpickler checks their type, but the checkpoint never names them
+_BUILT_UNNAMED = [
+    (kind, f"{module.__name__}.{kind.__name__}")
+    for module in (np.dtypes, np.random)
+    for kind in vars(module).values()
+    if inspect.isclass(kind)
+]
+
+
+class ForeignCheckpoint(Exception):
+    """A checkpoint that names a class or function no run of minilib holds: it is not unpickled."""
+
+
+def _defaultdict(default_factory, items: dict) -> collections.defaultdict:
+    """A defaultdict rebuilt from what `Pickler` saved of it."""
+    return collections.defaultdict(default_factory, items)
+
+
+class Pickler(pickle.Pickler):
+    """The pickler of `save`: this module is the pickle module that torch.save is given."""
+
+    def reducer_override(self, obj):
+        if type(obj) is collections.defaultdict:
+            return _defaultdict, (obj.default_factory, dict(obj))
+        return NotImplemented
+
+
+def save(state: object) -> bytes:
+    """`state` as the bytes of a checkpoint (torch's zip format), pickled in memory."""
+    pickled = io.BytesIO()
+    torch.save(state, pickled, pickle_module=sys.modules[__name__])
+    return pickled.getvalue()
+
+
+def _within(module: str, packages) -> bool:
+    return any(module == package or module.startswith(package + ".") for package in packages)
+
+
+def permitted(name: str, also: tuple[str, ...] = ()) -> object | None:
+    """The class or function that a checkpoint's global `name` ("module.qualname") stands for, or None where it
+    is not one a checkpoint may hold: one of `_NAMED`, or a class or function defined in a module of
+    `_RUN_STATE` or of `also` (defined there, not imported: `minilib.ppo.os.system` is refused)."""
+    run_state = _RUN_STATE + also
+    parts = name.split(".")
+    for split in range(len(parts) - 1, 0, -1):
+        module = ".".join(parts[:split])
+        if name not in _NAMED and not _within(module, run_state):
+            continue
+        try:
+            found = importlib.import_module(module)
+        except ImportError:
+            continue
+        for attribute in parts[split:]:
+            found = getattr(found, attribute, None)
+            if inspect.ismodule(found):  # a module imported by the module: not defined there
+                return None
+        if name in _NAMED:
+            return found
+        defined = getattr(found, "__module__", None) or ""
+        if (inspect.isclass(found) or inspect.isroutine(found)) and _within(defined, run_state):
+            return found
+        return None
+    return None
+
+
+def load(path, also: tuple[str, ...] = ()) -> object:
+    """What `save` wrote to `path`, unpickled by torch's weights-only unpickler with the globals it names allowed;
+    `ForeignCheckpoint` where it names one that `permitted` refuses. `also`: further run-state modules (an
+    experiment's own, outside minilib: the code that the command line imports to run it)."""
+    names = torch.serialization.get_unsafe_globals_in_checkpoint(path)
+    allowed = []
+    for name in names:
+        found = permitted(name, also)
+        if found is None:
+            raise ForeignCheckpoint(name)
+        allowed.append((found, name))
+    with torch.serialization.safe_globals(allowed + _BUILT_UNNAMED):
+        return torch.load(path, weights_only=True)
