@@ -159,7 +159,9 @@ def _interrupts_deferred():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-        if received:
+        if received:  # the held Ctrl-C, as the handler before would have taken it
+            if callable(previous):
+                previous(signal.SIGINT, None)
             raise KeyboardInterrupt
 
 
@@ -232,9 +234,20 @@ def main(argv: list[str] | None = None) -> ResultsFile | dict[str, tuple[int, st
         top.exit(2, f"{top.prog}: {error}\n")
     except Stopped as stop:
         top.exit(130, f"{top.prog}: {stop}\n")
+    except sweep.Terminated:
+        top.exit(143, f"{top.prog}: terminated; run the same command to resume\n")
     except KeyboardInterrupt:  # a sweep: its runs stop with their Ray workers, each at a whole row
         top.exit(130, f"{top.prog}: stopped; run the same command to resume\n")
 
 
+def _interrupt_once(signum, frame):
+    """Ctrl-C: an interrupt, and every later one ignored, so that a second Ctrl-C while the first stops the process
+    (its last line, the interpreter's and torch's exit) cannot cut the stopping short."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 if __name__ == "__main__":
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where Ctrl-C is ignored (a background job)
+        signal.signal(signal.SIGINT, _interrupt_once)
     main(sys.argv[1:])

@@ -207,7 +207,7 @@ def test_the_paper_budget_on_a_cpu_says_so(capsys, tmp_path):
     assert "the paper budget on a machine without a GPU" in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
+def test_ctrl_c_pressed_twice_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
     command = [
         sys.executable,
         "-m",
@@ -241,6 +241,8 @@ def test_ctrl_c_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
     while time.time() < deadline and len(results.rows()) < 2:
         time.sleep(0.05)
     running.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    running.send_signal(signal.SIGINT)  # pressed twice: the second, while the first stops the run, changes nothing
     _, err = running.communicate(timeout=120)
     stopped_at = len(results.rows())
     assert running.returncode == 130 and "resume with the same command" in err.strip().splitlines()[-1]

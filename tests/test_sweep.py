@@ -300,6 +300,19 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_the_same_command_completes_it(tm
     assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)]
 
 
+def test_sigterm_stops_a_sweep_with_one_line_and_none_of_rays_own(tmp_path):
+    sweep = subprocess.Popen(
+        sweep_command(tmp_path, "smoke"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.time() + 180  # until the runs go (Ray is up): how they stop and resume is Ctrl-C's test
+    while time.time() < deadline and not any((tmp_path / "r").rglob("*.csv")):
+        time.sleep(0.05)
+    sweep.send_signal(signal.SIGTERM)
+    err = sweep.communicate(timeout=120)[1]
+    assert sweep.returncode == 143 and "Traceback" not in err and "SIGTERM received" not in err, err
+    assert err.strip().splitlines()[-1] == "python -m minilib: terminated; run the same command to resume"
+
+
 @pytest.mark.parametrize("server", ["http", "silent"])
 def test_an_address_that_answers_but_not_as_a_ray_head_is_one_line_within_seconds(tmp_path, server):
     import http.server

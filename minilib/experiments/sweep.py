@@ -23,6 +23,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Callable
 
@@ -240,6 +241,14 @@ def run_sweep(
     import ray  # only the sweep needs it
 
     connect(address)
+    # SIGTERM as Ctrl-C, in place of the handler of Ray's core, which prints its C++ stack before the driver aborts:
+    # an interrupt, since Ray's wait lets only that through from a signal handler (as a plain KeyboardInterrupt)
+    terminated = []
+    in_main_thread = threading.current_thread() is threading.main_thread()  # where alone a handler can be set
+    if in_main_thread:
+        previous = signal.signal(
+            signal.SIGTERM, lambda *received: terminated.append(True) or signal.default_int_handler(*received)
+        )
     outcomes = {}
     try:
         check_resources(address, ray.cluster_resources(), gpus_per_run)
@@ -253,9 +262,19 @@ def run_sweep(
                 if outcomes[command][0] != 0:
                     tqdm.write(f"failed (exit status {outcomes[command][0]}): {command}: {outcomes[command][1]}")
                 bar.update(1)
+    except KeyboardInterrupt:
+        if terminated:
+            raise Terminated from None
+        raise
     finally:
         ray.shutdown()
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
     return outcomes
+
+
+class Terminated(Exception):
+    """SIGTERM to a sweep: it stops as at Ctrl-C, its runs with their Ray workers, each at a whole row."""
 
 
 def outcome(task, get: Callable) -> tuple[int, str]:
