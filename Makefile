@@ -4,6 +4,12 @@ PYTHON  := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-from-environment-txt
 NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 export MUJOCO_GL ?= egl
+# where the sites and the student copies are built; on a read-only checkout, a writable folder elsewhere
+BUILD_DIR ?= build
+# one line (make's own, as its error), before Sphinx or nbgrader would fail with a report of theirs, where a
+# folder cannot be written
+writable = $(if $(shell mkdir -p $(1) 2>/dev/null && touch $(1)/.written 2>/dev/null && rm -f $(1)/.written && echo yes),,\
+  $(error cannot write $(1)/ (a read-only tree?): give BUILD_DIR a writable folder (make $(or $(MAKECMDGOALS),$@) BUILD_DIR=/tmp/build)))
 
 .PHONY: setup run test lint unit notebooks site student student-site lab results-text benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
@@ -48,15 +54,18 @@ notebooks: $(STAMP)
 # (nothing re-executed), the README as the front page, a page of the results, the engineering page (docs/engineering.md);
 # any Sphinx warning is an error.
 site: $(STAMP)
-	rm -rf build/site
-	$(PYTHON) -m sphinx -W --keep-going -q -b html -c docs . build/site
+	$(call writable,$(BUILD_DIR))
+	rm -rf $(BUILD_DIR)/site
+	$(PYTHON) -m sphinx -W --keep-going -q -b html -c docs . $(BUILD_DIR)/site
 
 # Student copies of the notebooks in build/student/, made by nbgrader's generate_assignment: each exercise's solution
 # (between ### BEGIN SOLUTION and ### END SOLUTION, or a markdown cell marked as a written answer) replaced by a stub,
 # every output cleared, the checks kept. They run from build/student/ as the notebooks do from notebooks/.
-STUDENT_DIR ?= build/student
-STUDENT_COURSE ?= build/nbgrader
+STUDENT_DIR ?= $(BUILD_DIR)/student
+STUDENT_COURSE ?= $(BUILD_DIR)/nbgrader
 student: $(STAMP)
+	$(call writable,$(STUDENT_DIR))
+	$(call writable,$(STUDENT_COURSE))
 	rm -rf $(STUDENT_DIR) $(STUDENT_COURSE)
 	mkdir -p $(STUDENT_COURSE)/source/course $(STUDENT_DIR)
 	cp $(NOTEBOOKS) $(STUDENT_COURSE)/source/course/
@@ -68,14 +77,15 @@ student: $(STAMP)
 # The student's site in build/student-site/ (open build/student-site/index.html), for an instructor to publish: the
 # student copies as pages (no solution, no output) under a front page of their own (docs/student/index.md, the site's
 # index.html), without the results that would answer the exercises; any Sphinx warning is an error.
-STUDENT_SITE_SOURCE = build/student-site-source
+STUDENT_SITE_SOURCE = $(BUILD_DIR)/student-site-source
 student-site: student
-	rm -rf build/student-site $(STUDENT_SITE_SOURCE)
+	$(call writable,$(BUILD_DIR))
+	rm -rf $(BUILD_DIR)/student-site $(STUDENT_SITE_SOURCE)
 	mkdir -p $(STUDENT_SITE_SOURCE)/notebooks $(STUDENT_SITE_SOURCE)/docs
 	cp docs/student/index.md $(STUDENT_SITE_SOURCE)/
 	cp docs/background.md $(STUDENT_SITE_SOURCE)/docs/
 	cp $(STUDENT_DIR)/*.ipynb $(STUDENT_SITE_SOURCE)/notebooks/
-	COURSE_SITE=student $(PYTHON) -m sphinx -W --keep-going -q -b html -c docs $(STUDENT_SITE_SOURCE) build/student-site
+	COURSE_SITE=student $(PYTHON) -m sphinx -W --keep-going -q -b html -c docs $(STUDENT_SITE_SOURCE) $(BUILD_DIR)/student-site
 
 lab: $(STAMP)
 	$(PYTHON) -m jupyter lab notebooks/
