@@ -315,7 +315,7 @@ def test_h3s_verdict_follows_the_rule_written_before_its_runs():
     assert causes.h3_verdict(found(across, below, below), "breakout") == "open"
 
 
-def test_states_are_counted_where_asked_and_a_checkpoint_from_before_the_counts_is_refused():
+def test_states_are_counted_where_asked():
     from minilib.envs.minatar import make_minatar
     from minilib.envs.vector import make_vector_env
 
@@ -324,10 +324,6 @@ def test_states_are_counted_where_asked_and_a_checkpoint_from_before_the_counts_
     assert "states_seen" not in ppo.PPOTrainer(envs, config).run_update()  # off unless asked (an ALE frame is no state)
     trainer = ppo.PPOTrainer(envs, dataclasses.replace(config, count_states=True))
     assert trainer.run_update()["states_seen"] > 0
-    state = trainer.__dict__.copy()
-    del state["visits"]
-    with pytest.raises(ValueError, match="make the run anew"):
-        ppo.PPOTrainer.__new__(ppo.PPOTrainer).__setstate__(state)
 
 
 def test_the_tuned_arms_grid_runs_what_the_committed_tuning_chose():

@@ -283,3 +283,20 @@ def test_a_checkpoint_may_name_what_a_run_holds_and_nothing_its_modules_import()
         "torch.load",
     ):
         assert checkpoints.permitted(name) is None, name
+
+
+def test_a_checkpoint_of_an_earlier_minilib_is_one_line_saying_so_and_a_finished_run_stays(cli, tmp_path):
+    import torch
+
+    learning = ["tabletop", "--table", "2d", "--method", "reinforce_plain", "--samples", "80"]  # a run with an optimizer
+    cli(*learning)
+    results = ResultsFile("tabletop", "2d-reinforce_plain-lr0.01-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
+    before = results.csv.read_bytes()
+    torch.save(checkpoints.load(results.checkpoint), results.checkpoint)  # pickled as minilib's were before
+    status, _, err = cli(*learning)
+    said = err.strip().splitlines()[-1]
+    assert status == 2 and "written by an earlier minilib" in said and str(results.checkpoint) in said
+    assert results.csv.read_bytes() == before and results.status() == "complete"
+    results.checkpoint.unlink()  # as the line says: the finished run is kept
+    status, _, err = cli(*learning)
+    assert status is None and "is complete" in err and results.csv.read_bytes() == before

@@ -74,6 +74,11 @@ class ForeignCheckpoint(Exception):
     """A checkpoint that names a class or function no run of minilib holds: it is not unpickled."""
 
 
+class EarlierCheckpoint(ForeignCheckpoint):
+    """A checkpoint that minilib wrote before its checkpoints loaded weights-only: it holds its optimizers'
+    defaultdicts as such, which only a full unpickler, one that could run code, reads."""
+
+
 def _defaultdict(default_factory, items: dict) -> collections.defaultdict:
     """A defaultdict rebuilt from what `Pickler` saved of it."""
     return collections.defaultdict(default_factory, items)
@@ -131,6 +136,8 @@ def load(path, also: tuple[str, ...] = ()) -> object:
     `ForeignCheckpoint` where it names one that `permitted` refuses. `also`: further run-state modules (an
     experiment's own, outside minilib: the code that the command line imports to run it)."""
     names = torch.serialization.get_unsafe_globals_in_checkpoint(path)
+    if "collections.defaultdict" in names:
+        raise EarlierCheckpoint("collections.defaultdict")
     allowed = []
     for name in names:
         found = permitted(name, also)

@@ -569,6 +569,12 @@ class ResultsFile:
             random.setstate(saved["rngs"]["python"])
             np.random.set_state(saved["rngs"]["numpy"])
             torch.set_rng_state(saved["rngs"]["torch"])
+        except checkpoints.EarlierCheckpoint:
+            raise RunRefused(
+                f"the checkpoint {self.checkpoint} was written by an earlier minilib, in a form that only an unpickler "
+                "that could run code reads: delete it to keep the run as it is (its rows stay; a run without its "
+                "checkpoint is not extended), or pass --restart to run it again from its start"
+            ) from None
         except checkpoints.ForeignCheckpoint as foreign:
             raise RunRefused(
                 f"the checkpoint {self.checkpoint} names {foreign}, which no run of minilib holds: it is not loaded, "
