@@ -97,7 +97,7 @@ results-text: $(STAMP)
 benchmark: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(PYTHON) "$$b" || exit 1; done
 
-# The long runs that the notebooks load, each grid a sweep (python -m minilib sweep, minilib/experiments/sweep.py):
+# The long runs that the notebooks load, each grid a sweep (python -m minilib sweep; the grids are each experiment's GRIDS):
 # Ray tasks of one torch thread each, as many at once as this machine has cores (ADDRESS=auto, or <head>:6379,
 # runs them on a Ray cluster). A rerun skips complete runs and resumes the rest from their checkpoints.
 SWEEP = $(PYTHON) -m minilib --budget course sweep

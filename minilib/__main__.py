@@ -21,10 +21,10 @@ import torch
 from tqdm.auto import tqdm
 
 from minilib import budget
-from minilib.experiments import sweep
-from minilib.experiments.command import Experiment, folder, registry
-from minilib.experiments.results import ResultsFile, RunRefused, settings_differences
+from minilib.experiments import catalog, sweep
+from minilib.experiments.command import Experiment, folder
 from minilib.experiments.runs import ResumableRun
+from minilib.experiments.store import ResultsFile, RunRefused, settings_differences
 
 
 class Stopped(Exception):
@@ -210,7 +210,7 @@ def parser() -> argparse.ArgumentParser:
         "--restart", action="store_true", help="delete the run's rows, manifest and checkpoint and run it again from its start"
     )
     commands = top.add_subparsers(dest="experiment", required=True, metavar="experiment")
-    for experiment in registry().values():
+    for experiment in catalog.experiments().values():
         flags = commands.add_parser(experiment.name, help=experiment.help)
         experiment.config.add_flags(flags)
         flags.set_defaults(run=partial(run_experiment, experiment))

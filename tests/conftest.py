@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from minilib.__main__ import main
-from minilib.experiments.results import ResultsFile
+from minilib.experiments.store import ResultsFile
 
 torch.set_num_threads(1)
 

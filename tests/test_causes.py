@@ -14,7 +14,7 @@ import pytest
 from minilib import normalize, ppo, statistics
 from minilib.experiments import causes, minatar
 from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
-from minilib.experiments.results import Run
+from minilib.experiments.store import Run
 from minilib.visits import StateVisits, state_digests
 
 

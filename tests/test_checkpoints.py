@@ -7,7 +7,7 @@ import torch
 
 from minilib.__main__ import parser
 from minilib.experiments import checkpoints
-from minilib.experiments.command import registry
+from minilib.experiments.catalog import experiments
 from minilib.experiments.tabletop import METHODS
 from minilib.rewards import REWARDS
 
@@ -23,7 +23,7 @@ RUNS = [
 
 
 def test_the_runs_cover_every_experiment():
-    assert {argv[0] for argv in RUNS} == set(registry())
+    assert {argv[0] for argv in RUNS} == set(experiments())
 
 
 def _same(saved, loaded, seen: set) -> bool:
@@ -52,7 +52,7 @@ def _same(saved, loaded, seen: set) -> bool:
 @pytest.mark.parametrize("argv", RUNS, ids=lambda argv: "-".join(argv[::2]))
 def test_a_run_after_its_first_row_comes_back_from_a_weights_only_checkpoint(argv, tmp_path):
     flags = parser().parse_args(["--budget", "quick", *argv])
-    experiment = registry()[argv[0]]
+    experiment = experiments()[argv[0]]
     run = experiment.run(experiment.config.from_flags(flags, "quick"))
     run.next_row()
     path = tmp_path / "run.pt"

@@ -14,9 +14,10 @@ import pytest
 import torch
 
 from minilib.__main__ import main
-from minilib.experiments import command, sweep
-from minilib.experiments.results import ResultsFile, RunRefused, load_runs
+from minilib.experiments import catalog, command, sweep
+from minilib.experiments.results import load_runs
 from minilib.experiments.runs import ResumableRun
+from minilib.experiments.store import ResultsFile, RunRefused
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOM_RUN = ["tabletop", "--table", "2d", "--method", "random"]
@@ -261,7 +262,7 @@ def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_
     # a fresh clone's `make minatar-results` after MinAtarConfig gained differentiable_coef: its runs are not redone
     from dataclasses import dataclass
 
-    from minilib.experiments.results import same_settings
+    from minilib.experiments.store import same_settings
 
     _, results, _ = cli(*RANDOM_RUN)
     results.checkpoint.unlink()
@@ -325,7 +326,8 @@ def test_a_csv_that_cannot_be_read_is_one_line_naming_it(cli, damage, message):
     ],
 )
 def test_a_complete_run_whose_csv_lost_a_row_or_a_value_is_refused_not_complete(cli, damage, message):
-    from minilib.experiments.results import RunRefused, load_runs
+    from minilib.experiments.results import load_runs
+    from minilib.experiments.store import RunRefused
 
     _, results, _ = cli(*RANDOM_RUN)
     results.checkpoint.unlink()  # a fresh clone: no checkpoint to compare the rows with
@@ -406,8 +408,7 @@ def test_an_experiment_the_driver_has_never_heard_of_runs_resumes_and_is_read_ba
     from minilib.experiments.results import load_runs
 
     count = command.Experiment("count", CountConfig, CountRun, help="counts")
-    monkeypatch.setattr(command, "registry", lambda: {"count": count})
-    monkeypatch.setattr(driver, "registry", lambda: {"count": count})
+    monkeypatch.setattr(catalog, "experiments", lambda: {"count": count})
     dirs = ["--budget", "quick", "--results-dir", str(tmp_path / "r"), "--checkpoints-dir", str(tmp_path / "c")]
     driver.main([*dirs, "count", "--seed", "2"])
     driver.main([*dirs, "count", "--seed", "2", "--rows", "5"])  # extended from its checkpoint

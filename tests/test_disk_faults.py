@@ -16,7 +16,7 @@ import pytest
 
 from minilib.__main__ import main
 from minilib.experiments import checkpoints, tabletop
-from minilib.experiments.results import ResultsFile
+from minilib.experiments.store import ResultsFile
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOM_RUN = ["tabletop", "--table", "2d", "--method", "random"]  # 5 rows at the quick budget, in well under a second

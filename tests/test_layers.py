@@ -53,3 +53,51 @@ def test_every_module_imports_only_from_the_layers_below_it(path):
     assert own in LAYERS, f"{relative} is in no layer: add it to minilib/__init__.py's table and to LAYERS"
     upward = {name: LAYERS.get(name) for name in _imported(path) - {own} if LAYERS.get(name, 99) >= LAYERS[own]}
     assert not upward, f"{relative} (layer {LAYERS[own]}) imports from its own layer or above: {upward}"
+
+
+# the experiments package in its own order, bottom to top: a module imports only the package's modules below it
+EXPERIMENTS_ORDER = {
+    "checkpoints": 0,
+    "command": 0,
+    "noisy_mnist": 0,
+    "store": 1,
+    "runs": 2,
+    "atari": 3,
+    "minatar": 3,
+    "noisy_tv": 3,
+    "tabletop": 3,
+    "causes": 4,
+    "sweep": 6,
+    "catalog": 5,
+    "results": 6,
+    "synthesis": 7,
+    "results_text": 8,
+}
+EXPERIMENTS = MINILIB / "experiments"
+
+
+def _package_modules_imported(path: Path) -> set[str]:
+    """The modules of minilib.experiments that `path` imports, where the import statement stands (a function's too)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module == "minilib.experiments":
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("minilib.experiments."):
+            found.add(node.module.split(".")[2])
+        elif isinstance(node, ast.Import):
+            found |= {alias.name.split(".")[2] for alias in node.names if alias.name.startswith("minilib.experiments.")}
+    return found
+
+
+@pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("[!_]*.py")), ids=lambda p: p.stem)
+def test_an_experiments_module_imports_only_the_packages_modules_below_it(path):
+    assert path.stem in EXPERIMENTS_ORDER, f"{path.name} has no place in EXPERIMENTS_ORDER: add it there"
+    upward = {name for name in _package_modules_imported(path) if EXPERIMENTS_ORDER[name] >= EXPERIMENTS_ORDER[path.stem]}
+    assert not upward, f"experiments/{path.name} imports from its own level of the package or above: {upward}"
+
+
+def test_every_module_that_declares_an_experiment_is_in_the_catalog():
+    from minilib.experiments import catalog
+
+    declaring = {p.stem for p in EXPERIMENTS.glob("[!_]*.py") if "\nEXPERIMENT = " in p.read_text()}
+    assert declaring == {module.__name__.rsplit(".", 1)[1] for module in catalog.EXPERIMENT_MODULES}

@@ -15,7 +15,8 @@ from test_disk_faults import refuse_to_open_in
 
 from minilib.__main__ import main
 from minilib.experiments import checkpoints
-from minilib.experiments.results import RESULTS_DIR, ROOT, ResultsFile, RunRefused, load_runs
+from minilib.experiments.results import load_runs
+from minilib.experiments.store import RESULTS_DIR, ROOT, ResultsFile, RunRefused
 
 
 def test_a_complete_manifest_whose_csv_was_deleted_is_refused_by_load_runs_not_skipped(cli, tmp_path):

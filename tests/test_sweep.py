@@ -56,7 +56,7 @@ def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, si
 
 def test_the_tabletop_factors_tune_on_the_tuning_seeds_and_report_fresh_ones_each_run_in_its_setup():
     from minilib.experiments import tabletop
-    from minilib.experiments.results import Run
+    from minilib.experiments.store import Run
 
     def configs(grid):
         return [tabletop.TabletopConfig.from_flags(parser().parse_args(argv), "course") for argv in GRIDS[grid]]
@@ -100,7 +100,8 @@ def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and
     # its PPO-alone arm has the grid's file names: on the grid's seeds it would pass the grid's runs (another commit)
     # for its own
     from minilib.experiments import minatar
-    from minilib.experiments.results import load_runs, same_settings
+    from minilib.experiments.results import load_runs
+    from minilib.experiments.store import same_settings
 
     def seeds(grid):
         return {int(argv[argv.index("--seed") + 1]) for argv in GRIDS[grid]}
@@ -144,34 +145,44 @@ def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_compl
     assert [p.read_text() for p in made] + [p.with_suffix(".json").read_text() for p in made] == before
 
 
-def test_a_sweep_killed_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
-    command = [
-        sys.executable,
-        "-m",
-        "minilib",
-        "--budget",
-        "quick",
-        "--results-dir",
-        str(tmp_path / "r"),
-        "--checkpoints-dir",
-        str(tmp_path / "c"),
-        "sweep",
-        "smoke",
-    ]
+def test_a_sweep_killed_terminated_or_interrupted_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
+    """Three stops of one grid, each mid-run and each resumed by the same command: kill -9 of the sweep's process
+    group, SIGTERM (one line, none of Ray's own), Ctrl-C as from a terminal (one line); then a sweep to the end."""
+    command = sweep_command(tmp_path, "smoke")
     maze_csv = tmp_path / "r" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
-    sweep = subprocess.Popen(command, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 180
-    while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < 2):
-        time.sleep(0.05)
-    os.killpg(sweep.pid, signal.SIGKILL)
-    sweep.wait()
-    time.sleep(1)  # the run's process dies with its Ray worker
-    killed_at = len(rows(maze_csv))
-    assert 2 <= killed_at < 16, "the sweep was not killed mid-run"
+    said_at = {signal.SIGTERM: (143, "terminated"), signal.SIGINT: (130, "stopped")}
+    stopped_at = []
+    for stop in (signal.SIGKILL, signal.SIGTERM, signal.SIGINT):
+        target = (len(rows(maze_csv)) if maze_csv.exists() else 0) + 2  # two rows more than the last stop left
+        sweep = subprocess.Popen(
+            command,
+            cwd=ROOT,
+            start_new_session=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )  # Ctrl-C as from a terminal, even under a background job (which ignores SIGINT, and its children inherit that)
+        deadline = time.time() + 180
+        while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < target):
+            time.sleep(0.05)
+        if stop == signal.SIGKILL:
+            os.killpg(sweep.pid, signal.SIGKILL)
+        else:
+            sweep.send_signal(stop)
+        err = sweep.communicate(timeout=120)[1]
+        time.sleep(1)  # a run's process dies with its Ray worker
+        stopped_at.append(len(rows(maze_csv)))
+        assert target <= stopped_at[-1] < 16, f"the sweep was not stopped mid-run by {stop.name}"
+        if stop in said_at:
+            status, word = said_at[stop]
+            assert sweep.returncode == status and "Traceback" not in err and "SIGTERM received" not in err, err
+            assert err.strip().splitlines()[-1] == f"python -m minilib: {word}; run the same command to resume"
     subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
     manifest = json.loads(maze_csv.with_suffix(".json").read_text())
     assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)] and manifest["status"] == "complete"
-    assert len(manifest["sessions"]) == 2 and manifest["sessions"][1]["from_row"] >= killed_at - 1
+    resumed_from = [session["from_row"] for session in manifest["sessions"][1:]]
+    assert len(resumed_from) == 3 and all(start >= stop - 1 for start, stop in zip(resumed_from, stopped_at))
     assert all(json.loads(p.read_text())["status"] == "complete" for p in (tmp_path / "r").rglob("*.json"))
 
 
@@ -276,41 +287,6 @@ def test_the_makefiles_cluster_line_gives_the_sweep_its_address_and_the_runs_the
     for_runs = _take_own_options(args)
     assert args.address == "10.0.0.1:6379" and "--address" not in for_runs
     assert for_runs == ([] if target == "noisy-tv-results" else ["--steps", "300000"])
-
-
-def test_ctrl_c_stops_a_sweep_with_one_line_and_the_same_command_completes_it(tmp_path):
-    command = sweep_command(tmp_path, "smoke")
-    maze_csv = tmp_path / "r" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv"
-    sweep = subprocess.Popen(
-        command,
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )  # as from a terminal, even under a background job (which ignores SIGINT, and its children inherit that)
-    deadline = time.time() + 180
-    while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < 2):
-        time.sleep(0.05)
-    sweep.send_signal(signal.SIGINT)
-    err = sweep.communicate(timeout=120)[1]
-    assert sweep.returncode == 130 and "Traceback" not in err
-    assert err.strip().splitlines()[-1] == "python -m minilib: stopped; run the same command to resume"
-    subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
-    assert [r["update"] for r in rows(maze_csv)] == [str(u) for u in range(1, 17)]
-
-
-def test_sigterm_stops_a_sweep_with_one_line_and_none_of_rays_own(tmp_path):
-    sweep = subprocess.Popen(
-        sweep_command(tmp_path, "smoke"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
-    deadline = time.time() + 180  # until the runs go (Ray is up): how they stop and resume is Ctrl-C's test
-    while time.time() < deadline and not any((tmp_path / "r").rglob("*.csv")):
-        time.sleep(0.05)
-    sweep.send_signal(signal.SIGTERM)
-    err = sweep.communicate(timeout=120)[1]
-    assert sweep.returncode == 143 and "Traceback" not in err and "SIGTERM received" not in err, err
-    assert err.strip().splitlines()[-1] == "python -m minilib: terminated; run the same command to resume"
 
 
 @pytest.mark.parametrize("server", ["http", "silent"])

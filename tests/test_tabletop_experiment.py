@@ -7,7 +7,8 @@ import torch
 from minilib import explorers
 from minilib.__main__ import main
 from minilib.experiments import tabletop
-from minilib.experiments.results import Run, load_runs, plain, same_settings
+from minilib.experiments.results import load_runs
+from minilib.experiments.store import Run, plain, same_settings
 
 
 def test_bad_tabletop_configs_name_the_valid_choices():

@@ -99,9 +99,33 @@ def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, s
     return random_agent_scores(AtariVector(game, n_episodes, sticky), seed)
 
 
+# seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept
+ATARI_SEEDS, ENDURO_SEEDS = (2, 3, 4), (1, 2)
+ATARI_RUNS = [
+    (g, r, sticky, s)
+    for g in ("Breakout", "Pong")
+    for sticky in ("--sticky", "--no-sticky")
+    for r in ("disagreement", "prediction_error")
+    for s in ATARI_SEEDS
+] + [("Breakout", r, "--sticky", s) for r in ("icm", "dropout_disagreement") for s in ATARI_SEEDS]
+
+# the grids of runs that `python -m minilib sweep <grid>` makes (the Makefile's targets)
+GRIDS: dict[str, list[list[str]]] = {
+    # notebook 03: the ALE runs, Breakout and Pong x sticky on/off x both rewards, and ICM and dropout disagreement on
+    # sticky Breakout, seeds 2-4 (the Makefile adds --frames)
+    "atari": [["atari", "--game", g, "--reward", r, sticky, "--seed", str(s)] for g, r, sticky, s in ATARI_RUNS],
+    # notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
+    "enduro": [
+        ["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
+        for c in ("0", "1")
+        for s in ENDURO_SEEDS
+    ],
+}
+
 EXPERIMENT = command.Experiment(
     "atari",
     AtariConfig,
     AtariRun,
     help="PPO with one intrinsic reward alone on an Atari game; the score is logged, never rewarded",
+    grids=GRIDS,
 )

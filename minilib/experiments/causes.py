@@ -40,12 +40,13 @@ from minilib.experiments.minatar import (
     MinAtarConfig,
     MinAtarRun,
     changed_from_grid,
+    course_runs,
     final_score,
     first_steps,
     scoring_reward_ratio,
     window_score,
 )
-from minilib.experiments.results import Run, load_runs
+from minilib.experiments.store import Run
 
 PRIMARY_WINDOW = (GRID_STEPS - CAUSES_WINDOW, GRID_STEPS)  # each claim's one primary test: the runs' last window
 MARGIN_SHARE = 0.1  # H2's "as good as": within this share of the gap between a random agent and the better arm
@@ -53,9 +54,8 @@ MARGIN_SHARE = 0.1  # H2's "as good as": within this share of the gap between a 
 
 def causes_runs(results_dir: Path | None = None, seeds: tuple[int, ...] = CAUSES_SEEDS) -> list[Run]:
     """Notebook 09's complete runs on `seeds` from data/results/causes/ (every setting), each cut at GRID_STEPS."""
-    runs = load_runs(
-        "minatar",
-        results_dir=Path(results_dir or CAUSES_RESULTS_DIR),
+    runs = course_runs(
+        Path(results_dir or CAUSES_RESULTS_DIR),
         game=SCALE_GAMES,
         reward=COMPARED_REWARDS,
         seed=seeds,

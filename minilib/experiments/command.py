@@ -1,7 +1,7 @@
 """What an experiment declares to be run from the command line: its flags, its config from them, its run.
 
 An experiment module of this package that defines `EXPERIMENT = Experiment(...)` is a command of
-`python -m minilib` (found by `registry()`), with its results in data/results/<name>/<budget>/. Its config
+`python -m minilib` (found by `catalog.experiments()`), with its results in data/results/<name>/<budget>/. Its config
 dataclass declares the flags (`add_flags`), builds itself from them (`from_flags`) and names the run
 (`run_name`); the run class makes the rows. The driver, `minilib.__main__`, knows none of them by name.
 
@@ -13,10 +13,8 @@ grid's other runs; the command line offers the few that a grid varies, each with
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
-import pkgutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -32,26 +30,7 @@ class Experiment:
     config: Any  # the config dataclass
     run: Callable[[Any], Any]  # config -> ResumableRun
     help: str
-
-
-def registry() -> dict[str, Experiment]:
-    """Every experiment of this package's modules, by name."""
-    import minilib.experiments as package
-
-    found = {}
-    for module in pkgutil.iter_modules(package.__path__):
-        experiment = getattr(importlib.import_module(f"{package.__name__}.{module.name}"), "EXPERIMENT", None)
-        if isinstance(experiment, Experiment):
-            found[experiment.name] = experiment
-    return dict(sorted(found.items()))
-
-
-def experiment(name: str) -> Experiment:
-    """The experiment called `name`; an unknown name is a ValueError naming the known ones."""
-    known = registry()
-    if name not in known:
-        raise ValueError(f"unknown experiment {name!r}: choose one of {', '.join(known)}")
-    return known[name]
+    grids: dict[str, list[list[str]]] = field(default_factory=dict)  # `python -m minilib sweep <grid>`: each a list of argv
 
 
 def at_least(low: int, high: int | None = None) -> Callable[[str], int]:

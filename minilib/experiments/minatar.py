@@ -24,8 +24,8 @@ from minilib import ppo, statistics
 from minilib.envs.minatar import GAMES, STICKY_PROBABILITY, make_minatar, minatar_game
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
-from minilib.experiments.results import RESULTS_DIR, Run, load_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
+from minilib.experiments.store import RESULTS_DIR, Run, read_runs
 from minilib.normalize import REWARD_NORMS
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
@@ -191,14 +191,6 @@ class MinAtarRun(PPORun):
         envs = make_vector_env(partial(make_minatar, config.game, config.sticky_probability), ppo_config.n_envs)
         obs_shape, n_actions = envs.single_observation_space.shape, envs.single_action_space.n
         super().__init__(config, ppo.PPOTrainer(envs, ppo_config, reward_builder(config, obs_shape, n_actions)))
-
-
-EXPERIMENT = command.Experiment(
-    "minatar",
-    MinAtarConfig,
-    MinAtarRun,
-    help="PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded",
-)
 
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, seed: int = 0) -> np.ndarray:
@@ -456,11 +448,17 @@ def first_steps(runs: list[Run], steps: int) -> list[Run]:
     return cut
 
 
+def course_runs(results_dir: Path | None = None, **where) -> list[Run]:
+    """The complete MinAtar runs of the course budget in `results_dir` (default data/results/) whose config matches
+    `where` (`Run.matches`), as `results.load_runs("minatar", ...)` reads them."""
+    return read_runs(EXPERIMENT.name, MinAtarConfig, "course", results_dir, **where)
+
+
 def grid_runs() -> list[Run]:
     """Notebook 03's grid (REPORTED_SEEDS, PPO alone, asked for an episode's final observation) from
     data/results/minatar/, each run cut at the grid's length (`first_steps`): its Space Invaders and Breakout runs go
     on to 2,000,896 steps, and the grid's verdicts stay the ones made at GRID_STEPS."""
-    runs = load_runs("minatar", seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
+    runs = course_runs(seed=REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final")
     return first_steps([run for run in runs if not run.config.varied()], GRID_STEPS)
 
 
@@ -470,9 +468,8 @@ def scale_runs(results_dir: Path | None = None) -> list[Run]:
     Unless each of the 40 is there once and complete at that length it raises, naming the first missing or doubled
     run, so that a curve is never read off part of the seeds."""
     folder = Path(results_dir or SCALE_RESULTS_DIR)
-    runs = load_runs(
-        "minatar",
-        results_dir=folder,
+    runs = course_runs(
+        folder,
         game=SCALE_GAMES,
         reward=COMPARED_REWARDS,
         seed=REPORTED_SEEDS,
@@ -492,3 +489,120 @@ def scale_runs(results_dir: Path | None = None) -> list[Run]:
                 f"{'sticky' if sticky else 'no sticky'} seed {seed}: make minatar-scale-results makes the missing ones"
             )
     return first_steps(runs, SCALE_STEPS)
+
+
+def _flag(setting: str, value) -> list[str]:
+    return [f"--{setting.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
+
+
+def _causes(sticky: str, seeds, *flags: str, rewards=COMPARED_REWARDS) -> list[list[str]]:
+    """Notebook 09's runs of one setting: the scale curve's games x `rewards` (both unless told) x `seeds`."""
+    return [
+        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s), *flags]
+        for g in SCALE_GAMES
+        for r in rewards
+        for s in seeds
+    ]
+
+
+# the grids of runs that `python -m minilib sweep <grid>` makes (the Makefile's targets)
+GRIDS: dict[str, list[list[str]]] = {
+    # notebook 03: MinAtar, the sanity check and the sticky test on three games (seeds 1-5), then ICM and dropout
+    # disagreement on sticky Breakout; the longest (Freeway's) first
+    "minatar": [
+        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
+        for g in reversed(CLAIM_GAMES)
+        for sticky in ("--sticky", "--no-sticky")
+        for r in ("disagreement", "prediction_error")
+        for s in REPORTED_SEEDS
+    ]
+    + [
+        ["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
+        for r in ("icm", "dropout_disagreement")
+        for s in REPORTED_SEEDS
+    ]
+    # prediction error asked to predict the reset observation at an episode's end, as the authors' code does
+    + [
+        [
+            "minatar",
+            "--game",
+            "breakout",
+            "--reward",
+            "prediction_error",
+            sticky,
+            "--seed",
+            str(s),
+            "--episode-end-target",
+            "reset",
+        ]
+        for sticky in ("--sticky", "--no-sticky")
+        for s in REPORTED_SEEDS
+    ],
+    # notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, made again from their start
+    # to --steps into a results folder of their own (the Makefile's minatar-scale-results), so the grid keeps its runs
+    "minatar-scale": [
+        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
+        for g in SCALE_GAMES
+        for s in REPORTED_SEEDS
+        for sticky in ("--sticky", "--no-sticky")
+        for r in ("disagreement", "prediction_error")
+    ],
+    # notebook 09, why disagreement scores lower where nothing is random (the Makefile's minatar-causes-results, into
+    # data/results/causes/): the grid's settings on fresh seeds, sticky off first ...
+    "minatar-causes": _causes("--no-sticky", CAUSES_SEEDS) + _causes("--sticky", CAUSES_SEEDS),
+    # ... H1's decisive test, the forward models narrower and wider on the same seeds, sticky off ...
+    "minatar-causes-fit": [
+        argv
+        for width in FIT_WIDTHS
+        if width != MinAtarConfig.for_budget("course").forward_hidden
+        for argv in _causes("--no-sticky", CAUSES_SEEDS, "--forward-hidden", str(width))
+    ],
+    # ... and H2's tuning: each reward's settings one at a time on the tuning seeds, sticky off
+    "minatar-causes-tuning": _causes("--no-sticky", CAUSES_TUNING_SEEDS)
+    + [
+        argv
+        for setting, values in TUNING_GRID.items()
+        for value in values[1:]
+        for argv in _causes("--no-sticky", CAUSES_TUNING_SEEDS, *_flag(setting, value))
+    ],
+    # ... the ablation of the pull: prediction error flattened on the scoring transitions, the same seeds, sticky off ...
+    "minatar-causes-ablation": _causes(
+        "--no-sticky", CAUSES_SEEDS, "--scoring-reward", "flattened", rewards=("prediction_error",)
+    ),
+    # ... then each reward's tuned arm on the fresh seeds, sticky off, with the flags of the values that differ from the
+    # grid's (an arm whose choice is the grid's is the grid's runs, already made)
+    "minatar-causes-tuned": [
+        argv
+        for reward, settings in TUNED_SETTINGS.items()
+        for argv in _causes(
+            "--no-sticky",
+            CAUSES_SEEDS,
+            *(flag for setting, value in changed_from_grid(settings).items() for flag in _flag(setting, value)),
+            rewards=(reward,),
+        )
+    ],
+    # notebook 06: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
+    # sticky, fresh seeds 6-10, the term at weight 1 and at the tuned weight, and PPO alone (all at one commit; the
+    # Makefile adds --steps)
+    "minatar-differentiable": [
+        ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
+        for g in DIFFERENTIABLE_GAMES
+        for c in (1.0, TUNED_DIFFERENTIABLE_COEF, 0.0)
+        for s in DIFFERENTIABLE_SEEDS
+    ],
+    # notebook 06: the term's weight, tuned on seed 0 of both games (best_differentiable_coef)
+    "minatar-differentiable-tuning": [
+        ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
+        for g in DIFFERENTIABLE_GAMES
+        for c in DIFFERENTIABLE_WEIGHTS
+        for s in DIFFERENTIABLE_TUNING_SEEDS
+    ],
+}
+
+EXPERIMENT = command.Experiment(
+    "minatar",
+    MinAtarConfig,
+    MinAtarRun,
+    help="PPO with one intrinsic reward alone on a MinAtar game; the score is logged, never rewarded",
+    grids=GRIDS,
+)

@@ -20,8 +20,8 @@ from minilib import ppo, rewards, statistics
 from minilib.envs.noisy_tv_maze import REMOTE, NoisyTVMaze
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
-from minilib.experiments.results import Run
 from minilib.experiments.runs import PPOExperimentConfig, PPORun, reward_builder
+from minilib.experiments.store import Run
 from minilib.normalize import observation_mean_std
 from minilib.seeding import seed_everything
 
@@ -159,14 +159,6 @@ class NoisyTVRun(PPORun):
         return {"visits": self.visits().tolist()}
 
 
-EXPERIMENT = command.Experiment(
-    "noisy_tv",
-    NoisyTVConfig,
-    NoisyTVRun,
-    help="PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update",
-)
-
-
 def random_agent_probe(
     config: NoisyTVConfig, n_updates: int = 150, batch_size: int = 256, every: int = 5
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -287,3 +279,23 @@ def claims(runs: list[Run]) -> dict[str, tuple[statistics.Interval, str]]:
     found = {name: (interval, interval.above()) for name, interval in above.items()}
     found |= {name: (interval, interval.within(ABOUT_AS_WELL)) for name, interval in within.items()}
     return found
+
+
+# the grids of runs that `python -m minilib sweep <grid>` makes (the Makefile's targets)
+GRIDS: dict[str, list[list[str]]] = {
+    # notebook 02: the five rewards, with and without the TV, seeds 0-4
+    "noisy-tv": [
+        ["noisy_tv", "--reward", r, tv, "--seed", str(s)]
+        for r in rewards.REWARDS
+        for tv in ("--tv", "--no-tv")
+        for s in range(5)
+    ],
+}
+
+EXPERIMENT = command.Experiment(
+    "noisy_tv",
+    NoisyTVConfig,
+    NoisyTVRun,
+    help="PPO with one intrinsic reward in the noisy-TV maze; one CSV row per PPO update",
+    grids=GRIDS,
+)

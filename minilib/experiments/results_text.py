@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from minilib.experiments import synthesis
-from minilib.experiments.results import RESULTS_DIR
+from minilib.experiments.store import RESULTS_DIR
 
 REPO = RESULTS_DIR.parents[1]
 BEGIN, END = "<!-- {} written by `make results-text` from the runs: do not edit by hand -->", "<!-- end of the {} -->"

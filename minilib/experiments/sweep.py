@@ -29,190 +29,27 @@ from typing import Callable
 
 from tqdm.auto import tqdm
 
-from minilib import rewards
-from minilib.experiments import minatar, tabletop
+from minilib.experiments import catalog
 from minilib.experiments.command import gpu_share
-from minilib.experiments.results import RunRefused
-from minilib.experiments.tabletop import METHODS, POLICY_STEPS_GRID, REPORTED_SEEDS, TUNING_SEEDS
+from minilib.experiments.store import RunRefused
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _tabletop(table: str, method: str, seed: int, *flags: str) -> list[str]:
-    """One tabletop run of the sweeps: 1,000 samples, as every committed tabletop run."""
-    return ["tabletop", "--table", table, "--method", method, "--seed", str(seed), "--samples", "1000", *flags]
-
-
-def _flag(setting: str, value) -> list[str]:
-    return [f"--{setting.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
-
-
-def _causes(sticky: str, seeds, *flags: str, rewards=minatar.COMPARED_REWARDS) -> list[list[str]]:
-    """Notebook 09's runs of one setting: the scale curve's games x `rewards` (both unless told) x `seeds`."""
-    return [
-        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s), *flags]
-        for g in minatar.SCALE_GAMES
-        for r in rewards
-        for s in seeds
-    ]
-
-
-# seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept
-ATARI_SEEDS, ENDURO_SEEDS = (2, 3, 4), (1, 2)
-ATARI_RUNS = [
-    (g, r, sticky, s)
-    for g in ("Breakout", "Pong")
-    for sticky in ("--sticky", "--no-sticky")
-    for r in ("disagreement", "prediction_error")
-    for s in ATARI_SEEDS
-] + [("Breakout", r, "--sticky", s) for r in ("icm", "dropout_disagreement") for s in ATARI_SEEDS]
-
+# a few short runs, to try a machine or a cluster before a long sweep: the sweep's own grid; every other is an
+# experiment's (`command.Experiment.grids`), beside its command
+SMOKE = [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)] + [
+    ["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]
+]
 GRIDS: dict[str, list[list[str]]] = {
-    # notebook 02: the five rewards, with and without the TV, seeds 0-4
-    "noisy-tv": [
-        ["noisy_tv", "--reward", r, tv, "--seed", str(s)]
-        for r in rewards.REWARDS
-        for tv in ("--tv", "--no-tv")
-        for s in range(5)
-    ],
-    # notebook 03: the ALE runs, Breakout and Pong x sticky on/off x both rewards, and ICM and dropout disagreement on
-    # sticky Breakout, seeds 2-4 (the Makefile adds --frames)
-    "atari": [["atari", "--game", g, "--reward", r, sticky, "--seed", str(s)] for g, r, sticky, s in ATARI_RUNS],
-    # notebook 03: MinAtar, the sanity check and the sticky test on three games (seeds 1-5), then ICM and dropout
-    # disagreement on sticky Breakout; the longest (Freeway's) first
-    "minatar": [
-        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
-        for g in reversed(minatar.CLAIM_GAMES)
-        for sticky in ("--sticky", "--no-sticky")
-        for r in ("disagreement", "prediction_error")
-        for s in minatar.REPORTED_SEEDS
-    ]
-    + [
-        ["minatar", "--game", "breakout", "--reward", r, "--sticky", "--seed", str(s)]
-        for r in ("icm", "dropout_disagreement")
-        for s in minatar.REPORTED_SEEDS
-    ]
-    # prediction error asked to predict the reset observation at an episode's end, as the authors' code does
-    + [
-        [
-            "minatar",
-            "--game",
-            "breakout",
-            "--reward",
-            "prediction_error",
-            sticky,
-            "--seed",
-            str(s),
-            "--episode-end-target",
-            "reset",
-        ]
-        for sticky in ("--sticky", "--no-sticky")
-        for s in minatar.REPORTED_SEEDS
-    ],
-    # notebook 08's scale curve: the grid's Space Invaders and Breakout runs of both rewards, made again from their start
-    # to --steps into a results folder of their own (the Makefile's minatar-scale-results), so the grid keeps its runs
-    "minatar-scale": [
-        ["minatar", "--game", g, "--reward", r, sticky, "--seed", str(s)]
-        for g in minatar.SCALE_GAMES
-        for s in minatar.REPORTED_SEEDS
-        for sticky in ("--sticky", "--no-sticky")
-        for r in ("disagreement", "prediction_error")
-    ],
-    # notebook 09, why disagreement scores lower where nothing is random (the Makefile's minatar-causes-results, into
-    # data/results/causes/): the grid's settings on fresh seeds, sticky off first ...
-    "minatar-causes": _causes("--no-sticky", minatar.CAUSES_SEEDS) + _causes("--sticky", minatar.CAUSES_SEEDS),
-    # ... H1's decisive test, the forward models narrower and wider on the same seeds, sticky off ...
-    "minatar-causes-fit": [
-        argv
-        for width in minatar.FIT_WIDTHS
-        if width != minatar.MinAtarConfig.for_budget("course").forward_hidden
-        for argv in _causes("--no-sticky", minatar.CAUSES_SEEDS, "--forward-hidden", str(width))
-    ],
-    # ... and H2's tuning: each reward's settings one at a time on the tuning seeds, sticky off
-    "minatar-causes-tuning": _causes("--no-sticky", minatar.CAUSES_TUNING_SEEDS)
-    + [
-        argv
-        for setting, values in minatar.TUNING_GRID.items()
-        for value in values[1:]
-        for argv in _causes("--no-sticky", minatar.CAUSES_TUNING_SEEDS, *_flag(setting, value))
-    ],
-    # ... the ablation of the pull: prediction error flattened on the scoring transitions, the same seeds, sticky off ...
-    "minatar-causes-ablation": _causes(
-        "--no-sticky", minatar.CAUSES_SEEDS, "--scoring-reward", "flattened", rewards=("prediction_error",)
-    ),
-    # ... then each reward's tuned arm on the fresh seeds, sticky off, with the flags of the values that differ from the
-    # grid's (an arm whose choice is the grid's is the grid's runs, already made)
-    "minatar-causes-tuned": [
-        argv
-        for reward, settings in minatar.TUNED_SETTINGS.items()
-        for argv in _causes(
-            "--no-sticky",
-            minatar.CAUSES_SEEDS,
-            *(flag for setting, value in minatar.changed_from_grid(settings).items() for flag in _flag(setting, value)),
-            rewards=(reward,),
-        )
-    ],
-    # notebook 06: the paper's Enduro experiment, PPO on disagreement alone and with the differentiable term
-    "enduro": [
-        ["atari", "--game", "Enduro", "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", c]
-        for c in ("0", "1")
-        for s in ENDURO_SEEDS
-    ],
-    # notebook 06: the same comparison on MinAtar, where 300,000 steps leave the random agent's score: two claim games,
-    # sticky, fresh seeds 6-10, the term at weight 1 and at the tuned weight, and PPO alone (all at one commit; the
-    # Makefile adds --steps)
-    "minatar-differentiable": [
-        ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
-        for g in minatar.DIFFERENTIABLE_GAMES
-        for c in (1.0, minatar.TUNED_DIFFERENTIABLE_COEF, 0.0)
-        for s in minatar.DIFFERENTIABLE_SEEDS
-    ],
-    # notebook 06: the term's weight, tuned on seed 0 of both games (minatar.best_differentiable_coef)
-    "minatar-differentiable-tuning": [
-        ["minatar", "--game", g, "--reward", "disagreement", "--sticky", "--seed", str(s), "--differentiable-coef", f"{c:g}"]
-        for g in minatar.DIFFERENTIABLE_GAMES
-        for c in minatar.DIFFERENTIABLE_WEIGHTS
-        for s in minatar.DIFFERENTIABLE_TUNING_SEEDS
-    ],
-    # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
-    "tabletop-tuning": [
-        _tabletop("2d", m, s, "--policy-steps", str(n))
-        for n in sorted(POLICY_STEPS_GRID, reverse=True)
-        for m in tabletop.STEPS_TUNED_METHODS
-        for s in TUNING_SEEDS
-    ]
-    + [_tabletop("2d", "random", s, "--policy-steps", "1") for s in TUNING_SEEDS],
-    # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
-    "tabletop-results": [_tabletop(t, m, s) for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
-    # notebook 07, is the verdict the method or the setup: the plain REINFORCE's learning rate (tabletop.LR_POLICY) on
-    # seeds 0-2 of the 2D table; its fresh seeds, a method of the course's setup, are tabletop-results' on both tables
-    "tabletop-plain-tuning": [
-        _tabletop("2d", "reinforce_plain", s, "--lr-policy", f"{lr:g}") for lr in tabletop.LR_POLICY_GRID for s in TUNING_SEEDS
-    ],
-    # ... each new setup's policy steps (tabletop.SETUP_POLICY_STEPS) on seeds 0-2 of the 2D table, the costliest first
-    "tabletop-setups-tuning": [
-        _tabletop("2d", m, s, *tabletop.setup_flags(setup), "--policy-steps", str(n))
-        for setup in ("large_actions", "random_features")
-        for m in tabletop.SETUP_TUNED[setup]
-        for n in sorted(POLICY_STEPS_GRID, reverse=True)
-        for s in TUNING_SEEDS
-    ],
-    # ... and on the fresh seeds 3-7 each new setup's methods at their tuned steps
-    "tabletop-setups": [
-        _tabletop("2d", m, s, *tabletop.setup_flags(setup), "--policy-steps", str(tabletop.setup_policy_steps(setup, m)))
-        for setup in ("large_actions", "random_features")
-        for m in tabletop.SETUP_METHODS[setup]
-        for s in REPORTED_SEEDS
-    ],
-    # a few short runs, to try a machine or a cluster before a long sweep
-    "smoke": [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)]
-    + [["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]],
+    **{name: runs for experiment in catalog.experiments().values() for name, runs in experiment.grids.items()},
+    "smoke": SMOKE,
 }
 
 
 def _die_with_the_task() -> None:
     """In the run's process, before it starts: be killed when the Ray worker that started it dies (Linux), so
-    that a killed sweep leaves no run going on alone (a killed run loses no row: see results.py)."""
+    that a killed sweep leaves no run going on alone (a killed run loses no row: see store.py)."""
     if sys.platform == "linux":
         ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
@@ -371,7 +208,7 @@ def check_resources(address: str | None, resources: dict, gpus_per_run: float) -
 
 def add_flags(parser: argparse.ArgumentParser) -> None:
     """The command line of `python -m minilib sweep`."""
-    parser.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (see minilib/experiments/sweep.py)")
+    parser.add_argument("grid", choices=sorted(GRIDS), help="the grid of runs (each experiment's GRIDS, beside its command)")
     _add_own_options(parser)
     parser.add_argument(
         "extra", nargs=argparse.REMAINDER, help="after --: options added to every run, e.g. -- --frames 4000000"

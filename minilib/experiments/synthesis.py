@@ -23,7 +23,7 @@ from functools import cache
 import numpy as np
 
 from minilib import statistics
-from minilib.experiments import atari, minatar, noisy_mnist, noisy_tv, sweep, tabletop
+from minilib.experiments import atari, minatar, noisy_mnist, noisy_tv, tabletop
 from minilib.experiments.results import RESULTS_DIR, load_runs
 
 RATE_MARGIN = noisy_tv.ABOUT_AS_WELL  # a tenth of the steps, episodes or touches
@@ -117,7 +117,7 @@ def _score_verdicts(runs, games, suite: str, notebook: str) -> list[Verdict]:
 def _games() -> list[Verdict]:
     grid = minatar.grid_runs()
     verdicts = _score_verdicts(grid, minatar.CLAIM_GAMES, "MinAtar", "03")
-    ale = load_runs("atari", game=("Breakout", "Pong"), seed=sweep.ATARI_SEEDS, differentiable_coef=0.0)
+    ale = load_runs("atari", game=("Breakout", "Pong"), seed=atari.ATARI_SEEDS, differentiable_coef=0.0)
     verdicts += _score_verdicts(ale, ("Breakout", "Pong"), "ALE", "03")
     mechanism = minatar.mechanism_claims(grid, games=minatar.CLAIM_GAMES)
     last = list(mechanism)[-1]  # the primary window
@@ -187,7 +187,7 @@ def _tabletop() -> list[Verdict]:
 
 def _ppo_term() -> list[Verdict]:
     enduro = {
-        coef: load_runs("atari", game="Enduro", differentiable_coef=coef, seed=sweep.ENDURO_SEEDS) for coef in (0.0, 1.0)
+        coef: load_runs("atari", game="Enduro", differentiable_coef=coef, seed=atari.ENDURO_SEEDS) for coef in (0.0, 1.0)
     }
     weights = (0.0, 1.0, minatar.TUNED_DIFFERENTIABLE_COEF)
     runs = {

@@ -38,8 +38,8 @@ from minilib.ensemble import ForwardEnsemble
 from minilib.envs.tabletop import MIN_SIZE
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
-from minilib.experiments.results import Run
 from minilib.experiments.runs import ResumableRun
+from minilib.experiments.store import Run
 from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import derived_seeds, seed_everything
 
@@ -717,9 +717,49 @@ def plain_claims(runs: list[Run]) -> dict[tuple[str, str], tuple[statistics.Inte
     return claims
 
 
+def _tabletop(table: str, method: str, seed: int, *flags: str) -> list[str]:
+    """One tabletop run of the sweeps: 1,000 samples, as every committed tabletop run."""
+    return ["tabletop", "--table", table, "--method", method, "--seed", str(seed), "--samples", "1000", *flags]
+
+
+# the grids of runs that `python -m minilib sweep <grid>` makes (the Makefile's targets)
+GRIDS: dict[str, list[list[str]]] = {
+    # notebook 04: the tuning of the policy steps a round on seeds 0-2 of the 2D table, the longest runs first
+    "tabletop-tuning": [
+        _tabletop("2d", m, s, "--policy-steps", str(n))
+        for n in sorted(POLICY_STEPS_GRID, reverse=True)
+        for m in STEPS_TUNED_METHODS
+        for s in TUNING_SEEDS
+    ]
+    + [_tabletop("2d", "random", s, "--policy-steps", "1") for s in TUNING_SEEDS],
+    # notebook 04: every method at its tuned steps on the fresh seeds 3-7 of both tables
+    "tabletop-results": [_tabletop(t, m, s) for t in ("3d", "2d") for m in METHODS for s in REPORTED_SEEDS],
+    # notebook 07, is the verdict the method or the setup: the plain REINFORCE's learning rate (LR_POLICY) on
+    # seeds 0-2 of the 2D table; its fresh seeds, a method of the course's setup, are tabletop-results' on both tables
+    "tabletop-plain-tuning": [
+        _tabletop("2d", "reinforce_plain", s, "--lr-policy", f"{lr:g}") for lr in LR_POLICY_GRID for s in TUNING_SEEDS
+    ],
+    # ... each new setup's policy steps (SETUP_POLICY_STEPS) on seeds 0-2 of the 2D table, the costliest first
+    "tabletop-setups-tuning": [
+        _tabletop("2d", m, s, *setup_flags(setup), "--policy-steps", str(n))
+        for setup in ("large_actions", "random_features")
+        for m in SETUP_TUNED[setup]
+        for n in sorted(POLICY_STEPS_GRID, reverse=True)
+        for s in TUNING_SEEDS
+    ],
+    # ... and on the fresh seeds 3-7 each new setup's methods at their tuned steps
+    "tabletop-setups": [
+        _tabletop("2d", m, s, *setup_flags(setup), "--policy-steps", str(setup_policy_steps(setup, m)))
+        for setup in ("large_actions", "random_features")
+        for m in SETUP_METHODS[setup]
+        for s in REPORTED_SEEDS
+    ],
+}
+
 EXPERIMENT = command.Experiment(
     "tabletop",
     TabletopConfig,
     TabletopRun,
     help="One exploring method on a tabletop; one CSV row per logged block of samples, the held-out test at the end",
+    grids=GRIDS,
 )
