@@ -23,8 +23,10 @@ from tqdm.auto import tqdm
 from minilib import budget
 from minilib.experiments import catalog, sweep
 from minilib.experiments.command import Experiment, folder
+from minilib.experiments.files import RunRefused
 from minilib.experiments.runs import ResumableRun
-from minilib.experiments.store import ResultsFile, RunRefused, settings_differences
+from minilib.experiments.settings import settings_differences
+from minilib.experiments.store import ResultsFile
 
 
 class Stopped(Exception):

@@ -274,22 +274,22 @@ def test_without_sticky_actions_episodes_start_with_up_to_30_seeded_no_ops_and_w
 
 
 def test_the_atari_experiment_starts_its_sticky_off_episodes_with_no_ops_and_old_runs_read_back_without():
-    from minilib.experiments import store
+    from minilib.experiments import settings
     from minilib.experiments.atari import AtariConfig, AtariRun
 
     run = AtariRun(AtariConfig.for_budget("quick", game="Freeway", reward="prediction_error", sticky=False))
     assert run.trainer.envs.settings[-1] is True
     assert len({o.tobytes() for o in run.trainer.obs}) > 1  # the trainer's envs start apart
-    made = store.plain(run.config)
+    made = settings.plain(run.config)
     del made["noop_starts"]
-    assert store._rebuilt(AtariConfig, made).noop_starts is False
+    assert settings.rebuilt(AtariConfig, made).noop_starts is False
 
 
 def test_a_game_named_any_way_ale_knows_is_one_run_in_one_folder():
     """`ALE/Breakout-v5` would otherwise name a run inside a folder `ale/`, and `breakout` after `Breakout` would be
     refused as other settings: the name is made ALE's own once, in the config."""
     from minilib.experiments.atari import AtariConfig
-    from minilib.experiments.store import plain, same_settings
+    from minilib.experiments.settings import plain, same_settings
 
     configs = [AtariConfig.for_budget("quick", game=name) for name in ("Breakout", "breakout", "ALE/Breakout-v5")]
     assert {config.game for config in configs} == {"Breakout"}

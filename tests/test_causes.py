@@ -13,8 +13,8 @@ import pytest
 
 from minilib import normalize, ppo, statistics
 from minilib.experiments import causes, minatar
+from minilib.experiments.finished import Run
 from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
-from minilib.experiments.store import Run
 from minilib.visits import StateVisits, state_digests
 
 

@@ -15,9 +15,10 @@ import torch
 
 from minilib.__main__ import main
 from minilib.experiments import catalog, command, sweep
+from minilib.experiments.files import RunRefused
 from minilib.experiments.results import load_runs
 from minilib.experiments.runs import ResumableRun
-from minilib.experiments.store import ResultsFile, RunRefused
+from minilib.experiments.store import ResultsFile
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOM_RUN = ["tabletop", "--table", "2d", "--method", "random"]
@@ -262,7 +263,7 @@ def test_a_run_made_before_a_config_field_was_added_is_complete_while_the_field_
     # a fresh clone's `make minatar-results` after MinAtarConfig gained differentiable_coef: its runs are not redone
     from dataclasses import dataclass
 
-    from minilib.experiments.store import same_settings
+    from minilib.experiments.settings import same_settings
 
     _, results, _ = cli(*RANDOM_RUN)
     results.checkpoint.unlink()
@@ -326,8 +327,8 @@ def test_a_csv_that_cannot_be_read_is_one_line_naming_it(cli, damage, message):
     ],
 )
 def test_a_complete_run_whose_csv_lost_a_row_or_a_value_is_refused_not_complete(cli, damage, message):
+    from minilib.experiments.files import RunRefused
     from minilib.experiments.results import load_runs
-    from minilib.experiments.store import RunRefused
 
     _, results, _ = cli(*RANDOM_RUN)
     results.checkpoint.unlink()  # a fresh clone: no checkpoint to compare the rows with

@@ -10,9 +10,9 @@ import minilib.envs
 from minilib import statistics
 from minilib.envs.minatar import make_minatar
 from minilib.experiments import minatar
+from minilib.experiments.finished import Run
 from minilib.experiments.minatar import MinAtarConfig, MinAtarRun
 from minilib.experiments.results import load_runs
-from minilib.experiments.store import Run
 from minilib.seeding import has_fast_bf16
 
 

@@ -157,12 +157,12 @@ def test_the_experiments_forward_models_start_as_the_authors_dense_layers(reward
 
 
 def test_the_runs_made_before_the_init_was_a_setting_read_back_as_pytorchs():
-    from minilib.experiments import store
+    from minilib.experiments import settings
     from minilib.experiments.minatar import MinAtarConfig
 
-    made = store.plain(MinAtarConfig.for_budget("course", game="breakout"))
+    made = settings.plain(MinAtarConfig.for_budget("course", game="breakout"))
     del made["forward_init"]  # a manifest written before the field existed
-    assert store._rebuilt(MinAtarConfig, made).forward_init == "pytorch"
-    assert not store.same_settings(made, MinAtarConfig.for_budget("course", game="breakout"))
+    assert settings.rebuilt(MinAtarConfig, made).forward_init == "pytorch"
+    assert not settings.same_settings(made, MinAtarConfig.for_budget("course", game="breakout"))
     with pytest.raises(ValueError, match="choose one of glorot, pytorch"):
         MinAtarConfig.for_budget("course", game="breakout", forward_init="xavier")

@@ -11,7 +11,7 @@ import pytest
 
 from minilib.envs.noisy_tv_maze import ACTIONS, AGENT, REMOTE, NoisyTVMaze
 from minilib.experiments import noisy_tv
-from minilib.experiments.store import Run
+from minilib.experiments.finished import Run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -170,8 +170,8 @@ def test_final_averages_the_last_updates_and_skips_nan():
 
 
 def test_load_runs_reads_complete_runs_only_with_their_configs_and_typed_rows(tmp_path):
+    from minilib.experiments.files import RunRefused
     from minilib.experiments.results import load_runs
-    from minilib.experiments.store import RunRefused
 
     folder = tmp_path / "noisy_tv" / "quick"
     folder.mkdir(parents=True)

@@ -15,8 +15,9 @@ from test_disk_faults import refuse_to_open_in
 
 from minilib.__main__ import main
 from minilib.experiments import checkpoints
+from minilib.experiments.files import RunRefused
 from minilib.experiments.results import load_runs
-from minilib.experiments.store import RESULTS_DIR, ROOT, ResultsFile, RunRefused
+from minilib.experiments.store import RESULTS_DIR, ROOT, ResultsFile
 
 
 def test_a_complete_manifest_whose_csv_was_deleted_is_refused_by_load_runs_not_skipped(cli, tmp_path):
@@ -278,7 +279,7 @@ def test_a_checkpoint_may_name_what_a_run_holds_and_nothing_its_modules_import()
         "posix.system",
         "builtins.eval",
         "minilib.experiments.minatar.load_runs",  # imported there from the results store, which writes files
-        "minilib.experiments.results.ResultsFile",
+        "minilib.experiments.store.ResultsFile",
         "minilib.ppo.torch.load",  # reached through a module the run-state module imports
         "minilib.ppo.no_such_name",
         "torch.load",

@@ -56,7 +56,7 @@ def test_every_grid_is_a_list_of_distinct_runs_the_command_line_accepts(grid, si
 
 def test_the_tabletop_factors_tune_on_the_tuning_seeds_and_report_fresh_ones_each_run_in_its_setup():
     from minilib.experiments import tabletop
-    from minilib.experiments.store import Run
+    from minilib.experiments.finished import Run
 
     def configs(grid):
         return [tabletop.TabletopConfig.from_flags(parser().parse_args(argv), "course") for argv in GRIDS[grid]]
@@ -101,7 +101,7 @@ def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and
     # for its own
     from minilib.experiments import minatar
     from minilib.experiments.results import load_runs
-    from minilib.experiments.store import same_settings
+    from minilib.experiments.settings import same_settings
 
     def seeds(grid):
         return {int(argv[argv.index("--seed") + 1]) for argv in GRIDS[grid]}

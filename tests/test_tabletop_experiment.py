@@ -7,8 +7,9 @@ import torch
 from minilib import explorers
 from minilib.__main__ import main
 from minilib.experiments import tabletop
+from minilib.experiments.finished import Run
 from minilib.experiments.results import load_runs
-from minilib.experiments.store import Run, plain, same_settings
+from minilib.experiments.settings import plain, same_settings
 
 
 def test_bad_tabletop_configs_name_the_valid_choices():

@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 
 from minilib import statistics
 from minilib.experiments.atari import AtariConfig, AtariRun
+from minilib.experiments.finished import Run
 from minilib.experiments.minatar import (
     CAUSES_RESULTS_DIR,
     CAUSES_SEEDS,
@@ -46,7 +47,6 @@ from minilib.experiments.minatar import (
     scoring_reward_ratio,
     window_score,
 )
-from minilib.experiments.store import Run
 
 PRIMARY_WINDOW = (GRID_STEPS - CAUSES_WINDOW, GRID_STEPS)  # each claim's one primary test: the runs' last window
 MARGIN_SHARE = 0.1  # H2's "as good as": within this share of the gap between a random agent and the better arm

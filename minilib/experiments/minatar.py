@@ -24,8 +24,9 @@ from minilib import ppo, statistics
 from minilib.envs.minatar import GAMES, STICKY_PROBABILITY, make_minatar, minatar_game
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
+from minilib.experiments.finished import Run, read_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
-from minilib.experiments.store import RESULTS_DIR, Run, read_runs
+from minilib.experiments.store import RESULTS_DIR
 from minilib.normalize import REWARD_NORMS
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1

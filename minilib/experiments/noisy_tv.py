@@ -20,8 +20,8 @@ from minilib import ppo, rewards, statistics
 from minilib.envs.noisy_tv_maze import REMOTE, NoisyTVMaze
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
+from minilib.experiments.finished import Run
 from minilib.experiments.runs import PPOExperimentConfig, PPORun, reward_builder
-from minilib.experiments.store import Run
 from minilib.normalize import observation_mean_std
 from minilib.seeding import seed_everything
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from minilib.experiments import catalog
-from minilib.experiments.store import RESULTS_DIR, Run, read_runs
+from minilib.experiments.finished import Run, read_runs
+from minilib.experiments.store import RESULTS_DIR
 
 __all__ = ["RESULTS_DIR", "Run", "load_runs"]
 

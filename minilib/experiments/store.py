@@ -15,17 +15,14 @@ during a checkpoint leaves the last one in place.
 Checkpoints pickle whole runs (trainer, reward module, envs) and are loaded by torch's weights-only unpickler
 (`checkpoints`): one naming a class or function that no run holds is refused unread, so it cannot run code.
 
-`read_runs` reads the finished runs of an experiment back: each a `Run`, its config rebuilt as the experiment's
-config dataclass and its rows typed (numbers as numbers, as they were logged); `results.load_runs` finds the
-dataclass by the experiment's name, for the notebooks.
+The store's neighbours: the disk's faults as one line each (`files`), the settings a manifest records
+(`settings`), the checkpoint's format (`checkpoints`), and the finished runs read back (`finished.read_runs`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
-import dataclasses
-import errno
 import fcntl
 import hashlib
 import io
@@ -33,7 +30,6 @@ import json
 import os
 import platform
 import random
-import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -42,15 +38,12 @@ import gymnasium
 import numpy as np
 import torch
 
-from minilib.experiments import checkpoints
+from minilib.experiments import checkpoints, files, settings
+from minilib.experiments.files import RunRefused
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "data" / "results"
 CHECKPOINTS_DIR = ROOT / "data" / "checkpoints"
-
-
-class RunRefused(Exception):
-    """A run that cannot go on as asked; the message says why, names the file and what to do."""
 
 
 def git_commit() -> str:
@@ -76,39 +69,7 @@ def versions() -> dict[str, str]:
     }
 
 
-def plain(config) -> dict:
-    """A config dataclass as the manifest stores it (tuples as lists), for comparing with a manifest's."""
-    return json.loads(json.dumps(dataclasses.asdict(config), default=str))
-
-
-def same_settings(made: dict, config) -> bool:
-    """Whether a manifest's config `made` is `config`: rebuilt as `config`'s dataclass, so that a field added to
-    the config since the run was made, absent from its manifest, counts as what the run used (its default, or
-    the dataclass's `UNRECORDED` value)."""
-    return not settings_differences(made, config)
-
-
-def settings_differences(made: dict, config) -> list[str]:
-    """Each setting in which a manifest's config `made` differs from `config`, as "<field> <made> made, <asked>
-    asked" (rebuilt as `same_settings` does); empty where they are the same."""
-    rebuilt = _rebuilt(type(config), made)
-    if rebuilt is None:
-        return [f"settings that are not {type(config).__name__}'s"]
-    was, asked = plain(rebuilt), plain(config)
-    return [f"{field} {was[field]!r} made, {asked[field]!r} asked" for field in asked if was[field] != asked[field]]
-
-
-def _rebuilt(config_class, made: dict):
-    """`config_class(**made)`, a field absent from `made` at its `UNRECORDED` value where the class names one, or
-    None where the manifest's settings are not of this dataclass (a field that it no longer has, a value that it
-    refuses)."""
-    try:
-        return config_class(**{**getattr(config_class, "UNRECORDED", {}), **made})
-    except (TypeError, ValueError):
-        return None
-
-
-def _typed(text: str):
+def typed(text: str):
     """A CSV cell as the value that was logged: None, a bool, an int, a float or, failing those, the text."""
     if text == "":
         return None
@@ -120,142 +81,6 @@ def _typed(text: str):
         except ValueError:
             pass
     return text
-
-
-@dataclasses.dataclass
-class Run:
-    """One finished run of the command line: its name, its config (the experiment's dataclass), its typed rows and
-    its manifest (the command, commit, versions and summary)."""
-
-    name: str
-    config: object
-    rows: list[dict]
-    manifest: dict
-
-    def matches(self, **where) -> bool:
-        """Whether the config has each field=value of `where` (a tuple, list or set: one of its values)."""
-        return all(
-            getattr(self.config, name) in value
-            if isinstance(value, (tuple, list, set, frozenset))
-            else getattr(self.config, name) == value
-            for name, value in where.items()
-        )
-
-
-def read_runs(
-    experiment: str, config_class: type, budget: str = "course", results_dir: Path | None = None, **where
-) -> list[Run]:
-    """Every complete run of `python -m minilib --budget <budget> <experiment>`, its config a `config_class`,
-    whose config matches `where` (`Run.matches`: seed=(1, 2, 3), game="breakout", ...), in the order of their
-    seeds, then names."""
-    fields = {f.name for f in dataclasses.fields(config_class)}
-    if set(where) - fields:
-        raise ValueError(
-            f"{experiment} configs have no field {', '.join(sorted(set(where) - fields))}: "
-            f"choose of {', '.join(sorted(fields))}"
-        )
-    runs = []
-    # by their manifests: a complete one whose CSV is gone is refused, not skipped as if the run had never been made
-    for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.json")):
-        results = ResultsFile(experiment, path.stem, budget, results_dir)
-        manifest = results.read_manifest()
-        if manifest.get("status") != "complete":
-            continue
-        results.verify_complete()
-        config = _rebuilt(config_class, manifest.get("config", {}))
-        if config is None:
-            raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
-        if config.run_name != path.stem:  # another run's files renamed
-            raise RunRefused(
-                f"{results.manifest}: its settings are those of the run {config.run_name!r}, not of {path.stem!r}; "
-                "restore it from git"
-            )
-        # what the manifest records of its run beside the settings: those its file name and folder say
-        named = {"run": path.stem, "seed": config.seed, "experiment": experiment, "budget": budget}
-        recorded = [f'"{key}" {manifest[key]!r}' for key, value in named.items() if manifest.get(key, value) != value]
-        if recorded:
-            raise RunRefused(
-                f"{results.manifest}: its {', '.join(recorded)} are not those of its file name and folder "
-                f"({path.stem!r} in {experiment}/{budget}); restore it from git"
-            )
-        run = Run(
-            path.stem, config, [{name: _typed(value) for name, value in row.items()} for row in results.rows()], manifest
-        )
-        if run.matches(**where):
-            runs.append(run)
-    return sorted(runs, key=lambda run: (run.config.seed, run.name))
-
-
-@contextlib.contextmanager
-def _reading(path: Path):
-    """Turn what can go wrong reading a run's file (no permission, bytes that are not UTF-8, a field over the csv
-    module's limit) into one line naming the file."""
-    try:
-        yield
-    except (OSError, UnicodeDecodeError, csv.Error) as error:
-        raise RunRefused(
-            f"{path} cannot be read ({type(error).__name__}: {error}); restore it from git or pass --restart"
-        ) from None
-
-
-_KINDS = {
-    stat.S_ISDIR: "folder",
-    stat.S_ISFIFO: "FIFO",
-    stat.S_ISSOCK: "socket",
-    stat.S_ISCHR: "device",
-    stat.S_ISBLK: "device",
-}
-
-
-def _identity(status: os.stat_result) -> tuple[int, int]:
-    """Which file it is, whatever its name: its device and inode."""
-    return status.st_dev, status.st_ino
-
-
-def _present(path: Path) -> bool:
-    """Whether a run's file is there: False where nothing is, True for a regular file (or a link to one). Anything
-    else in its place is refused in one line naming it, before it is opened: a FIFO would block the open for good,
-    and a folder would fail a read, a lock or --restart's delete with an error of its own."""
-    try:
-        mode = path.stat().st_mode
-    except OSError as error:  # no file there, or none can be (a name too long: the write names it, `_writing`)
-        if error.errno in (errno.ENOENT, errno.ENOTDIR, errno.ENAMETOOLONG):
-            return False
-        raise
-    if stat.S_ISREG(mode):
-        return True
-    kind = next((name for test, name in _KINDS.items() if test(mode)), "special file")
-    raise RunRefused(f"{path} is a {kind}, not a file: move it away, then run the same command again")
-
-
-# what a write meets when the disk (or the process's file-size limit, or a quota) has no room for it
-_NO_SPACE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
-
-
-@contextlib.contextmanager
-def _writing(path: Path):
-    """Turn what can go wrong writing a run's file or folder into one line naming it and what to do: a full disk
-    (free space, then the same command resumes), a read-only folder, a file where a folder belongs, a name too long
-    for the file system."""
-    try:
-        yield
-    except OSError as error:
-        reason = f"{error.strerror or error}"
-        if error.errno in _NO_SPACE:
-            raise RunRefused(
-                f"no space left writing {path} ({reason}); free space and run the same command to resume"
-            ) from None
-        if error.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
-            hint = "it is read-only to this process"
-        elif error.errno in (errno.ENOTDIR, errno.EEXIST):
-            hint = "a part of the path is a file where a folder belongs"
-        elif error.errno == errno.ENAMETOOLONG:
-            hint = "a name in it is too long for the file system"
-        else:
-            hint = "it cannot be written"
-        raise RunRefused(
-            f"cannot write {path} ({reason}): {hint}; choose another --results-dir or --checkpoints-dir"
-        ) from None
 
 
 _JSON_KINDS = {dict: "an object", list: "an array", str: "a string", bool: "true or false", type(None): "null"}
@@ -285,13 +110,13 @@ class ResultsFile:
 
     def check_writable(self) -> None:
         """Make the run's two folders and try each file name it will write (its temporaries, the longest), refusing
-        with one line (`_writing`) a folder this process cannot write: before the run is built or a step spent."""
-        for folder, files in ((self.csv.parent, (self.csv, self.manifest)), (self.checkpoint.parent, (self.checkpoint,))):
-            with _writing(folder):
+        with one line (`files.writing`) a folder this process cannot write: before the run is built or a step spent."""
+        for folder, paths in ((self.csv.parent, (self.csv, self.manifest)), (self.checkpoint.parent, (self.checkpoint,))):
+            with files.writing(folder):
                 folder.mkdir(parents=True, exist_ok=True)
-            for path in files:
+            for path in paths:
                 trial = self._temporary(path)
-                with _writing(trial):
+                with files.writing(trial):
                     os.close(os.open(trial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC))
                     trial.unlink()
 
@@ -303,10 +128,10 @@ class ResultsFile:
         holding the locks writes them, so none of them is being written."""
         self.check_writable()
         for path in (self.csv, self.manifest, self.checkpoint, *self.lock_files):  # before any is opened or deleted
-            _present(path)
+            files.present(path)
         with contextlib.ExitStack() as held:
             for lock_file in self.lock_files:
-                with _writing(lock_file):
+                with files.writing(lock_file):
                     handle = held.enter_context(lock_file.open("w"))
                 try:
                     fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -316,23 +141,23 @@ class ResultsFile:
                         "wait for it, or stop it and run this command again"
                     ) from None
                 held.callback(self._held.pop, lock_file)
-                self._held[lock_file] = _identity(os.fstat(handle.fileno()))
+                self._held[lock_file] = files.identity(os.fstat(handle.fileno()))
             for path in (self.csv, self.manifest, self.checkpoint):
                 for left_behind in path.parent.glob(f"{path.name}.*.tmp"):
                     left_behind.unlink()
             yield
 
     def header(self) -> list[str]:
-        if not _present(self.csv):
+        if not files.present(self.csv):
             return []
-        with _reading(self.csv), self.csv.open(newline="") as handle:
+        with files.reading(self.csv), self.csv.open(newline="") as handle:
             return next(csv.reader(handle), [])
 
     def rows(self) -> list[dict[str, str]]:
         """The CSV's rows; a row with more or fewer cells than the header is refused."""
-        if not _present(self.csv):
+        if not files.present(self.csv):
             return []
-        with _reading(self.csv), self.csv.open(newline="") as handle:
+        with files.reading(self.csv), self.csv.open(newline="") as handle:
             rows = list(csv.DictReader(handle, restkey="\0extra", restval="\0missing"))
         for number, row in enumerate(rows, start=1):
             if "\0extra" in row or "\0missing" in row.values():
@@ -344,9 +169,9 @@ class ResultsFile:
 
     def read_manifest(self) -> dict:
         """The manifest: a JSON object whose `config` (where present) is an object and `sessions` a list."""
-        if not _present(self.manifest):
+        if not files.present(self.manifest):
             return {}
-        with _reading(self.manifest):
+        with files.reading(self.manifest):
             text = self.manifest.read_text()
         try:
             manifest = json.loads(text)
@@ -373,14 +198,14 @@ class ResultsFile:
 
     def checksum(self) -> str:
         """The SHA-256 of the CSV's bytes, which the manifest of a complete run records."""
-        with _reading(self.csv):
+        with files.reading(self.csv):
             return hashlib.sha256(self.csv.read_bytes()).hexdigest()
 
     def checksums_of_its_rows(self) -> set[str]:
         """The checksum of the CSV as it is and as the store wrote it (CRLF, the csv module's line end): a checkout or
         an editor that converted its line ends changed no value, and a resume from a checkpoint, which compares the
         parsed values, takes it alike; so does the check of a complete run."""
-        with _reading(self.csv):
+        with files.reading(self.csv):
             data = self.csv.read_bytes()
         as_written = data.replace(b"\r\n", b"\n").replace(b"\n", b"\r\n")
         return {hashlib.sha256(data).hexdigest(), hashlib.sha256(as_written).hexdigest()}
@@ -391,7 +216,7 @@ class ResultsFile:
         manifest, rows = self.read_manifest(), self.rows()
         if not rows:
             raise RunRefused(
-                f"{self.csv} {'holds no row' if _present(self.csv) else 'is missing'}, but {self.manifest} says its run "
+                f"{self.csv} {'holds no row' if files.present(self.csv) else 'is missing'}, but {self.manifest} says its run "
                 f"is complete: restore it from git (git checkout -- {self.csv}), or pass --restart to make the run anew"
             )
         # the rows the run ended with: recorded since `rows` was added; a PPO run's before it, one row an update
@@ -402,7 +227,7 @@ class ResultsFile:
                 "restore it from git or pass --restart"
             )
         # a tabletop run made before `rows` was recorded: its last row counts the samples its manifest records
-        last_samples = _typed(rows[-1].get("samples", "")) if rows else None
+        last_samples = typed(rows[-1].get("samples", "")) if rows else None
         if ended_with is None and "samples" in manifest and last_samples != manifest["samples"]:
             raise RunRefused(
                 f"{self.csv} ends at {last_samples} samples, but its run ended at {manifest['samples']} "
@@ -420,8 +245,8 @@ class ResultsFile:
         manifest = self.read_manifest()
         if "config" not in manifest:
             return
-        made = _rebuilt(type(config), manifest["config"])
-        made_plain, config_plain = (plain(made) if made is not None else manifest["config"]), plain(config)
+        made = settings.rebuilt(type(config), manifest["config"])
+        made_plain, config_plain = (settings.plain(made) if made is not None else manifest["config"]), settings.plain(config)
         differing = sorted(
             name
             for name in set(made_plain) | set(config_plain)
@@ -473,7 +298,7 @@ class ResultsFile:
         anyone can delete, and a second process would then take a new one and run the same run beside this one."""
         for lock_file, identity in self._held.items():
             try:
-                now = _identity(lock_file.stat())
+                now = files.identity(lock_file.stat())
             except FileNotFoundError:
                 now = None
             if now != identity:
@@ -489,12 +314,12 @@ class ResultsFile:
         (`_write`): no file holds the header without a row, and a 0-byte CSV (a kill after an older version created
         it, before its first write) is no CSV at all, not one whose header row 1 would be taken for."""
         self.refuse_unless_still_locked()
-        if not _present(self.csv) or self.csv.stat().st_size == 0:
+        if not files.present(self.csv) or self.csv.stat().st_size == 0:
             self._write([row], list(row))
             return
         text = io.StringIO()
         csv.DictWriter(text, fieldnames=list(row)).writerow(row)
-        with _writing(self.csv), self.csv.open("ab") as handle:
+        with files.writing(self.csv), self.csv.open("ab") as handle:
             whole = handle.tell()
             try:
                 handle.write(text.getvalue().encode())
@@ -508,12 +333,12 @@ class ResultsFile:
     def cut_torn_row(self) -> None:
         """Cut a last row without its line end: a process killed while it wrote the row (`append` writes the line
         end last, and the checkpoint only after it, so the checkpoint does not hold that row and it is made again)."""
-        if not _present(self.csv):
+        if not files.present(self.csv):
             return
-        with _reading(self.csv):
+        with files.reading(self.csv):
             data = self.csv.read_bytes()
         if data and not data.endswith(b"\n"):
-            with _writing(self.csv), self.csv.open("r+b") as handle:
+            with files.writing(self.csv), self.csv.open("r+b") as handle:
                 handle.truncate(data.rfind(b"\n") + 1)
 
     def _temporary(self, path: Path) -> Path:
@@ -524,7 +349,7 @@ class ResultsFile:
         renamed into place and the rename synced too (a crash leaves the old file or the new, never a mix); on a
         failed write the temporary file goes and the old file stays."""
         temporary = self._temporary(path)
-        with _writing(path):
+        with files.writing(path):
             try:
                 with temporary.open("wb") as handle:
                     handle.write(data)
@@ -563,7 +388,7 @@ class ResultsFile:
         """The saved state with the generators restored, or None when there is no checkpoint. Loaded weights-only
         (`checkpoints.load`, with `run_modules` beside minilib's): a checkpoint naming what no run holds is
         refused before it is unpickled."""
-        if not _present(self.checkpoint):
+        if not files.present(self.checkpoint):
             return None
         try:
             saved = checkpoints.load(self.checkpoint, run_modules)

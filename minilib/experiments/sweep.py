@@ -31,7 +31,7 @@ from tqdm.auto import tqdm
 
 from minilib.experiments import catalog
 from minilib.experiments.command import gpu_share
-from minilib.experiments.store import RunRefused
+from minilib.experiments.files import RunRefused
 
 ROOT = Path(__file__).resolve().parents[2]
 

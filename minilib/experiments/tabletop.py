@@ -38,8 +38,8 @@ from minilib.ensemble import ForwardEnsemble
 from minilib.envs.tabletop import MIN_SIZE
 from minilib.envs.vector import make_vector_env
 from minilib.experiments import command
+from minilib.experiments.finished import Run
 from minilib.experiments.runs import ResumableRun
-from minilib.experiments.store import Run
 from minilib.nets import ActionMapForwardNet, RotatedFCNPolicy
 from minilib.seeding import derived_seeds, seed_everything
 
