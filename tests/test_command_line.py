@@ -209,6 +209,20 @@ def test_the_paper_budget_on_a_cpu_says_so(capsys, tmp_path):
     assert "the paper budget on a machine without a GPU" in capsys.readouterr().err
 
 
+def started_as_from_a_terminal(command: list[str], **popen) -> subprocess.Popen:
+    """`command` started in the repository, its stderr read as text, and Ctrl-C reaching it as from a terminal even
+    under a background job (which ignores SIGINT, and its children inherit that)."""
+    return subprocess.Popen(
+        command,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        **popen,
+    )
+
+
 def test_ctrl_c_pressed_twice_stops_at_a_row_boundary_and_the_same_command_resumes(tmp_path):
     command = [
         sys.executable,
@@ -230,15 +244,7 @@ def test_ctrl_c_pressed_twice_stops_at_a_row_boundary_and_the_same_command_resum
     ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     results = ResultsFile("tabletop", "2d-reinforce_curiosity-4steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
-    running = subprocess.Popen(
-        command,
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )  # as from a terminal, even under a background job
+    running = started_as_from_a_terminal(command, env=env)
     deadline = time.time() + 120
     while time.time() < deadline and len(results.rows()) < 2:
         time.sleep(0.05)

@@ -326,15 +326,21 @@ def test_runs_are_cut_after_the_first_row_that_reaches_the_grids_length():
 def test_the_grid_runs_are_the_grids_seeds_of_ppo_alone_cut_at_the_grids_length(monkeypatch):
     asked = {}
 
-    def load_runs(experiment, **where):
-        asked.update(where, experiment=experiment)
+    def read_runs(experiment, config_class, budget, results_dir=None, **where):
+        asked.update(where, experiment=experiment, config_class=config_class, budget=budget, results_dir=results_dir)
         return [_run(_rows([1.0] * 10), seed=seed) for seed in where["seed"]]
 
-    monkeypatch.setattr(minatar, "load_runs", load_runs)
+    monkeypatch.setattr(minatar, "read_runs", read_runs)
     monkeypatch.setattr(minatar, "GRID_STEPS", 3500)
     grid = minatar.grid_runs()
     assert asked == dict(
-        experiment="minatar", seed=minatar.REPORTED_SEEDS, differentiable_coef=0.0, episode_end_target="final"
+        experiment="minatar",
+        config_class=minatar.MinAtarConfig,
+        budget="course",
+        results_dir=None,
+        seed=minatar.REPORTED_SEEDS,
+        differentiable_coef=0.0,
+        episode_end_target="final",
     )
     assert [run.rows[-1]["steps"] for run in grid] == [4000] * 5
     assert [minatar.cell_scores(grid, "breakout", "disagreement", True)] == [[1.0] * 5]
@@ -350,11 +356,11 @@ def test_the_scale_runs_are_read_from_their_own_folder_and_only_once_all_40_reac
     ]
     made, asked = {cell: 12 for cell in cells}, {}  # rows of 1,000 steps
 
-    def load_runs(experiment, results_dir=None, **where):
+    def read_runs(experiment, config_class, budget, results_dir=None, **where):
         asked.update(where, experiment=experiment, results_dir=results_dir)
         return [_run(_rows([1.0] * rows), *cell) for cell, rows in made.items()]
 
-    monkeypatch.setattr(minatar, "load_runs", load_runs)
+    monkeypatch.setattr(minatar, "read_runs", read_runs)
     monkeypatch.setattr(minatar, "SCALE_STEPS", 9_500)
     assert [run.rows[-1]["steps"] for run in minatar.scale_runs(tmp_path)] == [10_000] * 40  # cut at the first row past 9,500
     assert asked == dict(
@@ -375,12 +381,12 @@ def test_the_scale_runs_are_read_from_their_own_folder_and_only_once_all_40_reac
     with pytest.raises(ValueError, match="38 of .* 2 are missing, the first space_invaders disagreement sticky seed 1"):
         minatar.scale_runs(tmp_path)
     made[cells[0]], made[cells[7]] = 12, 12
-    original = load_runs
+    original = read_runs
 
-    def doubled(experiment, results_dir=None, **where):
-        return [*original(experiment, results_dir, **where), _run(_rows([2.0] * 10), *cells[39])]
+    def doubled(experiment, config_class, budget, results_dir=None, **where):
+        return [*original(experiment, config_class, budget, results_dir, **where), _run(_rows([2.0] * 10), *cells[39])]
 
-    monkeypatch.setattr(minatar, "load_runs", doubled)
+    monkeypatch.setattr(minatar, "read_runs", doubled)
     with pytest.raises(ValueError, match="40 of .* 1 is made twice, the first breakout prediction_error no sticky seed 5"):
         minatar.scale_runs(tmp_path)
 

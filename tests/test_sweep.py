@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_command_line import started_as_from_a_terminal
 
 from minilib.__main__ import main, parser
 from minilib.experiments.sweep import GRIDS, _take_own_options, run_sweep
@@ -154,15 +155,7 @@ def test_a_sweep_killed_terminated_or_interrupted_mid_run_is_completed_by_the_ne
     stopped_at = []
     for stop in (signal.SIGKILL, signal.SIGTERM, signal.SIGINT):
         target = (len(rows(maze_csv)) if maze_csv.exists() else 0) + 2  # two rows more than the last stop left
-        sweep = subprocess.Popen(
-            command,
-            cwd=ROOT,
-            start_new_session=True,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-        )  # Ctrl-C as from a terminal, even under a background job (which ignores SIGINT, and its children inherit that)
+        sweep = started_as_from_a_terminal(command, start_new_session=True)  # its own group, for kill -9 of all of it
         deadline = time.time() + 180
         while time.time() < deadline and (not maze_csv.exists() or len(rows(maze_csv)) < target):
             time.sleep(0.05)
