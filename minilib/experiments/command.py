@@ -1,7 +1,7 @@
 """What an experiment declares to be run from the command line: its flags, its config from them, its run.
 
-An experiment module of this package that defines `EXPERIMENT = Experiment(...)` is a command of
-`python -m minilib` (found by `catalog.experiments()`), with its results in data/results/<name>/<budget>/. Its config
+An experiment module of this package that defines `EXPERIMENT = Experiment(...)`, named in `catalog`, is a command
+of `python -m minilib`, with its results in data/results/<name>/<budget>/. Its config
 dataclass declares the flags (`add_flags`), builds itself from them (`from_flags`) and names the run
 (`run_name`); the run class makes the rows. The driver, `minilib.__main__`, knows none of them by name.
 

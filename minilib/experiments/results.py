@@ -1,8 +1,8 @@
 """The finished runs of the command line read back by experiment name, for the notebooks: `load_runs("minatar")`.
 
-It finds the experiment's config dataclass by its name (`catalog`) and reads the runs from the results store
-(`store.read_runs`); the experiments themselves read their own runs from the store with their own dataclass, so
-that no module below this one asks for an experiment by name.
+It finds the experiment's config dataclass by its name (`catalog`) and reads the runs back with it
+(`finished.read_runs`); the experiments read their own runs there with their own dataclass, so that no module
+below this one asks for an experiment by name.
 """
 
 from __future__ import annotations
