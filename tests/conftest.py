@@ -1,9 +1,11 @@
 import subprocess
 from pathlib import Path
 
+import nbformat
 import numpy as np
 import pytest
 import torch
+from nbclient import NotebookClient
 
 from minilib.__main__ import main
 from minilib.experiments.store import ResultsFile
@@ -34,6 +36,52 @@ def student_dir(tmp_path_factory):
         capture_output=True,
     )
     return made
+
+
+QUICK_KERNEL = {"MINILIB_BUDGET": "quick", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}  # a kernel inherits them
+
+
+def execute_notebook(notebook, folder: Path, allow_errors: bool = False):
+    """Execute `notebook` (an nbformat node, in place) at the quick budget, as from `folder`; return it."""
+    with pytest.MonkeyPatch.context() as patch:
+        for variable, value in QUICK_KERNEL.items():
+            patch.setenv(variable, value)
+        NotebookClient(
+            notebook,
+            timeout=600,
+            kernel_name="python3",
+            allow_errors=allow_errors,
+            resources={"metadata": {"path": str(folder)}},
+        ).execute()
+    return notebook
+
+
+@pytest.fixture(scope="session")
+def notebook_at_quick_budget():
+    """`execute_notebook`, for a test that executes a notebook of its own making."""
+    return execute_notebook
+
+
+@pytest.fixture(scope="session")
+def executed_student_copy(student_dir):
+    """name -> the student copy `name` (no .ipynb) executed through at the quick budget with no exercise attempted:
+    once a worker, for each test that reads it (`pytest_collection_modifyitems` keeps those tests on one worker)."""
+    executed = {}
+
+    def execute(name: str):
+        if name not in executed:
+            executed[name] = execute_notebook(nbformat.read(student_dir / f"{name}.ipynb", as_version=4), student_dir)
+        return executed[name]
+
+    return execute
+
+
+def pytest_collection_modifyitems(items):
+    """Each test that reads an executed student copy (its parameter `name`) runs on the worker where the others of
+    that copy run (`pytest --dist loadgroup`; xdist reads the marks after this hook), which execute it once."""
+    for item in items:
+        if "executed_student_copy" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group(f"student-{item.callspec.params['name']}"))
 
 
 @pytest.fixture

@@ -59,6 +59,26 @@ def test_an_edited_value_in_a_committed_run_made_before_checksums_is_refused(tmp
         load_runs("atari", results_dir=tmp_path)
 
 
+def test_a_run_read_again_in_one_process_is_verified_and_read_anew_once_its_files_change_and_is_the_callers_own(tmp_path):
+    committed = ResultsFile("atari", "breakout-disagreement-nosticky-seed0", "course")
+    copy = ResultsFile("atari", "breakout-disagreement-nosticky-seed0", "course", tmp_path)
+    copy.csv.parent.mkdir(parents=True)
+    copy.manifest.write_bytes(committed.manifest.read_bytes())
+    copy.csv.write_bytes(committed.csv.read_bytes())
+    first = load_runs("atari", results_dir=tmp_path)[0]
+    first.rows[0]["update"] = -1  # a caller that changes what it was given changes no later reader's rows
+    assert load_runs("atari", results_dir=tmp_path)[0].rows[0]["update"] == 1
+
+    lines = committed.csv.read_text().splitlines(keepends=True)
+    first_cell, rest = lines[1].split(",", 1)
+    copy.csv.write_text("".join([lines[0], f"{int(first_cell) + 1},{rest}", *lines[2:]]))  # the same length: one digit
+    with pytest.raises(RunRefused, match=f"{copy.csv} is not the file its run ended with"):
+        load_runs("atari", results_dir=tmp_path)  # verified anew: the edit is refused as on a first reading
+    manifest = json.loads(copy.manifest.read_text())
+    copy.manifest.write_text(json.dumps({**manifest, "csv_sha256": copy.checksum()}))  # a run that ended so
+    assert load_runs("atari", results_dir=tmp_path)[0].rows[0]["update"] == 2  # its new rows, not those read before
+
+
 @pytest.mark.parametrize(
     "forge, recorded",
     [
@@ -302,3 +322,26 @@ def test_a_checkpoint_of_an_earlier_minilib_is_one_line_saying_so_and_a_finished
     results.checkpoint.unlink()  # as the line says: the finished run is kept
     status, _, err = cli(*learning)
     assert status is None and "is complete" in err and results.csv.read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["", "True", "False", "0", "-12", "007", "1.5", "-0.0", "1e-05", "2E+3", "nan", "inf", "-inf", "text", "1_000", " 1",
+     "+1", "\u00b2", "1.2.3", "--1", "-", ".", "1."],
+)  # fmt: skip
+def test_a_csv_cell_is_typed_as_trying_int_then_float_then_keeping_the_text_would(text):
+    from minilib.experiments.store import typed
+
+    def tried(text):  # the rule as the docstring states it, without the shortcuts
+        if text == "":
+            return None
+        if text in ("True", "False"):
+            return text == "True"
+        for number in (int, float):
+            try:
+                return number(text)
+            except ValueError:
+                pass
+        return text
+
+    assert type(typed(text)) is type(tried(text)) and repr(typed(text)) == repr(tried(text))

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
 from minilib.checks import VERDICTS
 
@@ -24,10 +23,10 @@ def solutions(notebook: dict) -> list[tuple[int, str, str]]:
     ]
 
 
-@pytest.mark.parametrize("name", NOTEBOOKS)
-def test_a_student_copy_holds_no_solution_and_its_checks_say_not_yet(student_dir, name, monkeypatch):
-    teacher = json.loads((ROOT / "notebooks" / name).read_text())
-    student = nbformat.read(student_dir / name, as_version=4)
+@pytest.mark.parametrize("name", [Path(name).stem for name in NOTEBOOKS])
+def test_a_student_copy_holds_no_solution_and_its_checks_say_not_yet(student_dir, executed_student_copy, name):
+    teacher = json.loads((ROOT / "notebooks" / f"{name}.ipynb").read_text())
+    student = nbformat.read(student_dir / f"{name}.ipynb", as_version=4)
     assert solutions(teacher), f"{name} marks no exercise's solution for nbgrader"
     for i, kind, source in solutions(teacher):
         copied = "".join(student.cells[i].source)
@@ -38,9 +37,7 @@ def test_a_student_copy_holds_no_solution_and_its_checks_say_not_yet(student_dir
             assert source.strip() not in copied and "Your answer here" in copied, (name, i)
     assert not any(cell.get("outputs") for cell in student.cells if cell.cell_type == "code")  # outputs cleared
 
-    for variable, value in (("MINILIB_BUDGET", "quick"), ("OMP_NUM_THREADS", "1"), ("MKL_NUM_THREADS", "1")):
-        monkeypatch.setenv(variable, value)  # the kernel inherits the budget and the thread count
-    NotebookClient(student, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(student_dir)}}).execute()
+    student = executed_student_copy(name)  # no traceback: every cell ran through
     for i, kind, _ in solutions(teacher):
         if kind == "code":  # its check: in the exercise's cell, or the first cell after it that calls one
             check = next(k for k in range(i, len(student.cells)) if "checks.check_" in "".join(student.cells[k].source))

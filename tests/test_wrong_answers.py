@@ -1,13 +1,12 @@
 """A learner's function drives the live run or measurement after its exercise: in a student copy, a deliberately
 wrong answer (a slip its check names) changes what that run prints, against the same cells run with the exercise
-not yet attempted (which use the library's function). Each notebook's setup cells, the exercise and the live run's
-cells run at the quick budget; the cells between them, which the live run does not need, are skipped."""
+not yet attempted (which use the library's function). The copy as it is runs through once at the quick budget (the
+run that `test_student_copies` reads too); with the slip, up to the live run's last cell."""
 
 from dataclasses import dataclass
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
 
 @dataclass(frozen=True)
@@ -75,15 +74,9 @@ WRONG_ANSWERS = {
 }
 
 
-def cells_to_run(notebook, wrong: WrongAnswer) -> tuple[list[int], list[int]]:
-    """(every code cell to run, the live run's cells): the setup cells before the first exercise, the exercise, the
-    live run's."""
-    cells = notebook.cells
-    first_exercise = next(i for i, c in enumerate(cells) if c.metadata.get("nbgrader", {}).get("solution"))
-    exercise = next(i for i, c in enumerate(cells) if c.metadata.get("nbgrader", {}).get("grade_id") == wrong.exercise)
-    live = [next(i for i, c in enumerate(cells) if c.cell_type == "code" and line in c.source) for line in wrong.live]
-    setup = [i for i in range(first_exercise) if cells[i].cell_type == "code"]
-    return setup + [exercise] + live, live
+def live_cells(notebook, wrong: WrongAnswer) -> list[int]:
+    """The indices of the live run's cells."""
+    return [next(i for i, c in enumerate(notebook.cells) if c.cell_type == "code" and line in c.source) for line in wrong.live]
 
 
 def printed(notebook, indices: list[int]) -> tuple[str, list[str], list[str]]:
@@ -95,31 +88,27 @@ def printed(notebook, indices: list[int]) -> tuple[str, list[str], list[str]]:
     return text, lines + errors, errors
 
 
-def execute(path, answer: str | None, wrong: WrongAnswer, monkeypatch):
+def with_the_slip(path, wrong: WrongAnswer, execute):
+    """The student copy with the slip in its exercise's stub, executed up to the live run's last cell: the same cells
+    as the copy executed with no attempt ran before them, so that the slip is all that differs."""
     notebook = nbformat.read(path, as_version=4)
-    run, live = cells_to_run(notebook, wrong)
-    if answer is not None:
-        cell = next(c for c in notebook.cells if c.metadata.get("nbgrader", {}).get("grade_id") == wrong.exercise)
-        stub = "    raise NotImplementedError()"
-        assert stub in cell.source, cell.source
-        cell.source = cell.source.replace(stub, "\n".join("    " + line for line in answer.splitlines()))
-    notebook.cells = [
-        c if i in run or c.cell_type != "code" else nbformat.v4.new_markdown_cell("") for i, c in enumerate(notebook.cells)
-    ]
-    for variable, value in (("MINILIB_BUDGET", "quick"), ("OMP_NUM_THREADS", "1"), ("MKL_NUM_THREADS", "1")):
-        monkeypatch.setenv(variable, value)
-    NotebookClient(
-        notebook, timeout=600, kernel_name="python3", allow_errors=True, resources={"metadata": {"path": str(path.parent)}}
-    ).execute()
-    return printed(notebook, live)
+    cell = next(c for c in notebook.cells if c.metadata.get("nbgrader", {}).get("grade_id") == wrong.exercise)
+    stub = "    raise NotImplementedError()"
+    assert stub in cell.source, cell.source
+    cell.source = cell.source.replace(stub, "\n".join("    " + line for line in wrong.body.splitlines()))
+    notebook.cells = notebook.cells[: max(live_cells(notebook, wrong)) + 1]
+    return execute(notebook, path.parent, allow_errors=True)
 
 
 @pytest.mark.parametrize("name", sorted(WRONG_ANSWERS))
-def test_a_wrong_answer_changes_what_the_live_run_after_its_exercise_shows(student_dir, name, monkeypatch):
+def test_a_wrong_answer_changes_what_the_live_run_after_its_exercise_shows(
+    student_dir, executed_student_copy, notebook_at_quick_budget, name
+):
     wrong = WRONG_ANSWERS[name]
-    not_yet, not_yet_lines, not_yet_errors = execute(student_dir / f"{name}.ipynb", None, wrong, monkeypatch)
-    with_slip, slip_lines, _ = execute(student_dir / f"{name}.ipynb", wrong.body, wrong, monkeypatch)
-    assert not not_yet_errors, not_yet_errors  # before an attempt the library's function runs the live cells through
+    not_yet_copy = executed_student_copy(name)  # with no traceback: the library's function ran the live cells through
+    not_yet, not_yet_lines, _ = printed(not_yet_copy, live_cells(not_yet_copy, wrong))
+    slipped = with_the_slip(student_dir / f"{name}.ipynb", wrong, notebook_at_quick_budget)
+    with_slip, slip_lines, _ = printed(slipped, live_cells(slipped, wrong))
     assert "the library's, until you attempt the exercise" in not_yet, not_yet
     assert "yours, which its check does not pass yet" in with_slip, with_slip
     assert slip_lines != not_yet_lines, (not_yet, with_slip)

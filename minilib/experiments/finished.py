@@ -32,6 +32,13 @@ class Run:
         )
 
 
+# Each complete run this process has verified, and the typed rows of those it has read, by its files' bytes
+# (`ResultsFile.fingerprint`): the notebooks and the synthesis read the same committed runs many times over, and
+# verifying and typing every cell is what costs; a file that changed has other bytes, and is verified and read anew.
+_VERIFIED: set[tuple[Path, str]] = set()
+_TYPED_ROWS: dict[tuple[Path, str], list[dict]] = {}
+
+
 def read_runs(
     experiment: str, config_class: type, budget: str = "course", results_dir: Path | None = None, **where
 ) -> list[Run]:
@@ -51,7 +58,10 @@ def read_runs(
         manifest = results.read_manifest()
         if manifest.get("status") != "complete":
             continue
-        results.verify_complete()
+        seen = (results.csv, results.fingerprint())
+        if seen not in _VERIFIED:
+            results.verify_complete()
+            _VERIFIED.add(seen)
         config = settings.rebuilt(config_class, manifest.get("config", {}))
         if config is None:
             raise RunRefused(f"{results.manifest}: its config is not one of {config_class.__name__}'s; restore it from git")
@@ -68,7 +78,10 @@ def read_runs(
                 f"{results.manifest}: its {', '.join(recorded)} are not those of its file name and folder "
                 f"({path.stem!r} in {experiment}/{budget}); restore it from git"
             )
-        run = Run(path.stem, config, [{name: typed(value) for name, value in row.items()} for row in results.rows()], manifest)
+        run = Run(path.stem, config, [], manifest)
         if run.matches(**where):
+            if seen not in _TYPED_ROWS:
+                _TYPED_ROWS[seen] = [{name: typed(value) for name, value in row.items()} for row in results.rows()]
+            run.rows = [dict(row) for row in _TYPED_ROWS[seen]]  # the caller's own, to change as it likes
             runs.append(run)
     return sorted(runs, key=lambda run: (run.config.seed, run.name))

@@ -75,6 +75,15 @@ def typed(text: str):
         return None
     if text in ("True", "False"):
         return text == "True"
+    # most cells are numbers as str() wrote them: these two shortcuts give what the trials below would, without the
+    # exception that int() raises on every float
+    if text.isascii() and text.removeprefix("-").isdigit():
+        return int(text)
+    if "." in text:  # never an int
+        try:
+            return float(text)
+        except ValueError:
+            return text
     for number in (int, float):
         try:
             return number(text)
@@ -200,6 +209,19 @@ class ResultsFile:
         """The SHA-256 of the CSV's bytes, which the manifest of a complete run records."""
         with files.reading(self.csv):
             return hashlib.sha256(self.csv.read_bytes()).hexdigest()
+
+    def fingerprint(self) -> str:
+        """The SHA-256 of the manifest's and the CSV's bytes together (of a file not there, a mark of its own): the
+        same while neither file changes."""
+        digest = hashlib.sha256()
+        for path in (self.manifest, self.csv):
+            if not files.present(path):
+                digest.update(b"absent")
+                continue
+            with files.reading(path):
+                data = path.read_bytes()
+            digest.update(len(data).to_bytes(8, "little") + data)
+        return digest.hexdigest()
 
     def checksums_of_its_rows(self) -> set[str]:
         """The checksum of the CSV as it is and as the store wrote it (CRLF, the csv module's line end): a checkout or
