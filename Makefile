@@ -11,7 +11,7 @@ BUILD_DIR ?= build
 writable = $(if $(shell mkdir -p $(1) 2>/dev/null && touch $(1)/.written 2>/dev/null && rm -f $(1)/.written && echo yes),,\
   $(error cannot write $(1)/ (a read-only tree?): give BUILD_DIR a writable folder (make $(or $(MAKECMDGOALS),$@) BUILD_DIR=/tmp/build)))
 
-.PHONY: setup run test lint unit notebooks site student student-site lab results-text benchmark noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
+.PHONY: setup run test lint unit notebooks site student student-site lab results-text benchmark random-agent-results noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
@@ -38,14 +38,15 @@ lint: $(STAMP)
 	$(PYTHON) -m ruff format --check .
 	$(PYTHON) -m ruff check .
 
-# One OpenMP thread a process, and two processes: xdist's two workers, then the notebooks two at a time (one kernel
-# each; --dist loadfile keeps a notebook's cells in order on one worker). With more OpenMP threads than free cores,
+# One OpenMP thread a process, and two processes: xdist's two workers (--dist loadgroup: the tests that read one
+# executed student copy on one worker, which executes it once), then the notebooks two at a time (one kernel each;
+# --dist loadfile keeps a notebook's cells in order on one worker). With more OpenMP threads than free cores,
 # a thread that waits at a barrier spins while the one it waits for is descheduled: beside a second CPU-bound job a
 # notebook of two threads ran more than 18x slower; with one thread a process a shared machine only shares the cores.
 TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 
 unit: $(STAMP)
-	$(TEST_ENV) $(PYTHON) -m pytest -n 2 tests
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadgroup tests
 
 notebooks: $(STAMP)
 	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
@@ -102,6 +103,10 @@ benchmark: $(STAMP)
 # runs them on a Ray cluster). A rerun skips complete runs and resumes the rest from their checkpoints.
 SWEEP = $(PYTHON) -m minilib --budget course sweep
 SWEEP_WHERE = $(if $(ADDRESS),--address $(ADDRESS))
+
+# notebooks 03, 06, 09 and 10: a random agent's whole episodes on each game they compare with it (32 ALE, 64 MinAtar)
+random-agent-results: $(STAMP)
+	$(SWEEP) random-agent $(SWEEP_WHERE)
 
 # notebook 02: the five rewards, with and without the TV, seeds 0-4, 65,536 steps each
 noisy-tv-results: $(STAMP)

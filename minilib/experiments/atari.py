@@ -18,8 +18,8 @@ import numpy as np
 
 from minilib import ppo
 from minilib.envs.atari import FRAME_SKIP, NOOP_MAX, STICKY_PROBABILITY, AtariVector, atari_id
-from minilib.experiments import command
-from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
+from minilib.experiments import command, random_agent
+from minilib.experiments.runs import GameExplorationConfig, PPORun, reward_builder
 from minilib.nets import DQN_2013_CONV
 from minilib.seeding import derived_seeds
 
@@ -95,8 +95,9 @@ class AtariRun(PPORun):
 
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 32, seed: int = 0) -> np.ndarray:
-    """A uniformly random policy's score in `n_episodes` whole episodes (`runs.random_agent_scores`)."""
-    return random_agent_scores(AtariVector(game, n_episodes, sticky), seed)
+    """A uniformly random policy's score in `n_episodes` whole episodes: the committed run of `make
+    random-agent-results` where there is one, else played now (`random_agent.returns`)."""
+    return random_agent.returns("atari", game, sticky, STICKY_PROBABILITY, n_episodes, seed)
 
 
 # seeds 2-4: the runs of seeds 0 and 1 in data/results/atari/ were made before the fidelity fixes, and are kept

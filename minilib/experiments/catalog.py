@@ -8,10 +8,10 @@ fails where a module declares an EXPERIMENT that is not).
 
 from __future__ import annotations
 
-from minilib.experiments import atari, minatar, noisy_tv, tabletop
+from minilib.experiments import atari, minatar, noisy_tv, random_agent, tabletop
 from minilib.experiments.command import Experiment
 
-EXPERIMENT_MODULES = (atari, minatar, noisy_tv, tabletop)
+EXPERIMENT_MODULES = (atari, minatar, noisy_tv, random_agent, tabletop)
 
 
 def experiments() -> dict[str, Experiment]:

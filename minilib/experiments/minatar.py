@@ -23,9 +23,9 @@ import numpy as np
 from minilib import ppo, statistics
 from minilib.envs.minatar import GAMES, STICKY_PROBABILITY, make_minatar, minatar_game
 from minilib.envs.vector import make_vector_env
-from minilib.experiments import command
+from minilib.experiments import command, random_agent
 from minilib.experiments.finished import Run, read_runs
-from minilib.experiments.runs import GameExplorationConfig, PPORun, random_agent_scores, reward_builder
+from minilib.experiments.runs import GameExplorationConfig, PPORun, reward_builder
 from minilib.experiments.store import RESULTS_DIR
 from minilib.normalize import REWARD_NORMS
 
@@ -195,8 +195,10 @@ class MinAtarRun(PPORun):
 
 
 def random_agent_returns(game: str, sticky: bool = True, n_episodes: int = 64, seed: int = 0) -> np.ndarray:
-    """A uniformly random policy's score in `n_episodes` whole episodes (`runs.random_agent_scores`)."""
-    return random_agent_scores(make_vector_env(partial(make_minatar, game, sticky_probability(sticky)), n_episodes), seed)
+    """A uniformly random policy's score in `n_episodes` whole episodes: the committed run of `make
+    random-agent-results` where there is one and sticky means what it meant there, else played now
+    (`random_agent.returns`)."""
+    return random_agent.returns("minatar", game, sticky, sticky_probability(sticky), n_episodes, seed)
 
 
 def window_score(rows: list[dict], start: float, stop: float) -> float:

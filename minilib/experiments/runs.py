@@ -14,15 +14,12 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import ClassVar
 
-import gymnasium as gym
-import numpy as np
 from tqdm.auto import tqdm
 
 from minilib import budget, differentiable, ppo, rewards
 from minilib.experiments import command
 from minilib.nets import FORWARD_INITS
 from minilib.ppo import EPISODE_END_TARGETS, PPOTrainer
-from minilib.seeding import derived_seeds
 
 
 @dataclass
@@ -187,21 +184,6 @@ def reward_builder(config, obs_shape: tuple[int, ...], n_actions: int):
         lr=config.reward_lr,
         init=config.forward_init,
     )
-
-
-def random_agent_scores(envs: gym.vector.VectorEnv, seed: int) -> np.ndarray:
-    """The score of the first whole episode of a uniformly random policy in each env of `envs`: the floor that an
-    exploring agent should rise above (one episode each, so that short ones are not overcounted)."""
-    n = envs.num_envs
-    envs.reset(seed=derived_seeds(seed, n, "random_agent"))
-    rng = np.random.default_rng(seed)
-    running, scores = np.zeros(n), np.full(n, np.nan)
-    while np.isnan(scores).any():
-        _, reward, terminated, truncated, _ = envs.step(rng.integers(envs.single_action_space.n, size=n))
-        running += reward
-        first_end = (terminated | truncated) & np.isnan(scores)
-        scores[first_end] = running[first_end]
-    return scores
 
 
 class ResumableRun:
