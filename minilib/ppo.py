@@ -216,7 +216,8 @@ class PPOTrainer:
     observation statistics are known; None trains on the extrinsic reward alone. The trainer pickles whole,
     envs included, which is how the command line checkpoints and resumes (`experiments.checkpoints`).
 
-    Its methods read in the order one update calls them (`run_update`, then steps 1-5); helpers come last.
+    Its methods read in the order one update calls them (`run_update`, then steps 1-4; the reward module's part,
+    steps 2 and 5, is `intrinsic`'s, an `IntrinsicRewardLearner`); helpers come last.
     """
 
     def __init__(self, envs: gym.vector.VectorEnv, config: PPOConfig, reward_builder: RewardBuilder | None = None):
@@ -243,13 +244,15 @@ class PPOTrainer:
         if config.channels_last and len(self.obs_shape) == 3:
             self.agent.to(memory_format=torch.channels_last)
         self.optimiser = torch.optim.Adam(self.agent.parameters(), lr=config.lr, fused=True)  # one kernel for all tensors
-        self.reward = reward_builder(self.obs_mean, self.obs_std, device=self.device) if reward_builder is not None else None
-        if config.differentiable_coef and not differentiable.allows_term(self.reward):
+        reward = reward_builder(self.obs_mean, self.obs_std, device=self.device) if reward_builder is not None else None
+        if config.differentiable_coef and not differentiable.allows_term(reward):
             raise ValueError(
                 f"differentiable_coef needs a reward differentiable in the action alone "
-                f"({', '.join(differentiable.TERM_REWARDS)}), got {type(self.reward).__name__}"
+                f"({', '.join(differentiable.TERM_REWARDS)}), got {type(reward).__name__}"
             )
-        self.scaler = reward_scaler(config.reward_norm, config.gamma_int)
+        self.intrinsic = IntrinsicRewardLearner(
+            reward, reward_scaler(config.reward_norm, config.gamma_int), config, self.device
+        )
         # step 5's policy loss, (ratio, advantage, clip) -> the scalar to minimise; notebook 03 puts the learner's here
         self.surrogate_loss = clipped_surrogate_loss
         self.visits = StateVisits() if config.count_states else None
@@ -258,9 +261,23 @@ class PPOTrainer:
         self.history: list[dict] = []
 
     def __setstate__(self, state: dict) -> None:
-        """A trainer loaded from a checkpoint (unpickling builds it without __init__) sets the allocator too."""
+        """A trainer loaded from a checkpoint (unpickling builds it without __init__) sets the allocator too; one
+        saved while the reward module and its scaler were the trainer's own attributes gets its `intrinsic` from them."""
         keep_freed_memory()
+        if "intrinsic" not in state:
+            reward, scaler = state.pop("reward"), state.pop("scaler")
+            state["intrinsic"] = IntrinsicRewardLearner(reward, scaler, state["config"], state["device"])
         self.__dict__.update(state)
+
+    @property
+    def reward(self) -> IntrinsicReward | None:
+        """The reward module (None: PPO on the extrinsic reward alone)."""
+        return self.intrinsic.module
+
+    @property
+    def scaler(self) -> Callable[[np.ndarray], np.ndarray]:
+        """What r_int is scaled by before its GAE (`normalize.reward_scaler`)."""
+        return self.intrinsic.scaler
 
     def train(self, n_updates: int | None = None, progress: bool = True, desc: str = "PPO") -> list[dict]:
         """Run updates up to `n_updates` in all (default: config.n_updates), with a progress bar; return the history."""
@@ -279,7 +296,7 @@ class PPOTrainer:
         rollout = self.collect()  # 1. n_steps in every env
         with clock.part():
             r_int, features = self.intrinsic_rewards(rollout)  # 2. the reward module scores every transition
-        r_int = self.paid(rollout, r_int)
+        r_int = self.intrinsic.paid(rollout, r_int)
         if observe is not None:
             observe(rollout, r_int)
         r_int_scaled = self.scaler(r_int).astype(np.float32)  # the reference divides by its return's running std
@@ -290,12 +307,10 @@ class PPOTrainer:
                 losses = self.policy_step(flat, targets, index, features, measure=epoch == i == 0)  # 4. clipped loss, Adam
                 if self.reward is not None:
                     with clock.part():
-                        losses.update(self.reward_step(flat, features, index))  # 5. the reward module learns too
+                        losses.update(self.intrinsic.learn(flat, features, index))  # 5. the reward module learns too
                 for name, value in losses.items():
                     logged[name].append(value)
-        r_int_after = self.rescored(rollout, features)
-        if r_int_after is not None:
-            r_int_after = self.paid(rollout, r_int_after)
+        r_int_after = self.intrinsic.rescored(rollout, features)
         self.updates_done += 1
         self.steps_done += cfg.batch_size
         return self._log(rollout, r_int, r_int_scaled, r_int_after, logged, clock)
@@ -344,20 +359,10 @@ class PPOTrainer:
 
     def intrinsic_rewards(self, rollout: Rollout) -> tuple[np.ndarray, RolloutFeatures | None]:
         """2. The reward module's r_int for every transition of the rollout, [T, N] (zeros without a module),
-        and the rollout's features phi(s), phi(s') [T * N, D], to reuse in every minibatch."""
-        T, N = rollout.action.shape
-        if self.reward is None:
-            return np.zeros((T, N), dtype=np.float32), None
-        with self._precision():
-            features = rollout_features(self.reward, rollout.obs, rollout.next_obs, rollout.done)
-        values = rollout_rewards(self.reward, features, rollout.action.reshape(T * N)).reshape(T, N)
+        and the rollout's features phi(s), phi(s') [T * N, D], to reuse in every minibatch (`IntrinsicRewardLearner`)."""
+        values, features = self.intrinsic.score(rollout)
         self._check_finite("intrinsic reward", values)
         return values, features
-
-    def paid(self, rollout: Rollout, r_int: np.ndarray) -> np.ndarray:
-        """The r_int that PPO is paid, [T, N]: the module's, or with the transitions that change the score flattened
-        to the others' mean (`scoring_reward="flattened"`, notebook 09's ablation of the pull toward the score)."""
-        return flattened_on(rollout.reward_ext != 0, r_int) if self.config.scoring_reward == "flattened" else r_int
 
     def advantages_and_returns(self, rollout: Rollout, r_int_scaled: np.ndarray) -> Targets:
         """3. GAE of the non-episodic intrinsic return (no episode end cuts it) and, with a V_ext head, of the
@@ -429,28 +434,6 @@ class PPOTrainer:
             losses["approx_kl"] = ((ratio - 1) - log_ratio).mean()
         return losses
 
-    def reward_step(self, flat: Rollout, features: RolloutFeatures, index: np.ndarray) -> dict[str, float]:
-        """5. One step of the reward module on a minibatch: on the rollout's features, or on the observations
-        when the module learns its own features (ICM)."""
-        with self._precision():
-            if self.reward.learns_features:
-                return self.reward.update(flat.obs[index], flat.action[index], flat.next_obs[index])
-            rows = torch.as_tensor(index, device=features.obs.device)
-            return self.reward.update_from_features(features.obs[rows], flat.action[index], features.next_obs[rows])
-
-    def rescored(self, rollout: Rollout, features: RolloutFeatures | None) -> np.ndarray | None:
-        """The rollout's r_int again, [T, N], from the reward module as this update left it (on the features taken
-        before it): how far one update moves each transition's reward; None for a reward that learns its features.
-        Under a forked RNG (of the trainer's device), so that a reward that samples (dropout) leaves training's random
-        stream as it was."""
-        if self.reward is None or self.reward.learns_features:  # ICM's features moved in the update: no like-for-like
-            return None
-        T, N = rollout.action.shape
-        on_gpu = self.device.type == "cuda"
-        devices = [self.device.index if self.device.index is not None else torch.cuda.current_device()] if on_gpu else []
-        with torch.random.fork_rng(devices=devices, device_type=self.device.type):
-            return rollout_rewards(self.reward, features, rollout.action.reshape(T * N)).reshape(T, N)
-
     def _log(
         self,
         rollout: Rollout,
@@ -472,11 +455,7 @@ class PPOTrainer:
             "steps_per_second": self.config.batch_size / clock.total,
             "reward_module_share": clock.inside / clock.total,
         }
-        if rollout.sticky is not None:
-            row |= rewards_on_marked_transitions("sticky", rollout.sticky, r_int, r_int_scaled)
-        row |= rewards_on_marked_transitions("scoring", rollout.reward_ext != 0, r_int, r_int_scaled)
-        if r_int_after is not None:
-            row |= reward_signal_and_noise(r_int, r_int_after)
+        row |= self.intrinsic.measured(rollout, r_int, r_int_scaled, r_int_after)
         if self.visits is not None:
             row |= self.visits.add(rollout.obs.reshape(-1, *self.obs_shape))
         self.history.append(row)
@@ -498,10 +477,7 @@ class PPOTrainer:
         return logits.float(), None if value_ext is None else value_ext.float(), value_int.float()
 
     def _precision(self):
-        """bf16 autocast where config.bf16 asks for it, fp32 otherwise: of the agent's passes and of the reward
-        module's encoder and training steps. The intrinsic reward itself is computed in fp32: eq. 1's variance
-        of bf16 predictions would round small disagreements (bf16 keeps 8 bits of mantissa) to noise."""
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16)
+        return precision(self.device, self.config.bf16)
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(array, device=self.device)
@@ -511,6 +487,79 @@ class PPOTrainer:
         finite = torch.isfinite(value).all() if isinstance(value, torch.Tensor) else np.isfinite(value).all()
         if not finite:
             raise FloatingPointError(f"PPO update {self.updates_done + 1}: the {what} holds NaN or inf")
+
+
+class IntrinsicRewardLearner:
+    """The intrinsic reward's part of a PPO update: the reward module scores every transition of the rollout (step 2,
+    `score`), PPO is paid that reward (`paid`), scaled before its GAE (`scaler`), the module learns on every
+    minibatch beside the policy (step 5, `learn`), and, the update made, scores the rollout again (`rescored`).
+    Without a module (None) r_int is 0 and nothing is learnt."""
+
+    def __init__(
+        self,
+        module: IntrinsicReward | None,
+        scaler: Callable[[np.ndarray], np.ndarray],
+        config: PPOConfig,
+        device: torch.device,
+    ):
+        self.module, self.scaler, self.device = module, scaler, device
+        self.flattened_scoring, self.bf16 = config.scoring_reward == "flattened", config.bf16
+
+    def score(self, rollout: Rollout) -> tuple[np.ndarray, RolloutFeatures | None]:
+        """r_int for every transition, [T, N], and the rollout's features phi(s), phi(s') [T * N, D]."""
+        T, N = rollout.action.shape
+        if self.module is None:
+            return np.zeros((T, N), dtype=np.float32), None
+        with precision(self.device, self.bf16):
+            features = rollout_features(self.module, rollout.obs, rollout.next_obs, rollout.done)
+        return rollout_rewards(self.module, features, rollout.action.reshape(T * N)).reshape(T, N), features
+
+    def paid(self, rollout: Rollout, r_int: np.ndarray) -> np.ndarray:
+        """The r_int that PPO is paid, [T, N]: the module's, or with the transitions that change the score flattened
+        to the others' mean (`scoring_reward="flattened"`, notebook 09's ablation of the pull toward the score)."""
+        return flattened_on(rollout.reward_ext != 0, r_int) if self.flattened_scoring else r_int
+
+    def learn(self, flat: Rollout, features: RolloutFeatures, index: np.ndarray) -> dict[str, float]:
+        """5. One step of the reward module on a minibatch: on the rollout's features, or on the observations
+        when the module learns its own features (ICM)."""
+        with precision(self.device, self.bf16):
+            if self.module.learns_features:
+                return self.module.update(flat.obs[index], flat.action[index], flat.next_obs[index])
+            rows = torch.as_tensor(index, device=features.obs.device)
+            return self.module.update_from_features(features.obs[rows], flat.action[index], features.next_obs[rows])
+
+    def rescored(self, rollout: Rollout, features: RolloutFeatures | None) -> np.ndarray | None:
+        """The rollout's r_int that PPO is paid again, [T, N], from the reward module as this update left it (on the
+        features taken before it): how far one update moves each transition's reward; None for a reward that learns
+        its features. Under a forked RNG (of the device), so that a reward that samples (dropout) leaves training's
+        random stream as it was."""
+        if self.module is None or self.module.learns_features:  # ICM's features moved in the update: no like-for-like
+            return None
+        T, N = rollout.action.shape
+        on_gpu = self.device.type == "cuda"
+        devices = [self.device.index if self.device.index is not None else torch.cuda.current_device()] if on_gpu else []
+        with torch.random.fork_rng(devices=devices, device_type=self.device.type):
+            return self.paid(rollout, rollout_rewards(self.module, features, rollout.action.reshape(T * N)).reshape(T, N))
+
+    def measured(
+        self, rollout: Rollout, r_int: np.ndarray, r_int_scaled: np.ndarray, r_int_after: np.ndarray | None
+    ) -> dict[str, float]:
+        """The update's row of what PPO was paid where: on the transitions sticky actions replaced (where the env
+        marks them) and on those that changed the score, against the others; and, rescored, how far the update moved
+        each transition's reward."""
+        row = rewards_on_marked_transitions("scoring", rollout.reward_ext != 0, r_int, r_int_scaled)
+        if rollout.sticky is not None:
+            row = rewards_on_marked_transitions("sticky", rollout.sticky, r_int, r_int_scaled) | row
+        if r_int_after is not None:
+            row |= reward_signal_and_noise(r_int, r_int_after)
+        return row
+
+
+def precision(device: torch.device, bf16: bool):
+    """bf16 autocast where `bf16` asks for it, fp32 otherwise: of the agent's passes and of the reward module's encoder
+    and training steps. The intrinsic reward itself is computed in fp32: eq. 1's variance of bf16 predictions would
+    round small disagreements (bf16 keeps 8 bits of mantissa) to noise."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16)
 
 
 def observation_stats(envs: gym.vector.VectorEnv, n_steps: int, seed: int) -> tuple[np.ndarray, float]:

@@ -143,7 +143,7 @@ def test_rescoring_the_rollout_after_the_update_leaves_training_as_it_was():
     def rows(rescoring: bool) -> list[dict]:
         run = MinAtarRun(config)
         if not rescoring:
-            run.trainer.rescored = lambda rollout, features: None
+            run.trainer.intrinsic.rescored = lambda rollout, features: None
         return [run.next_row() for _ in range(3)]
 
     with_rescoring, without = rows(True), rows(False)

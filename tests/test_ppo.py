@@ -110,6 +110,23 @@ def test_the_reward_module_is_trained_on_every_rollout_and_scores_it():
     assert row["intrinsic_reward"] > 0 and "forward_loss" in row and 0 < row["reward_module_share"] < 1
 
 
+def test_a_trainer_saved_while_its_reward_module_and_scaler_were_its_own_attributes_goes_on_as_it_would_have():
+    config = ppo.PPOConfig.for_budget("quick", total_steps=1024, n_envs=4, n_steps=64, n_minibatches=4)
+    trainer = ppo.PPOTrainer(_cartpole(4), config, _disagreement_builder)
+    trainer.run_update()
+    state = dict(trainer.__dict__)
+    learner = state.pop("intrinsic")
+    earlier = pickle.loads(pickle.dumps(state | {"reward": learner.module, "scaler": learner.scaler}))  # that layout
+    loaded, same = object.__new__(ppo.PPOTrainer), pickle.loads(pickle.dumps(trainer))
+    loaded.__setstate__(earlier)
+    with torch.random.fork_rng():
+        np_state = np.random.get_state()
+        expected = same.run_update()
+        np.random.set_state(np_state)
+    timings = {"steps_per_second": 0, "reward_module_share": 0}
+    np.testing.assert_equal(loaded.run_update() | timings, expected | timings)  # NaN where NaN
+
+
 class CountingIdentity(nn.Module):
     def __init__(self):
         super().__init__()
