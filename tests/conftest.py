@@ -77,11 +77,15 @@ def executed_student_copy(student_dir):
 
 
 def pytest_collection_modifyitems(items):
-    """Each test that reads an executed student copy (its parameter `name`) runs on the worker where the others of
-    that copy run (`pytest --dist loadgroup`; xdist reads the marks after this hook), which execute it once."""
+    """The tests that share a costly fixture run on one worker (`pytest --dist loadgroup`; xdist reads the marks after
+    this hook), which makes it once for them all: each executed student copy (by the test's parameter `name`), and
+    test_sweep's Ray head."""
     for item in items:
-        if "executed_student_copy" in getattr(item, "fixturenames", ()):
+        uses = getattr(item, "fixturenames", ())
+        if "executed_student_copy" in uses:
             item.add_marker(pytest.mark.xdist_group(f"student-{item.callspec.params['name']}"))
+        elif "ray_head" in uses:
+            item.add_marker(pytest.mark.xdist_group("ray-head"))
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ RUNS = [
     *(["minatar", "--game", "breakout", "--reward", reward] for reward in sorted(REWARDS)),
     *(["tabletop", "--table", "2d", "--method", method, "--policy-steps", "1"] for method in METHODS),
     ["tabletop", "--table", "3d", "--method", "reinforce_plain"],
+    ["random_agent", "--suite", "minatar", "--game", "breakout", "--episodes", "4"],
 ]
 
 

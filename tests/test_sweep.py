@@ -208,7 +208,11 @@ def ray_head():
             time.sleep(0.5)
     yield f"127.0.0.1:{port}"
     os.killpg(head.pid, signal.SIGTERM)
-    head.wait(timeout=60)
+    try:
+        head.wait(timeout=5)
+    except subprocess.TimeoutExpired:  # its graceful stop waits on its workers for half a minute, which no test needs
+        os.killpg(head.pid, signal.SIGKILL)
+        head.wait(timeout=60)
 
 
 def sweep_command(tmp_path, *argv):

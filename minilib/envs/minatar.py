@@ -18,10 +18,8 @@ Departures from the ALE pipeline (`minilib.envs.atari`), named where they matter
 from __future__ import annotations
 
 import gymnasium as gym
-import matplotlib
 import numpy as np
 from gymnasium import spaces
-from minatar import Environment
 
 STICKY_PROBABILITY = 0.25  # the default of MinAtar and of ALE (Machado et al. 2018), here once per agent step
 EPISODE_CAP = 4500  # agent steps, as ALE's
@@ -63,6 +61,8 @@ class MinAtar(gym.Env):
     ):
         if not 0 <= sticky <= 1:
             raise ValueError(f"sticky is a probability, between 0 and 1, got {sticky}")
+        from minatar import Environment  # here, where a game is made: the package imports seaborn and pyplot for its GUI
+
         self.game_name = minatar_game(game)
         self.game = Environment(self.game_name, sticky_action_prob=sticky)  # its act() is written out in step()
         self.sticky, self.episode_cap, self.render_mode = sticky, episode_cap, render_mode
@@ -100,6 +100,8 @@ class MinAtar(gym.Env):
 
     def render(self) -> np.ndarray:
         """An RGB image [10, 10, 3]: each channel's objects in a colour of its own on black."""
+        import matplotlib  # here, not where every process that steps a game would import it
+
         state = self.game.state()
         palette = matplotlib.colormaps["tab10"](np.arange(state.shape[-1]) % 10)[:, :3]
         colours = np.concatenate([[[0, 0, 0]], 255 * palette]).astype(np.uint8)

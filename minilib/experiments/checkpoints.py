@@ -32,6 +32,7 @@ _RUN_STATE = (
     "minilib.experiments.atari",
     "minilib.experiments.minatar",
     "minilib.experiments.noisy_tv",
+    "minilib.experiments.random_agent",
     "minilib.experiments.tabletop",
     "minilib.explorers",
     "minilib.nets",
