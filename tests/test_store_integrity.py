@@ -325,23 +325,13 @@ def test_a_checkpoint_of_an_earlier_minilib_is_one_line_saying_so_and_a_finished
 
 
 @pytest.mark.parametrize(
-    "text",
-    ["", "True", "False", "0", "-12", "007", "1.5", "-0.0", "1e-05", "2E+3", "nan", "inf", "-inf", "text", "1_000", " 1",
-     "+1", "\u00b2", "1.2.3", "--1", "-", ".", "1."],
+    "text, value",
+    [("", None), ("True", True), ("False", False), ("0", 0), ("-12", -12), ("007", 7), ("1_000", 1000), (" 1", 1),
+     ("+1", 1), ("1.5", 1.5), ("-0.0", -0.0), ("1.", 1.0), ("1e-05", 1e-05), ("2E+3", 2000.0), ("nan", float("nan")),
+     ("inf", float("inf")), ("-inf", float("-inf")), ("text", "text"), ("\u00b2", "\u00b2"), ("1.2.3", "1.2.3"),
+     ("--1", "--1"), ("-", "-"), (".", ".")],
 )  # fmt: skip
-def test_a_csv_cell_is_typed_as_trying_int_then_float_then_keeping_the_text_would(text):
+def test_a_csv_cell_is_typed_as_an_int_else_a_float_else_its_text_as_python_reads_them(text, value):
     from minilib.experiments.store import typed
 
-    def tried(text):  # the rule as the docstring states it, without the shortcuts
-        if text == "":
-            return None
-        if text in ("True", "False"):
-            return text == "True"
-        for number in (int, float):
-            try:
-                return number(text)
-            except ValueError:
-                pass
-        return text
-
-    assert type(typed(text)) is type(tried(text)) and repr(typed(text)) == repr(tried(text))
+    assert type(typed(text)) is type(value) and repr(typed(text)) == repr(value)
