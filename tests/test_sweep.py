@@ -2,6 +2,7 @@
 that skips complete runs and resumes the rest, and a sweep killed mid-run that the next one completes."""
 
 import csv
+import fcntl
 import json
 import os
 import signal
@@ -146,6 +147,22 @@ def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_compl
     assert [p.read_text() for p in made] + [p.with_suffix(".json").read_text() for p in made] == before
 
 
+def let_go(lock: Path, seconds: float = 60) -> None:
+    """Wait until no process holds the run's lock: a run outliving its sweep for a moment would otherwise write rows
+    that the next sweep seems to have made, and be stopped before it could answer the signal."""
+    deadline = time.time() + seconds
+    with lock.open("a") as handle:
+        while True:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                assert time.time() < deadline, f"{lock} is still held {seconds} s after its sweep stopped"
+                time.sleep(0.05)
+                continue
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            return
+
+
 def test_a_sweep_killed_terminated_or_interrupted_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
     """Three stops of one grid, each mid-run and each resumed by the same command: kill -9 of the sweep's process
     group, SIGTERM (one line, none of Ray's own), Ctrl-C as from a terminal (one line); then a sweep to the end."""
@@ -164,7 +181,7 @@ def test_a_sweep_killed_terminated_or_interrupted_mid_run_is_completed_by_the_ne
         else:
             sweep.send_signal(stop)
         err = sweep.communicate(timeout=120)[1]
-        time.sleep(1)  # a run's process dies with its Ray worker
+        let_go(maze_csv.with_suffix(".lock"))  # the run's process, which dies with its Ray worker, wrote its last row
         stopped_at.append(len(rows(maze_csv)))
         assert target <= stopped_at[-1] < 16, f"the sweep was not stopped mid-run by {stop.name}"
         if stop in said_at:
