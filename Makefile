@@ -15,11 +15,9 @@ writable = $(if $(shell mkdir -p $(1) 2>/dev/null && touch $(1)/.written 2>/dev/
 
 setup: $(STAMP)
 
-# --no-compile: pip would byte-compile every module of every package (torch's thousands) where Python compiles only
-# those a process imports, once, on first import
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PYTHON) || python3 -m venv $(VENV)
-	$(PYTHON) -m pip install --quiet --no-compile -r environment.txt
+	$(PYTHON) -m pip install --quiet -r environment.txt
 	$(PYTHON) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
