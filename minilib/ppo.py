@@ -547,9 +547,8 @@ class IntrinsicRewardLearner:
         """The update's row of what PPO was paid where: on the transitions sticky actions replaced (where the env
         marks them) and on those that changed the score, against the others; and, rescored, how far the update moved
         each transition's reward."""
-        row = rewards_on_marked_transitions("scoring", rollout.reward_ext != 0, r_int, r_int_scaled)
-        if rollout.sticky is not None:
-            row = rewards_on_marked_transitions("sticky", rollout.sticky, r_int, r_int_scaled) | row
+        row = {} if rollout.sticky is None else rewards_on_marked_transitions("sticky", rollout.sticky, r_int, r_int_scaled)
+        row |= rewards_on_marked_transitions("scoring", rollout.reward_ext != 0, r_int, r_int_scaled)
         if r_int_after is not None:
             row |= reward_signal_and_noise(r_int, r_int_after)
         return row

@@ -79,13 +79,13 @@ def live_cells(notebook, wrong: WrongAnswer) -> list[int]:
     return [next(i for i, c in enumerate(notebook.cells) if c.cell_type == "code" and line in c.source) for line in wrong.live]
 
 
-def printed(notebook, indices: list[int]) -> tuple[str, list[str], list[str]]:
-    """The text the cells printed, the lines of it (and any error) that do not say whose function ran, the errors."""
+def printed(notebook, indices: list[int]) -> tuple[str, list[str]]:
+    """The text the cells printed, and the lines of it (and any error) that do not say whose function ran."""
     outputs = [out for i in indices for out in notebook.cells[i].outputs]
     text = "".join(out.get("text", "") for out in outputs)
     errors = [f"{out['ename']}: {out['evalue']}" for out in outputs if out.get("output_type") == "error"]
     lines = [line for line in text.splitlines() if "yours" not in line and "the library's" not in line]
-    return text, lines + errors, errors
+    return text, lines + errors
 
 
 def with_the_slip(path, wrong: WrongAnswer, execute):
@@ -106,9 +106,9 @@ def test_a_wrong_answer_changes_what_the_live_run_after_its_exercise_shows(
 ):
     wrong = WRONG_ANSWERS[name]
     not_yet_copy = executed_student_copy(name)  # with no traceback: the library's function ran the live cells through
-    not_yet, not_yet_lines, _ = printed(not_yet_copy, live_cells(not_yet_copy, wrong))
+    not_yet, not_yet_lines = printed(not_yet_copy, live_cells(not_yet_copy, wrong))
     slipped = with_the_slip(student_dir / f"{name}.ipynb", wrong, notebook_at_quick_budget)
-    with_slip, slip_lines, _ = printed(slipped, live_cells(slipped, wrong))
+    with_slip, slip_lines = printed(slipped, live_cells(slipped, wrong))
     assert "the library's, until you attempt the exercise" in not_yet, not_yet
     assert "yours, which its check does not pass yet" in with_slip, with_slip
     assert slip_lines != not_yet_lines, (not_yet, with_slip)

@@ -10,6 +10,7 @@ number of episodes) are played on the spot, with the same numbers a run of them 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -42,8 +43,6 @@ class RandomAgentConfig:
     sticky_probability: float = 0.25  # what `sticky` meant when the run was made (each suite's, where sticky)
     episodes: int = 64
     seed: int = 0
-
-    LENGTH = "episodes"
 
     def __post_init__(self):
         if self.suite not in SUITES:
@@ -138,7 +137,7 @@ def returns(
     `sticky_probability`: the committed run of these settings where there is one (data/results/random_agent/course/),
     else played now."""
     config = RandomAgentConfig(suite, game, sticky, sticky_probability if sticky else 0.0, episodes or EPISODES[suite], seed)
-    made = [run for run in read_runs("random_agent", RandomAgentConfig, "course", seed=seed) if run.config == config]
+    made = read_runs("random_agent", RandomAgentConfig, "course", **dataclasses.asdict(config))
     return np.array([row["score"] for row in made[0].rows], dtype=float) if made else play(config)
 
 
