@@ -234,7 +234,9 @@ def test_the_random_features_outcome_is_the_change_of_fixed_features_zero_withou
 def test_a_run_of_the_random_features_setup_sees_a_noisy_camera_and_predicts_the_feature_change():
     flags = dict(zip(tabletop.setup_flags("random_features")[::2], tabletop.setup_flags("random_features")[1::2]))
     assert flags == {"--outcome": "random_features", "--camera-noise": f"{tabletop.CAMERA_NOISE:g}"}
-    config = tabletop.TabletopConfig.for_budget("quick", method="differentiable", **tabletop.SETUPS["random_features"])
+    config = tabletop.TabletopConfig.for_budget(
+        "quick", method="differentiable", samples=40, log_every=40, **tabletop.SETUPS["random_features"]
+    )
     run = tabletop.TabletopRun(config)
     assert isinstance(run.explorer.outcome, explorers.RandomFeatureChange)
     assert {env.unwrapped.camera_noise for env in run.tables.envs} == {tabletop.CAMERA_NOISE}

@@ -3,6 +3,7 @@ wrong answer (a slip its check names) changes what that run prints, against the 
 not yet attempted (which use the library's function). The copy as it is runs through once at the quick budget (the
 run that `test_student_copies` reads too); with the slip, up to the live run's last cell."""
 
+import re
 from dataclasses import dataclass
 
 import nbformat
@@ -79,12 +80,17 @@ def live_cells(notebook, wrong: WrongAnswer) -> list[int]:
     return [next(i for i, c in enumerate(notebook.cells) if c.cell_type == "code" and line in c.source) for line in wrong.live]
 
 
+# a throughput that a cell prints: other on every run, whatever the learner's function did
+THROUGHPUT = re.compile(r"[\d.,]+ \w+/s\b")
+
+
 def printed(notebook, indices: list[int]) -> tuple[str, list[str]]:
-    """The text the cells printed, and the lines of it (and any error) that do not say whose function ran."""
+    """The text the cells printed, and the lines of it (and any error) that do not say whose function ran, each without
+    its throughput: the run's outcome alone. Progress bars (stderr) are left out: their timings differ on every run."""
     outputs = [out for i in indices for out in notebook.cells[i].outputs]
-    text = "".join(out.get("text", "") for out in outputs)
+    text = "".join(out.get("text", "") for out in outputs if out.get("name") == "stdout")
     errors = [f"{out['ename']}: {out['evalue']}" for out in outputs if out.get("output_type") == "error"]
-    lines = [line for line in text.splitlines() if "yours" not in line and "the library's" not in line]
+    lines = [THROUGHPUT.sub("", line) for line in text.splitlines() if "yours" not in line and "the library's" not in line]
     return text, lines + errors
 
 
