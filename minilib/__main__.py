@@ -48,14 +48,14 @@ def run_resumable(
         if args.restart:
             results.restart()
         if results.status() != "complete":
-            results.cut_torn_row()
-        run = results.load_checkpoint(run_modules=(type(config).__module__,))  # the experiment's own module too
+            results.rows_file.cut_torn_row()
+        run = results.checkpoint_file.load(run_modules=(type(config).__module__,))  # the experiment's own module too
         if run is None:
             if results.rows():
                 return _finished_without_checkpoint(results, config)
             results.restart()  # at most a manifest, of a run stopped before its first row: nothing to lose
             run = build(config)
-            results.save_checkpoint(run)  # row 0's: a run killed before its first row's checkpoint resumes from it
+            results.checkpoint_file.save(run)  # row 0's: a run killed before its first row's checkpoint resumes from it
         else:
             if not isinstance(run, ResumableRun) or type(run.config) is not type(config):
                 held = f"{type(run).__name__}, another experiment's run" if isinstance(run, ResumableRun) else "no run"
@@ -68,7 +68,7 @@ def run_resumable(
         results.agree_with(run.rows[: run.rows_done])
         if run.done and results.status() == "complete":  # finished already at this length: nothing to run or record
             return results
-        results.write_manifest(
+        results.manifest_file.write(
             start_row=run.rows_done,
             resumed=run.RESUMED,
             arithmetic=run.arithmetic(),
@@ -80,10 +80,10 @@ def run_resumable(
             status="running",
         )
         _make_rows(results, run)
-        results.write_manifest(
+        results.manifest_file.write(
             status="complete",
             rows=run.rows_done,
-            csv_sha256=results.checksum(),
+            csv_sha256=results.rows_file.checksum(),
             **run.length(),
             wall_seconds=round(run.wall_seconds, 1),
             **run.summary(),
@@ -94,7 +94,7 @@ def run_resumable(
 def _finished_without_checkpoint(results: ResultsFile, config) -> ResultsFile:
     """A run with rows but no checkpoint (a fresh clone: checkpoints are not committed): done if it is complete
     with these arguments, else refused, since going on would mean deleting its rows."""
-    manifest = results.read_manifest()
+    manifest = results.manifest_file.read()
     if manifest.get("status") == "complete":
         results.verify_complete()  # a damaged file is named as such, whatever the settings asked
     if manifest.get("status") == "complete":
@@ -174,7 +174,7 @@ def _make_rows(results: ResultsFile, run: ResumableRun) -> None:
                 row = run.next_row()
                 with _interrupts_deferred():
                     results.append(row)
-                    results.save_checkpoint(run)
+                    results.checkpoint_file.save(run)
                 bar.update(1)
         except KeyboardInterrupt:
             raise Stopped(

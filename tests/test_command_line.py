@@ -255,7 +255,7 @@ def test_ctrl_c_pressed_twice_stops_at_a_row_boundary_and_the_same_command_resum
     stopped_at = len(results.rows())
     assert running.returncode == 130 and "resume with the same command" in err.strip().splitlines()[-1]
     assert 2 <= stopped_at < 10 and "Traceback" not in err
-    checkpoint = results.load_checkpoint()
+    checkpoint = results.checkpoint_file.load()
     assert checkpoint.rows_done == stopped_at and results.status() == "running"
     subprocess.run(command, cwd=ROOT, env=env, check=True, capture_output=True)
     manifest = json.loads(results.manifest.read_text())

@@ -154,7 +154,7 @@ def test_a_torn_last_row_of_a_killed_process_is_cut_and_made_again(capsys, tmp_p
     _, unbroken, _ = run_in(capsys, tmp_path / "unbroken", *RANDOM_RUN, "--samples", "120")
     run_in(capsys, tmp_path, *RANDOM_RUN, "--samples", "80")
     results = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
-    results.write_manifest(status="running")  # as while the extension to 120 samples makes its third row
+    results.manifest_file.write(status="running")  # as while the extension to 120 samples makes its third row
     with results.csv.open("a") as handle:
         handle.write("120,0.0")  # killed while it wrote the row: no line end
     status, results, _ = run_in(capsys, tmp_path, *RANDOM_RUN, "--samples", "120")
@@ -230,4 +230,4 @@ def test_a_disk_full_at_the_first_row_leaves_no_csv_that_reads_as_one_with_rows(
     status, results, _ = run_in(capsys, tmp_path, *RANDOM_RUN)
     _, unbroken, _ = run_in(capsys, tmp_path / "unbroken", *RANDOM_RUN)
     assert status is None and results.status() == "complete"
-    assert results.header() == unbroken.header() and measured(results) == measured(unbroken)
+    assert results.rows_file.header() == unbroken.rows_file.header() and measured(results) == measured(unbroken)

@@ -40,9 +40,9 @@ def committed_runs() -> list[ResultsFile]:
 
 def test_every_committed_runs_manifest_records_its_csvs_checksum():
     runs = committed_runs()
-    unrecorded = [str(run.manifest) for run in runs if "csv_sha256" not in run.read_manifest()]
+    unrecorded = [str(run.manifest) for run in runs if "csv_sha256" not in run.manifest_file.read()]
     assert len(runs) > 400 and not unrecorded, f"{len(unrecorded)} manifests without csv_sha256, e.g. {unrecorded[:3]}"
-    assert [run.csv for run in runs if run.read_manifest()["csv_sha256"] != run.checksum()] == []
+    assert [run.csv for run in runs if run.manifest_file.read()["csv_sha256"] != run.rows_file.checksum()] == []
 
 
 def test_an_edited_value_in_a_committed_run_made_before_checksums_is_refused(tmp_path):
@@ -75,7 +75,7 @@ def test_a_run_read_again_in_one_process_is_verified_and_read_anew_once_its_file
     with pytest.raises(RunRefused, match=f"{copy.csv} is not the file its run ended with"):
         load_runs("atari", results_dir=tmp_path)  # verified anew: the edit is refused as on a first reading
     manifest = json.loads(copy.manifest.read_text())
-    copy.manifest.write_text(json.dumps({**manifest, "csv_sha256": copy.checksum()}))  # a run that ended so
+    copy.manifest.write_text(json.dumps({**manifest, "csv_sha256": copy.rows_file.checksum()}))  # a run that ended so
     assert load_runs("atari", results_dir=tmp_path)[0].rows[0]["update"] == 2  # its new rows, not those read before
 
 
@@ -162,7 +162,7 @@ def no_hang():
 @pytest.mark.parametrize("restart", [[], ["--restart"]])
 def test_a_fifo_or_folder_in_a_runs_files_place_is_one_line_naming_it(cli, no_hang, kind, part, restart):
     _, results, _ = cli(*RANDOM_RUN, "--samples", "80")
-    path = results.lock_files[-1] if part == "lock" else getattr(results, part)
+    path = results.run_lock.lock_files[-1] if part == "lock" else getattr(results, part)
     path.unlink(missing_ok=True)
     os.mkfifo(path) if kind == "FIFO" else path.mkdir()
     status, _, err = cli(*restart, *RANDOM_RUN, "--samples", "160")
@@ -218,7 +218,7 @@ def test_a_run_whose_lock_was_deleted_or_replaced_stops_before_its_next_row(tmp_
     files = ResultsFile("tabletop", "2d-random-1steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
     with files.lock():
         files.append({"samples": 40, "interaction_rate": 0.1})
-        for lock_file in files.lock_files:
+        for lock_file in files.run_lock.lock_files:
             lock_file.unlink()
             if how == "replaced":
                 lock_file.write_text("")  # a second process's new lock, under the same name
@@ -332,6 +332,6 @@ def test_a_checkpoint_of_an_earlier_minilib_is_one_line_saying_so_and_a_finished
      ("--1", "--1"), ("-", "-"), (".", ".")],
 )  # fmt: skip
 def test_a_csv_cell_is_typed_as_an_int_else_a_float_else_its_text_as_python_reads_them(text, value):
-    from minilib.experiments.store import typed
+    from minilib.experiments.rows_file import typed
 
     assert type(typed(text)) is type(value) and repr(typed(text)) == repr(value)

@@ -9,6 +9,9 @@ envs, trainers, the experiments' runs: none of them touches a file or starts a p
 gymnasium and MinAtar types that a run holds. A checkpoint naming anything else (`os.system`, say) is refused
 before a byte of it is unpickled, with `ForeignCheckpoint` naming it.
 
+A run's checkpoint file (`CheckpointFile`) holds its state with the Python, NumPy and torch generators, and is
+replaced whole after every row; a full disk during the write leaves the last one in place.
+
 The weights-only unpickler fills no `defaultdict` (torch's optimizers keep their state in one), so a
 defaultdict is saved as its factory and its items and rebuilt by `_defaultdict`.
 """
@@ -20,10 +23,15 @@ import importlib
 import inspect
 import io
 import pickle
+import random
 import sys
+from pathlib import Path
 
 import numpy as np
 import torch
+
+from minilib.experiments import files
+from minilib.experiments.files import RunRefused
 
 # where a run's state lives: packages and modules whose classes and functions are safe to build and call
 _RUN_STATE = (
@@ -147,3 +155,46 @@ def load(path, also: tuple[str, ...] = ()) -> object:
         allowed.append((found, name))
     with torch.serialization.safe_globals(allowed + _BUILT_UNNAMED):
         return torch.load(path, weights_only=True)
+
+
+class CheckpointFile:
+    """The checkpoint of one run, at `path`."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def save(self, state: object) -> None:
+        """Pickle `state` with the Python, NumPy and torch generators, replacing the last checkpoint whole."""
+        rngs = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+        # pickled in memory, so that a full disk is Python's OSError, not torch's own error
+        files.replace_whole(self.path, save({"state": state, "rngs": rngs}))
+
+    def load(self, run_modules: tuple[str, ...] = ()) -> object | None:
+        """The saved state with the generators restored, or None when there is no checkpoint. Loaded weights-only
+        (`load`, with `run_modules` beside minilib's): a checkpoint naming what no run holds is refused before it is
+        unpickled."""
+        if not files.present(self.path):
+            return None
+        try:
+            saved = load(self.path, run_modules)
+            random.setstate(saved["rngs"]["python"])
+            np.random.set_state(saved["rngs"]["numpy"])
+            torch.set_rng_state(saved["rngs"]["torch"])
+        except EarlierCheckpoint:
+            raise RunRefused(
+                f"the checkpoint {self.path} was written by an earlier minilib, in a form that only an unpickler "
+                "that could run code reads: delete it to keep the run as it is (its rows stay; a run without its "
+                "checkpoint is not extended), or pass --restart to run it again from its start"
+            ) from None
+        except ForeignCheckpoint as foreign:
+            raise RunRefused(
+                f"the checkpoint {self.path} names {foreign}, which no run of minilib holds: it is not loaded, "
+                "since unpickling it could run code; restore the run's own, or delete it and run again (its rows stay; a run "
+                "without its checkpoint is not extended)"
+            ) from None
+        except Exception as error:  # a damaged file can fail in many ways inside the unpickler
+            raise RunRefused(
+                f"cannot read the checkpoint {self.path} ({type(error).__name__}); "
+                "pass --restart to run the run again from its start"
+            ) from None
+        return saved["state"]

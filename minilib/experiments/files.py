@@ -1,5 +1,6 @@
 """A run's files meet the disk: every fault of reading or writing one is a `RunRefused`, one line naming the file
-and what to do (exit status 2), never a traceback, a hang on a FIFO or half a row."""
+and what to do (exit status 2), never a traceback, a hang on a FIFO or half a row; and a file replaced whole or not at
+all (`replace_whole`)."""
 
 from __future__ import annotations
 
@@ -85,3 +86,30 @@ def writing(path: Path):
         raise RunRefused(
             f"cannot write {path} ({reason}): {hint}; choose another --results-dir or --checkpoints-dir"
         ) from None
+
+
+def temporary(path: Path) -> Path:
+    """The temporary file this process writes `path` through: one a process, so that two never write one file."""
+    return path.with_name(f"{path.name}.{os.getpid()}.tmp")
+
+
+def replace_whole(path: Path, data: bytes) -> None:
+    """Put `data` in the place of `path` whole or not at all: written to a temporary file and synced to the disk,
+    renamed into place and the rename synced too (a crash leaves the old file or the new, never a mix); on a
+    failed write the temporary file goes and the old file stays."""
+    staged = temporary(path)
+    with writing(path):
+        try:
+            with staged.open("wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+        except OSError:
+            staged.unlink(missing_ok=True)
+            raise
+        staged.replace(path)
+        folder = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(folder)
+        finally:
+            os.close(folder)

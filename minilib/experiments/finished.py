@@ -9,7 +9,8 @@ from pathlib import Path
 
 from minilib.experiments import settings
 from minilib.experiments.files import RunRefused
-from minilib.experiments.store import RESULTS_DIR, ResultsFile, typed
+from minilib.experiments.rows_file import typed
+from minilib.experiments.store import RESULTS_DIR, ResultsFile
 
 
 @dataclasses.dataclass
@@ -55,7 +56,7 @@ def read_runs(
     # by their manifests: a complete one whose CSV is gone is refused, not skipped as if the run had never been made
     for path in sorted((Path(results_dir or RESULTS_DIR) / experiment / budget).glob("*.json")):
         results = ResultsFile(experiment, path.stem, budget, results_dir)
-        manifest = results.read_manifest()
+        manifest = results.manifest_file.read()
         if manifest.get("status") != "complete":
             continue
         seen = (results.csv, results.fingerprint())
