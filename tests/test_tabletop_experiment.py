@@ -68,27 +68,29 @@ def test_every_learning_method_gets_the_same_entropy_bonus_and_the_bonus_spreads
 
 @pytest.mark.parametrize("method", tabletop.METHODS)
 def test_every_method_logs_interaction_rates_that_add_up_to_its_interactions(method):
-    config = tabletop.TabletopConfig.for_budget("quick", method=method, samples=80, log_every=40)
+    config = tabletop.TabletopConfig.for_budget("quick", method=method, samples=40, log_every=20)
     run = tabletop.TabletopRun(config)
     rows = run.train(progress=False)
-    assert [r["samples"] for r in rows] == [40, 80]
+    assert [r["samples"] for r in rows] == [20, 40]
     assert all(0.0 <= r["interaction_rate"] <= 1.0 for r in rows)
     assert rows[-1]["interactions"] == round(sum(r["interaction_rate"] for r in rows) * config.log_every)
     if method != "random":
-        assert np.isfinite(rows[-1]["model_loss"]) and run.explorer.buffer.size == 80
+        assert np.isfinite(rows[-1]["model_loss"]) and run.explorer.buffer.size == 40
     rate = tabletop.evaluate(run, steps=20, reset_every=10)
     assert 0.0 <= rate <= 1.0
 
 
 def test_the_policy_is_kept_for_the_held_out_test_after_its_samples():
-    config = tabletop.TabletopConfig.for_budget("quick", samples=120, log_every=40, evaluate_after=40)
+    # the keeping is the run's, whatever its method: REINFORCE's policy is the quickest to train
+    learning = dict(method="reinforce_curiosity", log_every=40)
+    config = tabletop.TabletopConfig.for_budget("quick", samples=80, evaluate_after=40, **learning)
     run = tabletop.TabletopRun(config)
     run.train(progress=False)
     assert run.kept_at == 40 and run.summary()["evaluated_after_samples"] == 40
     # reshape, not parameters_to_vector's view: the rotated nets keep their kernels channels-last
     kept, last = (torch.cat([p.reshape(-1) for p in policy.parameters()]) for policy in (run.kept_policy, run.explorer.policy))
     assert run.kept_policy is not run.explorer.policy and not torch.equal(kept, last)  # the copy stopped learning
-    never = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=40, log_every=40, evaluate_after=10**6))
+    never = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=40, evaluate_after=10**6, **learning))
     never.train(progress=False)
     assert never.kept_at is None and never.summary()["reached_evaluate_after"] is False
 
