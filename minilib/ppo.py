@@ -31,7 +31,6 @@ from typing import Callable
 import gymnasium as gym
 import numpy as np
 import torch
-from scipy.stats import rankdata
 from torch import nn
 from torch.distributions import Categorical
 from tqdm.auto import tqdm
@@ -617,13 +616,21 @@ def reward_ratio_on(marked: np.ndarray, r_int: np.ndarray) -> float:
     return float(r_int[marked].mean() / r_int[~marked].mean())
 
 
+def average_ranks(values: np.ndarray) -> np.ndarray:
+    """The rank of each value, 1 for the smallest, tied values sharing the mean of the ranks they span (as
+    `scipy.stats.rankdata` ranks them, without the import of scipy.stats that every run's process would pay)."""
+    _, group, counts = np.unique(values, return_inverse=True, return_counts=True)
+    last = np.cumsum(counts)  # each distinct value's last rank; its first is last - count + 1
+    return ((2 * last - counts + 1) / 2)[group]
+
+
 def reward_signal_and_noise(before: np.ndarray, after: np.ndarray) -> dict[str, float]:
     """How well a rollout's rewards tell its transitions apart against how much one update moves them: the std of
     r_int across the rollout's transitions (the signal PPO ranks states by), the std of each transition's change
     over the update (the noise a ranking must survive), and the rank correlation of the two scorings (notebook
     09's H3: a reward whose members converge may keep its spread below its update-to-update noise)."""
     before, after = np.asarray(before, dtype=np.float64).ravel(), np.asarray(after, dtype=np.float64).ravel()
-    ranks_before, ranks_after = rankdata(before), rankdata(after)  # tied rewards (repeated transitions) share a rank
+    ranks_before, ranks_after = average_ranks(before), average_ranks(after)  # repeated transitions tie
     ranked = ranks_before.std() > 0 and ranks_after.std() > 0
     return {
         "reward_spread": float(before.std()),

@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
-from scipy import stats
+from scipy.special import stdtrit  # Student's t quantile; scipy.stats, which wraps it, takes far longer to import
 
 VERDICT_LETTERS = {"supported": "S", "reversed": "R", "undecided": "u"}  # a verdict in one letter, for verdicts in time
 
@@ -55,7 +55,7 @@ class Interval:
 
     def at_level(self, level: float) -> "Interval":
         """The same statistic's interval at another level (for instance `simultaneous_level`)."""
-        half = stats.t.ppf((1 + level) / 2, self.dof) * self.standard_error
+        half = stdtrit(self.dof, (1 + level) / 2) * self.standard_error
         centre = np.log(self.estimate) if self.log_scale else self.estimate
         ends = (np.exp(centre - half), np.exp(centre + half)) if self.log_scale else (centre - half, centre + half)
         return replace(self, low=float(ends[0]), high=float(ends[1]), level=level)
@@ -122,7 +122,7 @@ def contrast(weights: Sequence[float], *groups, level: float = 0.95) -> Interval
     if variance == 0:  # every group constant: the contrast is known exactly
         return Interval(estimate, estimate, estimate, level)
     dof = variance**2 / sum(p**2 / (len(g) - 1) for p, g in zip(parts, groups))
-    half = stats.t.ppf((1 + level) / 2, dof) * np.sqrt(variance)
+    half = stdtrit(dof, (1 + level) / 2) * np.sqrt(variance)
     return Interval(
         estimate, float(estimate - half), float(estimate + half), level, None, float(np.sqrt(variance)), float(dof)
     )

@@ -163,6 +163,14 @@ def test_the_rewards_signal_and_noise_are_its_spread_and_its_change_in_one_updat
     assert np.isnan(ppo.reward_signal_and_noise(np.ones(4), before)["reward_rank_correlation"])  # no ranking to keep
 
 
+def test_the_ranks_of_a_rewards_scorings_are_scipys_with_ties_sharing_their_mean_rank():
+    from scipy.stats import rankdata
+
+    rng = np.random.default_rng(0)
+    for values in (rng.normal(size=50), rng.integers(0, 5, size=50).astype(float), np.ones(3), np.array([2.0])):
+        np.testing.assert_array_equal(ppo.average_ranks(values), rankdata(values))
+
+
 def test_distinct_states_are_counted_once_and_a_pickled_counter_goes_on_counting():
     grid = np.zeros((5, 3, 3), dtype=bool)
     grid[1, 0, 0] = grid[2, 1, 1] = grid[4, 1, 1] = True  # states 0 = 3, 2 = 4, and 1: three distinct
