@@ -167,16 +167,16 @@ class CheckpointFile:
         """Pickle `state` with the Python, NumPy and torch generators, replacing the last checkpoint whole."""
         rngs = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
         # pickled in memory, so that a full disk is Python's OSError, not torch's own error
-        files.replace_whole(self.path, save({"state": state, "rngs": rngs}))
+        files.replace_whole(self.path, save({"state": state, "rngs": rngs}))  # the module's `save`
 
     def load(self, run_modules: tuple[str, ...] = ()) -> object | None:
         """The saved state with the generators restored, or None when there is no checkpoint. Loaded weights-only
-        (`load`, with `run_modules` beside minilib's): a checkpoint naming what no run holds is refused before it is
-        unpickled."""
+        (the module's `load`, with `run_modules` beside minilib's): a checkpoint naming what no run holds is refused
+        before it is unpickled."""
         if not files.present(self.path):
             return None
         try:
-            saved = load(self.path, run_modules)
+            saved = load(self.path, run_modules)  # the module's function, not this method
             random.setstate(saved["rngs"]["python"])
             np.random.set_state(saved["rngs"]["numpy"])
             torch.set_rng_state(saved["rngs"]["torch"])

@@ -91,7 +91,8 @@ class RowsFile:
         """Add one row in one write; if the disk fills during it, the file is cut back to where it was, so that it
         still ends on a whole row. The first row comes with the header, in a file that is renamed into place whole
         (`rewrite`): no file holds the header without a row, and a 0-byte CSV (a kill after an older version created
-        it, before its first write) is no CSV at all, not one whose header row 1 would be taken for."""
+        it, before its first write) is no CSV at all, not one whose header row 1 would be taken for. A run's rows come
+        through `ResultsFile.append`, which checks first that the run's lock is still held."""
         if not files.present(self.path) or self.path.stat().st_size == 0:
             self.rewrite([row], list(row))
             return

@@ -19,11 +19,11 @@ from minilib.experiments.files import RunRefused
 
 
 class RunLock:
-    """The exclusive lock of the run whose rows are `rows` and whose checkpoint is `checkpoint`."""
+    """The exclusive lock of the run whose CSV is `csv` and whose checkpoint is `checkpoint`."""
 
-    def __init__(self, rows: Path, checkpoint: Path):
-        self.rows, self.run = rows, rows.stem
-        beside_results, beside_checkpoint = rows.with_suffix(".lock"), checkpoint.with_suffix(".lock")
+    def __init__(self, csv: Path, checkpoint: Path):
+        self.csv, self.run = csv, csv.stem
+        beside_results, beside_checkpoint = csv.with_suffix(".lock"), checkpoint.with_suffix(".lock")
         # one lock where both are in one folder, however it is spelled (a second flock of the same file, through
         # another descriptor, would refuse this very process)
         one_folder = beside_results.resolve() == beside_checkpoint.resolve()
@@ -60,6 +60,6 @@ class RunLock:
             if now != identity:
                 raise RunRefused(
                     f"{lock_file} was {'deleted' if now is None else 'replaced'} while {self.run} ran, so another "
-                    f"process may be running it: this one stops before its next row (rows so far kept in {self.rows}); "
+                    f"process may be running it: this one stops before its next row (rows so far kept in {self.csv}); "
                     "run the same command again once no other process runs it"
                 )

@@ -8,10 +8,10 @@ mismatch; no row is deleted or overwritten except by an explicit `restart()`.
 
 Each part keeps its own guarantee, in a module of its own: the rows end on a whole row (`rows_file`), the manifest
 is a JSON object of its shape (`manifest`), the checkpoint cannot run code and is replaced whole (`checkpoints`), one
-process at a time holds the run (`run_lock`), and every fault of the disk is one line naming the file (`files`):
-the folders are tried before the run is built (read-only, a file where a folder belongs, a name too long). A
-`ResultsFile` holds the four parts of one run and the guarantees between them: the files agree with the checkpoint
-on resume, a complete run's rows are those its manifest records, a row is written only under the lock.
+process at a time holds the run (`run_lock`), and every fault of the disk is one line naming the file (`files`). A
+`ResultsFile` holds the four parts of one run and the guarantees between them: the folders are tried before the run
+is built (read-only, a file where a folder belongs, a name too long), the files agree with the checkpoint on resume,
+a complete run's rows are those its manifest records, a row is written only under the lock.
 
 The store's neighbours: the settings a manifest records (`settings`) and the finished runs read back
 (`finished.read_runs`).
@@ -27,11 +27,10 @@ from pathlib import Path
 from minilib.experiments import files, settings
 from minilib.experiments.checkpoints import CheckpointFile
 from minilib.experiments.files import RunRefused
-from minilib.experiments.manifest import ManifestFile
+from minilib.experiments.manifest import ROOT, ManifestFile
 from minilib.experiments.rows_file import RowsFile, cell, typed
 from minilib.experiments.run_lock import RunLock
 
-ROOT = Path(__file__).resolve().parents[2]
 RESULTS_DIR = ROOT / "data" / "results"
 CHECKPOINTS_DIR = ROOT / "data" / "checkpoints"
 
