@@ -11,14 +11,17 @@ BUILD_DIR ?= build
 writable = $(if $(shell mkdir -p $(1) 2>/dev/null && touch $(1)/.written 2>/dev/null && rm -f $(1)/.written && echo yes),,\
   $(error cannot write $(1)/ (a read-only tree?): give BUILD_DIR a writable folder (make $(or $(MAKECMDGOALS),$@) BUILD_DIR=/tmp/build)))
 
-.PHONY: setup run test lint unit notebooks site student student-site lab results-text benchmark random-agent-results noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
+.PHONY: setup run test lint unit notebooks unit-and-notebooks site student student-site lab results-text benchmark random-agent-results noisy-tv-results minatar-results minatar-scale-results minatar-causes-results atari-results enduro-results minatar-differentiable-results minatar-differentiable-tuning tabletop-tuning tabletop-results tabletop-plain-tuning tabletop-setups-tuning tabletop-setups clean
 
 setup: $(STAMP)
 
+# pip compiles each installed file to bytecode one after another; compileall does the same on every core. As pip's own
+# step does, it leaves a file of a newer Python's syntax (torch ships one) to fail at import, where nothing imports it.
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PYTHON) || python3 -m venv $(VENV)
-	$(PYTHON) -m pip install --quiet -r environment.txt
-	$(PYTHON) -m pip install --quiet --no-deps -e .
+	$(PYTHON) -m pip install --quiet --no-compile -r environment.txt
+	$(PYTHON) -m pip install --quiet --no-compile --no-deps -e .
+	$(PYTHON) -c "import compileall, sys; compileall.compile_dir(sys.argv[1], quiet=2, workers=0)" $(VENV)/lib
 	touch $(STAMP)
 
 # Execute every notebook at the course budget, in place, in reading order; figures land in figures/.
@@ -29,9 +32,9 @@ run: $(STAMP)
 	    --ExecutePreprocessor.timeout=-1 "$$nb" || exit 1; \
 	done
 
-# The formatter and linter, then unit, property and "it learns" tests, then every notebook under nbval at the quick
+# The formatter and linter, then the unit, property and "it learns" tests and every notebook under nbval at the quick
 # budget, then the course site.
-test: lint unit notebooks site student-site
+test: lint unit-and-notebooks site student-site
 
 # ruff (pyproject.toml): the tree as the formatter writes it, and no lint error
 lint: $(STAMP)
@@ -50,6 +53,11 @@ unit: $(STAMP)
 
 notebooks: $(STAMP)
 	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
+
+# Both in one session, which keeps the two workers busy to its end: a notebook's cells are one group, in their order
+# (tests/conftest.py), and xdist hands out the groups of most tests first.
+unit-and-notebooks: $(STAMP)
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadgroup --nbval-lax --nbval-current-env tests $(NOTEBOOKS)
 
 # The course as a static HTML site in build/site/ (open build/site/index.html): the committed, executed notebooks
 # (nothing re-executed), the README as the front page, a page of the results, the engineering page (docs/engineering.md);

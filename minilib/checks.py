@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 import torch
 from IPython.display import Markdown, display
-from scipy import stats
+from scipy.special import ndtri, stdtrit  # the normal's and Student's t quantiles, without scipy.stats' import
 
 from minilib.explanations import WHY
 from minilib.ppo import clipped_surrogate_loss, gae, reward_ratio_on
@@ -795,7 +795,7 @@ def _welch_cases() -> list[tuple[np.ndarray, np.ndarray]]:
 def _student_pooled(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
     dof = len(a) + len(b) - 2
     pooled = ((len(a) - 1) * a.var(ddof=1) + (len(b) - 1) * b.var(ddof=1)) / dof
-    half = stats.t.ppf(0.975, dof) * np.sqrt(pooled * (1 / len(a) + 1 / len(b)))
+    half = stdtrit(dof, 0.975) * np.sqrt(pooled * (1 / len(a) + 1 / len(b)))
     return a.mean() - b.mean(), a.mean() - b.mean() - half, a.mean() - b.mean() + half
 
 
@@ -804,7 +804,7 @@ def _welch_with(a: np.ndarray, b: np.ndarray, quantile: float | None, ddof: int 
     parts = np.array([a.var(ddof=ddof) / len(a), b.var(ddof=ddof) / len(b)])
     if quantile is None:
         dof = parts.sum() ** 2 / (parts[0] ** 2 / (len(a) - 1) + parts[1] ** 2 / (len(b) - 1))
-        quantile = stats.t.ppf(0.975, dof)
+        quantile = stdtrit(dof, 0.975)
     half = quantile * np.sqrt(parts.sum())
     return a.mean() - b.mean(), a.mean() - b.mean() - half, a.mean() - b.mean() + half
 
@@ -816,7 +816,7 @@ WELCH_MISTAKES: dict[str, tuple[Callable[[np.ndarray, np.ndarray], tuple], str]]
         "much as one without: keep each group's variance over its own size.",
     ),
     "a normal quantile": (
-        lambda a, b: _welch_with(a, b, stats.norm.ppf(0.975)),
+        lambda a, b: _welch_with(a, b, ndtri(0.975)),
         "1.96 is the normal's quantile; with five seeds a variance is itself uncertain: take Student's t at the "
         "Welch-Satterthwaite degrees of freedom.",
     ),

@@ -79,10 +79,12 @@ def executed_student_copy(student_dir):
 def pytest_collection_modifyitems(items):
     """The tests that share a costly fixture run on one worker (`pytest --dist loadgroup`; xdist reads the marks after
     this hook), which makes it once for them all: each executed student copy (by the test's parameter `name`), and
-    test_sweep's Ray head."""
+    test_sweep's Ray head. So do a notebook's cells under nbval, in their order: one kernel runs them all."""
     for item in items:
         uses = getattr(item, "fixturenames", ())
-        if "executed_student_copy" in uses:
+        if item.path.suffix == ".ipynb":
+            item.add_marker(pytest.mark.xdist_group(f"notebook-{item.path.stem}"))
+        elif "executed_student_copy" in uses:
             item.add_marker(pytest.mark.xdist_group(f"student-{item.callspec.params['name']}"))
         elif "ray_head" in uses:
             item.add_marker(pytest.mark.xdist_group("ray-head"))

@@ -197,11 +197,20 @@ FINAL_UPDATES = 4  # the "end of training" of a run: its last 4 PPO updates
 
 
 def run_grid(
-    reward_names: tuple[str, ...], tvs: tuple[bool, ...], seeds: tuple[int, ...], budget_name: str | None = None
+    reward_names: tuple[str, ...],
+    tvs: tuple[bool, ...],
+    seeds: tuple[int, ...],
+    budget_name: str | None = None,
+    total_steps: int | None = None,
 ) -> dict[tuple[str, bool, int], NoisyTVRun]:
-    """Train one agent per (reward, tv, seed), in that order, under one progress bar over all PPO updates."""
+    """Train one agent per (reward, tv, seed), in that order, under one progress bar over all PPO updates; each for
+    `total_steps` agent steps (None: the budget's)."""
+    steps = {} if total_steps is None else {"total_steps": total_steps}
     configs = [
-        NoisyTVConfig.for_budget(budget_name, reward=r, tv=tv, seed=s) for r in reward_names for tv in tvs for s in seeds
+        NoisyTVConfig.for_budget(budget_name, reward=r, tv=tv, seed=s, **steps)
+        for r in reward_names
+        for tv in tvs
+        for s in seeds
     ]
     total = sum(c.ppo_config().n_updates for c in configs)
     runs = {}
