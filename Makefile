@@ -33,8 +33,9 @@ run: $(STAMP)
 	done
 
 # The formatter and linter, then the unit, property and "it learns" tests and every notebook under nbval at the quick
-# budget, then the course site.
-test: lint unit-and-notebooks site student-site
+# budget, then the course's two sites, side by side: a Sphinx build keeps one core busy.
+test: lint unit-and-notebooks
+	$(MAKE) --no-print-directory -j 2 site student-site
 
 # ruff (pyproject.toml): the tree as the formatter writes it, and no lint error
 lint: $(STAMP)

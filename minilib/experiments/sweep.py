@@ -37,9 +37,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 # a few short runs, to try a machine or a cluster before a long sweep: the sweep's own grid; every other is an
-# experiment's (`command.Experiment.grids`), beside its command
-SMOKE = [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)] + [
-    ["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]
+# experiment's (`command.Experiment.grids`), beside its command. The longest first: the short ones fill the other
+# cores while it runs, and the sweep ends with it.
+SMOKE = [["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]] + [
+    ["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)
 ]
 GRIDS: dict[str, list[list[str]]] = {
     **{name: runs for experiment in catalog.experiments().values() for name, runs in experiment.grids.items()},
