@@ -126,7 +126,7 @@ def test_the_differentiable_term_on_minatar_takes_seeds_apart_from_the_grids_and
 def test_a_sweep_refuses_help_meant_for_its_runs(capsys):
     with pytest.raises(SystemExit) as stop:
         main(["sweep", "smoke", "--", "--help"])
-    assert stop.value.code == 2 and "python -m minilib tabletop --help" in capsys.readouterr().err
+    assert stop.value.code == 2 and "python -m minilib noisy_tv --help" in capsys.readouterr().err
 
 
 def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_complete_runs(tmp_path):
