@@ -164,6 +164,13 @@ def test_it_learns_a_noisier_tv_pulls_prediction_error_towards_the_remote():
     assert ends["noisy"] > 5 * ends["quiet"], ends
 
 
+def test_the_notebooks_grid_runs_each_agent_for_the_steps_it_is_given():
+    # notebook 02's live agents: shorter at the quick budget than the command line's runs
+    given = noisy_tv.run_grid(("prediction_error",), (True, False), (0,), "quick", total_steps=1_024)
+    assert sorted(given) == [("prediction_error", False, 0), ("prediction_error", True, 0)]
+    assert all(run.rows[-1]["steps"] == 1_024 and run.config.total_steps == 1_024 for run in given.values())
+
+
 def test_final_averages_the_last_updates_and_skips_nan():
     rows = [{"m": v} for v in (9.0, 1.0, float("nan"), 2.0, 3.0)]
     assert noisy_tv.final(rows, "m") == pytest.approx(2.0)
