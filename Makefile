@@ -43,8 +43,8 @@ lint: $(STAMP)
 	$(PYTHON) -m ruff check .
 
 # One OpenMP thread a process, and two processes: xdist's two workers (--dist loadgroup: the tests that read one
-# executed student copy on one worker, which executes it once), then the notebooks two at a time (one kernel each;
-# --dist loadfile keeps a notebook's cells in order on one worker). With more OpenMP threads than free cores,
+# executed student copy on one worker, which executes it once; a notebook's cells in order on one worker, one kernel
+# each). With more OpenMP threads than free cores,
 # a thread that waits at a barrier spins while the one it waits for is descheduled: beside a second CPU-bound job a
 # notebook of two threads ran more than 18x slower; with one thread a process a shared machine only shares the cores.
 TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
@@ -55,8 +55,8 @@ unit: $(STAMP)
 notebooks: $(STAMP)
 	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
 
-# Both in one session, which keeps the two workers busy to its end: a notebook's cells are one group, in their order
-# (tests/conftest.py), and xdist hands out the groups of most tests first.
+# Both in one session, as `make test` runs them: one start-up, and a worker that ends the tests early takes notebooks;
+# a notebook's cells are one xdist group, in their order (tests/conftest.py).
 unit-and-notebooks: $(STAMP)
 	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadgroup --nbval-lax --nbval-current-env tests $(NOTEBOOKS)
 
