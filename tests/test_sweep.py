@@ -1,6 +1,7 @@
 """Sweeps on a local Ray: every run of a grid made, failures reported without stopping the others, a rerun
 that skips complete runs and resumes the rest, and a sweep killed mid-run that the next one completes."""
 
+import contextlib
 import csv
 import fcntl
 import json
@@ -202,27 +203,48 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def ray_head():
-    """A Ray head started apart from the sweeps, as the engineering page's cluster section starts one (`ray start --head`),
-    on a free port of this machine, without a GPU; stopped by its process group at the end. -> its address."""
+def started_ray_head(log: Path) -> tuple[subprocess.Popen, int] | None:
+    """`ray start --head` on a free port of this machine, without a GPU, its output in `log`: (the head, its port) once
+    its port answers, or None if it ended first."""
     port = free_port()
-    head = subprocess.Popen(
-        [Path(sys.executable).parent / "ray", "start", "--head", "--block", "--port", str(port)]
-        + ["--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--num-gpus", "0"]
-        + ["--include-dashboard", "false", "--disable-usage-stats"],
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    with log.open("w") as output:
+        head = subprocess.Popen(
+            [Path(sys.executable).parent / "ray", "start", "--head", "--block", "--port", str(port)]
+            + ["--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--num-gpus", "0"]
+            + ["--include-dashboard", "false", "--disable-usage-stats"],
+            start_new_session=True,
+            stdout=output,
+            stderr=subprocess.STDOUT,
+        )
     deadline = time.time() + 120
-    while True:
+    while head.poll() is None:
         try:
             socket.create_connection(("127.0.0.1", port), timeout=1).close()
-            break
+            return head, port
         except OSError:
-            assert time.time() < deadline and head.poll() is None, "the Ray head did not start"
+            assert time.time() < deadline, f"the Ray head did not answer in 120 s: {log.read_text()[-3000:]}"
             time.sleep(0.5)
+    with contextlib.suppress(ProcessLookupError):  # what it started of its own before it ended
+        os.killpg(head.pid, signal.SIGKILL)
+    return None
+
+
+@pytest.fixture(scope="module")
+def ray_head(tmp_path_factory):
+    """A Ray head started apart from the sweeps, as the engineering page's cluster section starts one (`ray start --head`),
+    stopped by its process group at the end. -> its address. The port that `free_port` found free may be taken before
+    the head binds it, by a Ray that a sweep of the other test worker starts: a head that ends before its port answers
+    is started again on another port, three tries in all, and the output of each is kept for the failure's message."""
+    logs = tmp_path_factory.mktemp("ray-head")
+    for attempt in range(3):
+        started = started_ray_head(logs / f"start-{attempt}.log")
+        if started:
+            break
+    else:
+        pytest.fail(
+            f"the Ray head ended before it answered, three times; the last said: {(logs / 'start-2.log').read_text()[-3000:]}"
+        )
+    head, port = started
     yield f"127.0.0.1:{port}"
     os.killpg(head.pid, signal.SIGTERM)
     try:
