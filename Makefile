@@ -15,13 +15,19 @@ writable = $(if $(shell mkdir -p $(1) 2>/dev/null && touch $(1)/.written 2>/dev/
 
 setup: $(STAMP)
 
-# pip compiles each installed file to bytecode one after another; compileall does the same on every core. As pip's own
-# step does, it leaves a file of a newer Python's syntax (torch ships one) to fail at import, where nothing imports it.
+# uv installs the pinned wheels side by side where pip takes them one at a time; it reads none of pip's configuration,
+# so the folder of local wheels that pip is given (PIP_FIND_LINKS: where the CPU build of torch lies) is given to it.
+# Nothing is compiled to bytecode up front: each module is compiled when first imported, and its .pyc kept (this
+# overrides PYTHONDONTWRITEBYTECODE, which would have every process compile torch anew); the venv's tens of thousands
+# of files are more than any run imports.
+UV := uv==0.13.15
+export UV_FIND_LINKS ?= $(PIP_FIND_LINKS)
+unexport PYTHONDONTWRITEBYTECODE
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PYTHON) || python3 -m venv $(VENV)
-	$(PYTHON) -m pip install --quiet --no-compile -r environment.txt
-	$(PYTHON) -m pip install --quiet --no-compile --no-deps -e .
-	$(PYTHON) -c "import compileall, sys; compileall.compile_dir(sys.argv[1], quiet=2, workers=0)" $(VENV)/lib
+	$(PYTHON) -m pip install --quiet $(UV)
+	$(VENV)/bin/uv pip install --quiet --python $(PYTHON) -r environment.txt
+	$(VENV)/bin/uv pip install --quiet --python $(PYTHON) --no-deps -e .
 	touch $(STAMP)
 
 # Execute every notebook at the course budget, in place, in reading order; figures land in figures/.

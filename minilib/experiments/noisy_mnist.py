@@ -46,7 +46,7 @@ class NoisyMnistConfig:
     @classmethod
     def for_budget(cls, name: str | None = None) -> "NoisyMnistConfig":
         return budget.pick(
-            quick=cls(seeds=(0, 1, 2), n_updates=100, n_eval=200, n_eval_points=16, classifier_epochs=8),
+            quick=cls(seeds=(0, 1, 2), n_updates=100, n_eval=200, n_eval_points=16, classifier_epochs=3),
             course=cls(),
             paper=cls(seeds=tuple(range(10)), n_updates=20000, hidden=512, n_blocks=4, lr=1e-4, n_eval=1000),
             budget=name,
