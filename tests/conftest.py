@@ -1,3 +1,5 @@
+import fcntl
+import os
 import subprocess
 from pathlib import Path
 
@@ -27,14 +29,22 @@ def rng():
 
 @pytest.fixture(scope="session")
 def student_dir(tmp_path_factory):
-    """The student copies, as `make student` writes them with nbgrader."""
-    made, course = tmp_path_factory.mktemp("student"), tmp_path_factory.mktemp("nbgrader")
-    subprocess.run(
-        ["make", "--no-print-directory", "student", f"STUDENT_DIR={made}", f"STUDENT_COURSE={course}"],
-        cwd=Path(__file__).resolve().parents[1],
-        check=True,
-        capture_output=True,
-    )
+    """The student copies, as `make student` writes them with nbgrader: made once for all xdist workers, by the first
+    that asks, under the session's temporary folder (which holds each worker's); the others wait on its lock."""
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent
+    made, course, complete = shared / "student", shared / "nbgrader", shared / "student-copies-made"
+    with (shared / "student-copies.lock").open("a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not complete.exists():
+            subprocess.run(
+                ["make", "--no-print-directory", "student", f"STUDENT_DIR={made}", f"STUDENT_COURSE={course}"],
+                cwd=Path(__file__).resolve().parents[1],
+                check=True,
+                capture_output=True,
+            )
+            complete.touch()
     return made
 
 
