@@ -50,9 +50,9 @@ lint: $(STAMP)
 
 # One OpenMP thread a process, and two processes: xdist's two workers (--dist loadgroup: the tests that read one
 # executed student copy on one worker, which executes it once; a notebook's cells in order on one worker, one kernel
-# each). With more OpenMP threads than free cores,
-# a thread that waits at a barrier spins while the one it waits for is descheduled, and beside a second CPU-bound job
-# every step waits; with one thread a process, a shared machine only shares the cores.
+# each). With more OpenMP threads than free cores, a thread that waits at a barrier spins while the one it waits for
+# is descheduled, and beside a second CPU-bound job every step waits; with one thread a process, a shared machine
+# only shares the cores.
 TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 
 unit: $(STAMP)

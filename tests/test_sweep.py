@@ -235,15 +235,11 @@ def ray_head(tmp_path_factory):
     stopped by its process group at the end. -> its address. The port that `free_port` found free may be taken before
     the head binds it, by a Ray that a sweep of the other test worker starts: a head that ends before its port answers
     is started again on another port, three tries in all, and the output of each is kept for the failure's message."""
-    logs = tmp_path_factory.mktemp("ray-head")
-    for attempt in range(3):
-        started = started_ray_head(logs / f"start-{attempt}.log")
-        if started:
-            break
-    else:
-        pytest.fail(
-            f"the Ray head ended before it answered, three times; the last said: {(logs / 'start-2.log').read_text()[-3000:]}"
-        )
+    folder = tmp_path_factory.mktemp("ray-head")
+    logs = [folder / f"start-{attempt}.log" for attempt in range(3)]
+    started = next(filter(None, map(started_ray_head, logs)), None)  # the tries stop at the first head that answers
+    if started is None:
+        pytest.fail(f"the Ray head ended before it answered, three times; the last said: {logs[-1].read_text()[-3000:]}")
     head, port = started
     yield f"127.0.0.1:{port}"
     os.killpg(head.pid, signal.SIGTERM)
