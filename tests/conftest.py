@@ -1,6 +1,7 @@
 import fcntl
 import os
 import subprocess
+from functools import partial
 from pathlib import Path
 
 import nbformat
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from nbclient import NotebookClient
+from wrong_answers import WRONG_ANSWERS, executed_with_the_slip_first
 
 from minilib.__main__ import main
 from minilib.experiments.store import ResultsFile
@@ -67,20 +69,24 @@ def execute_notebook(notebook, folder: Path, allow_errors: bool = False):
 
 
 @pytest.fixture(scope="session")
-def notebook_at_quick_budget():
-    """`execute_notebook`, for a test that executes a notebook of its own making."""
-    return execute_notebook
-
-
-@pytest.fixture(scope="session")
 def executed_student_copy(student_dir):
-    """name -> the student copy `name` (no .ipynb) executed through at the quick budget with no exercise attempted:
-    once a worker, for each test that reads it (`pytest_collection_modifyitems` keeps those tests on one worker)."""
+    """name -> the student copy `name` (no .ipynb) executed at the quick budget: (the copy as it is, executed through
+    with no exercise attempted; the copy with its exercise's wrong answer (tests/wrong_answers.py), executed up to its
+    live run's last cell, or None where none is written). Once a worker, in one kernel for both, for each test that
+    reads it (`pytest_collection_modifyitems` keeps those tests on one worker)."""
     executed = {}
 
     def execute(name: str):
         if name not in executed:
-            executed[name] = execute_notebook(nbformat.read(student_dir / f"{name}.ipynb", as_version=4), student_dir)
+            student = nbformat.read(student_dir / f"{name}.ipynb", as_version=4)
+            if name in WRONG_ANSWERS:
+                run = partial(execute_notebook, folder=student_dir)
+                not_yet, slipped = executed_with_the_slip_first(student, WRONG_ANSWERS[name], run)
+            else:
+                not_yet, slipped = execute_notebook(student, student_dir), None
+            errors = [out for cell in not_yet.cells for out in cell.get("outputs", []) if out.output_type == "error"]
+            assert not errors, f"{name}, as it is: {errors[0].ename}: {errors[0].evalue}"
+            executed[name] = not_yet, slipped
         return executed[name]
 
     return execute

@@ -37,7 +37,7 @@ def test_a_student_copy_holds_no_solution_and_its_checks_say_not_yet(student_dir
             assert source.strip() not in copied and "Your answer here" in copied, (name, i)
     assert not any(cell.get("outputs") for cell in student.cells if cell.cell_type == "code")  # outputs cleared
 
-    student = executed_student_copy(name)  # no traceback: every cell ran through
+    student = executed_student_copy(name)[0]  # no traceback: every cell ran through
     for i, kind, _ in solutions(teacher):
         if kind == "code":  # its check: in the exercise's cell, or the first cell after it that calls one
             check = next(k for k in range(i, len(student.cells)) if "checks.check_" in "".join(student.cells[k].source))
