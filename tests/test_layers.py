@@ -61,6 +61,7 @@ EXPERIMENTS_ORDER = {
     "noisy_mnist": 0,
     "files": 0,
     "settings": 0,
+    "sweep_task": 0,
     "checkpoints": 1,
     "manifest": 1,
     "rows_file": 1,

@@ -17,11 +17,9 @@ sent, and Ctrl-C stops it with one line; its runs resume with the same command.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import os
 import signal
 import socket
-import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -32,9 +30,7 @@ from tqdm.auto import tqdm
 from minilib.experiments import catalog
 from minilib.experiments.command import gpu_share
 from minilib.experiments.files import RunRefused
-
-ROOT = Path(__file__).resolve().parents[2]
-
+from minilib.experiments.sweep_task import run_in_its_own_process
 
 # a few short runs, to try a machine or a cluster before a long sweep: the sweep's own grid; every other is an
 # experiment's (`command.Experiment.grids`), beside its command. The longest first: the short ones fill the other
@@ -46,29 +42,6 @@ GRIDS: dict[str, list[list[str]]] = {
     **{name: runs for experiment in catalog.experiments().values() for name, runs in experiment.grids.items()},
     "smoke": SMOKE,
 }
-
-
-def _die_with_the_task() -> None:
-    """In the run's process, before it starts: be killed when the Ray worker that started it dies (Linux), so
-    that a killed sweep leaves no run going on alone (a killed run loses no row: see store.py)."""
-    if sys.platform == "linux":
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
-def _run(argv: list[str]) -> tuple[int, str]:
-    """One run as its own process with one torch thread: (its exit status, its last line of its own)."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    done = subprocess.run(
-        [sys.executable, "-m", "minilib", *argv],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=_die_with_the_task,
-    )
-    said = [line for line in done.stderr.splitlines() if line.startswith("python -m minilib") or "Error" in line]
-    return done.returncode, said[-1] if said else ""
 
 
 def run_sweep(
@@ -90,7 +63,7 @@ def run_sweep(
     outcomes = {}
     try:
         check_resources(address, ray.cluster_resources(), gpus_per_run)
-        task = ray.remote(num_cpus=1, num_gpus=gpus_per_run, max_retries=0)(_run)
+        task = ray.remote(num_cpus=1, num_gpus=gpus_per_run, max_retries=0)(run_in_its_own_process)
         pending = {task.remote([*options, *argv]): " ".join(argv) for argv in runs}
         with tqdm(total=len(runs), desc="sweep", unit="run", disable=not progress) as bar:
             while pending:
