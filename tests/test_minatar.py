@@ -4,6 +4,7 @@ that learns on it from intrinsic reward alone, and the claims computed from its 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 import minilib.envs
@@ -305,6 +306,8 @@ def test_the_scale_claims_score_each_window_and_stop_at_the_shortest_run():
 def test_the_action_effect_is_measured_in_the_grids_features_and_is_zero_where_no_action_matters(monkeypatch):
     found = minatar.action_effect_on_features("breakout", n_states=15, budget="quick")
     assert 0 < found["between_actions"] < found["over_a_step"]  # Breakout's paddle moves: the actions differ
+    torch.rand(7)  # torch's own generator moved on: the features' random network is still the seed's
+    assert minatar.action_effect_on_features("breakout", n_states=15, budget="quick") == found
     # with every action played as the no-op, the outcomes of all actions are one
     monkeypatch.setattr(minatar, "make_minatar", lambda game, sticky=0.0: _NoOpOnly(make_minatar(game, sticky=sticky)))
     assert minatar.action_effect_on_features("breakout", n_states=15, budget="quick")["between_actions"] == 0.0

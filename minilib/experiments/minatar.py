@@ -28,6 +28,7 @@ from minilib.experiments.finished import Run, read_runs
 from minilib.experiments.runs import GameExplorationConfig, PPORun, reward_builder
 from minilib.experiments.store import RESULTS_DIR
 from minilib.normalize import REWARD_NORMS
+from minilib.seeding import seed_everything
 
 MINATAR_CONV = ((16, 3, 1),)  # MinAtar's network: one 3x3 conv, 16 channels, stride 1
 MINATAR_POLICY = dict(conv=MINATAR_CONV, hidden=128)  # and one hidden layer of 128 units (Young & Tian 2019)
@@ -420,11 +421,12 @@ def action_effect_on_features(game: str, n_states: int = 300, seed: int = 0, bud
     of phi between the outcomes of two actions, and the mean squared change of phi over the step taken. A sticky
     action that replaces the agent's changes the outcome by at most the first: what prediction error could be paid
     for it once its model has learnt everything else."""
+    rng = seed_everything(seed)  # the features' random network among what `seed` fixes, as in a run
     config = MinAtarConfig.for_budget(budget, game=game, reward="prediction_error", sticky=False, seed=seed)
     envs = make_vector_env(partial(make_minatar, game, 0.0), config.ppo_config().n_envs)
     obs_mean, obs_std = ppo.observation_stats(envs, config.ppo_config().obs_norm_steps, seed)
     module = reward_builder(config, envs.single_observation_space.shape, envs.single_action_space.n)(obs_mean, obs_std)
-    env, rng = make_minatar(game, sticky=0.0), np.random.default_rng(seed)
+    env = make_minatar(game, sticky=0.0)
     obs, _ = env.reset(seed=seed)
     between_actions, over_a_step = [], []
     for _ in range(n_states):
