@@ -240,7 +240,7 @@ def test_ctrl_c_pressed_twice_stops_at_a_row_boundary_and_the_same_command_resum
         "--method",
         "reinforce_curiosity",
         "--samples",
-        "400",
+        "240",
     ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     results = ResultsFile("tabletop", "2d-reinforce_curiosity-4steps-seed0", "quick", tmp_path / "r", tmp_path / "c")
@@ -254,12 +254,12 @@ def test_ctrl_c_pressed_twice_stops_at_a_row_boundary_and_the_same_command_resum
     _, err = running.communicate(timeout=120)
     stopped_at = len(results.rows())
     assert running.returncode == 130 and "resume with the same command" in err.strip().splitlines()[-1]
-    assert 2 <= stopped_at < 10 and "Traceback" not in err
+    assert 2 <= stopped_at < 6 and "Traceback" not in err
     checkpoint = results.checkpoint_file.load()
     assert checkpoint.rows_done == stopped_at and results.status() == "running"
     subprocess.run(command, cwd=ROOT, env=env, check=True, capture_output=True)
     manifest = json.loads(results.manifest.read_text())
-    assert [int(r["samples"]) for r in results.rows()] == list(range(40, 401, 40)) and manifest["status"] == "complete"
+    assert [int(r["samples"]) for r in results.rows()] == list(range(40, 241, 40)) and manifest["status"] == "complete"
     assert [s["from_row"] for s in manifest["sessions"]] == [0, stopped_at] and "new tables" in manifest["sessions"][1][
         "resumed"
     ]

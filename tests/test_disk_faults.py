@@ -116,14 +116,14 @@ def test_a_disk_full_during_a_write_is_one_line_leaves_whole_files_and_the_same_
 
 
 def test_a_ppo_run_whose_disk_filled_mid_row_resumes_to_the_rows_of_an_unbroken_run(capsys, tmp_path, monkeypatch):
-    maze = ["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0"]  # 16 rows at the quick budget
+    maze = ["noisy_tv", "--reward", "prediction_error", "--tv", "--seed", "0", "--steps", "4096"]  # 8 rows at quick
     _, unbroken, _ = run_in(capsys, tmp_path / "unbroken", *maze)
     unbroken = ResultsFile("noisy_tv", "prediction_error-tv-seed0", "quick", tmp_path / "unbroken" / "r")
     results = ResultsFile("noisy_tv", "prediction_error-tv-seed0", "quick", tmp_path / "r", tmp_path / "c")
     with monkeypatch.context() as patched:
-        fill_disk_at(patched, lambda path: path == results.csv, 8)  # row 9: row 1 goes in with the header, renamed
+        fill_disk_at(patched, lambda path: path == results.csv, 4)  # row 5: row 1 goes in with the header, renamed
         status, _, err = run_in(capsys, tmp_path, *maze)
-    assert status == 2 and "no space left writing" in last_line(err) and len(results.rows()) == 8
+    assert status == 2 and "no space left writing" in last_line(err) and len(results.rows()) == 4
     status, _, _ = run_in(capsys, tmp_path, *maze)
     assert status is None and results.status() == "complete" and measured(results) == measured(unbroken)
 

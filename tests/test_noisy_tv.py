@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from minilib.__main__ import main
 from minilib.envs.noisy_tv_maze import ACTIONS, AGENT, REMOTE, NoisyTVMaze
 from minilib.experiments import noisy_tv
 from minilib.experiments.finished import Run
@@ -114,11 +115,8 @@ DETERMINISTIC = [
 
 
 def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp_path):
-    def command(folder):
+    def argv(folder):
         return [
-            sys.executable,
-            "-m",
-            "minilib",
             "--budget",
             "quick",
             "--results-dir",
@@ -132,10 +130,13 @@ def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp
             "5120",
         ]
 
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    subprocess.run(command(tmp_path / "whole"), check=True, cwd=ROOT, env=env, capture_output=True)
+    def command(folder):
+        return [sys.executable, "-m", "minilib", *argv(folder)]
+
+    main(argv(tmp_path / "whole"))  # unbroken, in this process: the other two are processes of their own
     whole = _rows(tmp_path / "whole" / "results" / "noisy_tv" / "quick" / "prediction_error-tv-seed0.csv")
 
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
     interrupted = subprocess.Popen(
         command(tmp_path / "cut"), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )

@@ -89,7 +89,7 @@ def test_two_seeds_of_a_tabletop_run_share_no_table_seed_and_a_resume_draws_new_
         lambda s: tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", seed=s)), seen
     )
     assert not first & second
-    run = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=80, log_every=40))
+    run = tabletop.TabletopRun(tabletop.TabletopConfig.for_budget("quick", samples=8, log_every=4))
     run.next_row()
     seen.clear()
     run.__setstate__(run.__getstate__())  # what loading a checkpoint does

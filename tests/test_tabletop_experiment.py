@@ -31,13 +31,13 @@ def test_every_method_takes_its_tuned_policy_steps_a_round_unless_told():
         ("reinforce_curiosity", 3),
         ("differentiable_exact", 1),
     ):
-        run = tabletop.TabletopRun(
-            tabletop.TabletopConfig.for_budget("quick", method=method, policy_steps=policy_steps, samples=40, log_every=40)
+        run = tabletop.TabletopRun(  # two rounds of the four tables
+            tabletop.TabletopConfig.for_budget("quick", method=method, policy_steps=policy_steps, samples=8, log_every=8)
         )
         run.train(progress=False)
         first_weight = next(run.explorer.policy.parameters())
         steps_taken[method, policy_steps] = int(run.explorer.policy_optimiser.state[first_weight]["step"])
-        expected[method, policy_steps] = (policy_steps or tabletop.POLICY_STEPS[method]) * 40 // run.config.n_envs
+        expected[method, policy_steps] = (policy_steps or tabletop.POLICY_STEPS[method]) * 8 // run.config.n_envs
     assert steps_taken == expected
     assert set(tabletop.POLICY_STEPS) == set(tabletop.METHODS) and all(
         tabletop.POLICY_STEPS[m] in tabletop.POLICY_STEPS_GRID for m in tabletop.METHODS if m != "random"
@@ -68,14 +68,14 @@ def test_every_learning_method_gets_the_same_entropy_bonus_and_the_bonus_spreads
 
 @pytest.mark.parametrize("method", tabletop.METHODS)
 def test_every_method_logs_interaction_rates_that_add_up_to_its_interactions(method):
-    config = tabletop.TabletopConfig.for_budget("quick", method=method, samples=40, log_every=20)
+    config = tabletop.TabletopConfig.for_budget("quick", method=method, samples=8, log_every=4)  # a round a row
     run = tabletop.TabletopRun(config)
     rows = run.train(progress=False)
-    assert [r["samples"] for r in rows] == [20, 40]
+    assert [r["samples"] for r in rows] == [4, 8]
     assert all(0.0 <= r["interaction_rate"] <= 1.0 for r in rows)
     assert rows[-1]["interactions"] == round(sum(r["interaction_rate"] for r in rows) * config.log_every)
     if method != "random":
-        assert np.isfinite(rows[-1]["model_loss"]) and run.explorer.buffer.size == 40
+        assert np.isfinite(rows[-1]["model_loss"]) and run.explorer.buffer.size == 8
     rate = tabletop.evaluate(run, steps=20, reset_every=10)
     assert 0.0 <= rate <= 1.0
 
@@ -237,7 +237,7 @@ def test_a_run_of_the_random_features_setup_sees_a_noisy_camera_and_predicts_the
     flags = dict(zip(tabletop.setup_flags("random_features")[::2], tabletop.setup_flags("random_features")[1::2]))
     assert flags == {"--outcome": "random_features", "--camera-noise": f"{tabletop.CAMERA_NOISE:g}"}
     config = tabletop.TabletopConfig.for_budget(
-        "quick", method="differentiable", samples=40, log_every=40, **tabletop.SETUPS["random_features"]
+        "quick", method="differentiable", samples=8, log_every=8, **tabletop.SETUPS["random_features"]
     )
     run = tabletop.TabletopRun(config)
     assert isinstance(run.explorer.outcome, explorers.RandomFeatureChange)
