@@ -29,7 +29,8 @@ from cleanrl_side_by_side import minilib_config
 STEPS, ENVS = 128, 8
 
 
-def main(rounds: int = 5) -> None:
+def measure(rounds: int) -> dict[str, list[float]]:
+    """Each way's seconds a rollout, one measurement a round after a warm-up of each, the ways taking turns."""
     from minilib import ppo
     from minilib.envs.atari import AtariVector
 
@@ -75,6 +76,11 @@ def main(rounds: int = 5) -> None:
             start = time.perf_counter()
             ways[name]()
             seconds[name].append(time.perf_counter() - start)
+    return seconds
+
+
+def main(rounds: int = 5) -> None:
+    seconds = measure(rounds)
     median = {name: float(np.median(values)) for name, values in seconds.items()}
     saved = (median["in turn"] - median["double-buffered"]) / median["stepping alone"]
     for name, value in median.items():
