@@ -48,25 +48,23 @@ lint: $(STAMP)
 	$(PYTHON) -m ruff format --check .
 	$(PYTHON) -m ruff check .
 
-# One OpenMP thread a process, and one xdist worker more than the machine has cores (--dist loadgroup: the tests that
-# read one executed student copy on one worker, which executes it once; a notebook's cells in order on one worker, one
-# kernel each). With more OpenMP threads than free cores, a thread that waits at a barrier spins while the one it waits
-# for is descheduled, and beside a second CPU-bound job every step waits; with one thread a process, a shared machine
-# only shares the cores. The extra worker's tests run while the others' wait on the processes, signals and sockets
-# they test.
+# One OpenMP thread a process, and two processes: xdist's two workers (--dist loadgroup: the tests that read one
+# executed student copy on one worker, which executes it once; a notebook's cells in order on one worker, one kernel
+# each). With more OpenMP threads than free cores, a thread that waits at a barrier spins while the one it waits for
+# is descheduled, and beside a second CPU-bound job every step waits; with one thread a process, a shared machine
+# only shares the cores.
 TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-TEST_WORKERS ?= $(shell expr $$(getconf _NPROCESSORS_ONLN) + 1)
 
 unit: $(STAMP)
-	$(TEST_ENV) $(PYTHON) -m pytest -n $(TEST_WORKERS) --dist loadgroup tests
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadgroup tests
 
 notebooks: $(STAMP)
-	$(TEST_ENV) $(PYTHON) -m pytest -n $(TEST_WORKERS) --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadfile --nbval-lax --nbval-current-env $(NOTEBOOKS)
 
 # Both in one session, as `make test` runs them: one start-up, and a worker that ends the tests early takes notebooks;
 # a notebook's cells are one xdist group, in their order (tests/conftest.py).
 unit-and-notebooks: $(STAMP)
-	$(TEST_ENV) $(PYTHON) -m pytest -n $(TEST_WORKERS) --dist loadgroup --nbval-lax --nbval-current-env tests $(NOTEBOOKS)
+	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadgroup --nbval-lax --nbval-current-env tests $(NOTEBOOKS)
 
 # The course as a static HTML site in build/site/ (open build/site/index.html): the committed, executed notebooks
 # (nothing re-executed), the README as the front page, a page of the results, the engineering page (docs/engineering.md);
