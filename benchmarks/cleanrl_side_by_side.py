@@ -105,15 +105,20 @@ def minilib_config():
     )
 
 
-def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
+def minilib_trainer(channels_last: bool, replayed: bool):
     """minilib's plain PPO at CleanRL's sizes on ALE Breakout (sticky off), or on its replayed observations."""
     from minilib import ppo
     from minilib.envs.atari import AtariVector
 
     envs = AtariVector("Breakout", 8, sticky=False)
-    trainer = ppo.PPOTrainer(
+    return ppo.PPOTrainer(
         ReplayedObservations(envs) if replayed else envs, replace(minilib_config(), channels_last=channels_last)
     )
+
+
+def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
+    """`minilib_trainer`'s agent steps a second, each measurement over MINILIB_UPDATES updates."""
+    trainer = minilib_trainer(channels_last, replayed)
     trainer.run_update()  # warm-up
     connection.send("ready")
     while connection.recv() == "measure":
