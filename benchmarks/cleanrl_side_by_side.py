@@ -12,15 +12,18 @@ dependency of the project). Its speed is agent steps over iterations 2 and after
 The sizes are CleanRL's defaults: Breakout without sticky actions, 8 envs x 128 steps, the Nature CNN and its 512-unit
 layer, 4 epochs x 4 minibatches. minilib's plain PPO (`ppo.PPOTrainer` without a reward module: the extrinsic reward,
 one value head) at the same sizes runs on its own ALE vector env, in each layout; the compute-only limit is the same
-trainer on observations replayed at no cost (`_lib.replay`). The three take turns, one measurement each a round in a
-rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and the median of
-the rounds is reported.
+trainer on observations replayed at no cost (`_lib.replay`). minilib's processes run with its short OpenMP spin
+(`minilib.SHORT_SPIN`, what importing minilib before torch sets), CleanRL's with libgomp's default as its users run
+it and, for comparison, with the short spin too; the limit is measured both ways and each round's higher one is the
+limit that round. They take turns, one measurement each a round in a rotating order, so that a machine whose speed
+drifts slows them alike; each round gives a ratio, and the median of the rounds is reported.
 
 Run: .venv/bin/python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds]
 (writes benchmarks/results/cleanrl_side_by_side.json; about two minutes a round on a 2-core laptop).
 """
 
 import multiprocessing
+import os
 import subprocess
 import sys
 import time
@@ -33,11 +36,19 @@ import torch
 from _lib.record import write_results
 from _lib.replay import ReplayedObservations
 
+import minilib
+
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
 CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
 MINILIB_UPDATES = 5  # after one warm-up update
 LAYOUTS = {"fp32 NCHW": False, "fp32 channels_last": True}
 GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
+SHORT_SPIN = {"GOMP_SPINCOUNT": minilib.SHORT_SPIN}  # a worker's OpenMP waiting; {}: libgomp's default
+CLEANRL = "CleanRL ppo_atari.py"
+LIMITS = {  # the compute-only limit in each OpenMP waiting
+    "compute-only limit (minilib's networks, default layout)": SHORT_SPIN,
+    "compute-only limit, libgomp's default spin": {},
+}
 
 
 def git_file(checkout: Path, path: str) -> str:
@@ -131,13 +142,17 @@ def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
 def main(checkout: str, rounds: int = 3) -> None:
     git_file(Path(checkout), "cleanrl/ppo_atari.py")  # refuse a checkout without the pinned commit before any work
     spawn = multiprocessing.get_context("spawn")
-    targets = {"CleanRL ppo_atari.py": (cleanrl_worker, (checkout,))}
-    targets |= {f"minilib plain PPO, {label}": (minilib_worker, (last, False)) for label, last in LAYOUTS.items()}
-    targets["compute-only limit (minilib's networks, default layout)"] = (minilib_worker, (True, True))
+    targets = {CLEANRL: (cleanrl_worker, (checkout,), {})}
+    targets[f"{CLEANRL}, GOMP_SPINCOUNT={minilib.SHORT_SPIN}"] = (cleanrl_worker, (checkout,), SHORT_SPIN)
+    targets |= {f"minilib plain PPO, {label}": (minilib_worker, (last, False), SHORT_SPIN) for label, last in LAYOUTS.items()}
+    targets |= {name: (minilib_worker, (True, True), waiting) for name, waiting in LIMITS.items()}
     workers = {}
-    for name, (target, args) in targets.items():  # built one at a time, so that no build competes for the cores
+    caller = {key: value for key, value in os.environ.items() if key not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    for name, (target, args, waiting) in targets.items():  # built one at a time, so that no build competes for the cores
         ours, theirs = spawn.Pipe()
         process = spawn.Process(target=target, args=(*args, theirs), daemon=True)
+        os.environ.clear()
+        os.environ.update(caller | waiting)  # what the spawned interpreter, and its libgomp, start with
         process.start()
         theirs.close()  # the worker's end: closed here, so that a worker that dies ends recv() with EOFError
         if ours.recv() != "ready":
@@ -154,8 +169,10 @@ def main(checkout: str, rounds: int = 3) -> None:
     for process, connection in workers.values():
         connection.send("stop")
         process.join()
-    cleanrl = np.array(speeds["CleanRL ppo_atari.py"])
-    limit = np.array(speeds["compute-only limit (minilib's networks, default layout)"])
+    os.environ.clear()
+    os.environ.update(caller)
+    cleanrl = np.array(speeds[CLEANRL])
+    limit = np.max([speeds[name] for name in LIMITS], axis=0)  # each round's higher limit
     results = {"speeds": speeds, "median_ratio_to_cleanrl": {}, "median_share_of_limit": {}}
     for label in LAYOUTS:
         ours = np.array(speeds[f"minilib plain PPO, {label}"])
@@ -165,6 +182,9 @@ def main(checkout: str, rounds: int = 3) -> None:
     best = max(LAYOUTS, key=lambda label: results["median_ratio_to_cleanrl"][label])
     ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
     results["limit_over_cleanrl"] = limit_ratio
+    results["cleanrl_short_spin_over_cleanrl"] = float(
+        np.median(np.array(speeds[f"{CLEANRL}, GOMP_SPINCOUNT={minilib.SHORT_SPIN}"]) / cleanrl)
+    )
     results["goal"] = (
         f"{'met' if ratio >= GOAL else 'not met'}: {ratio:.2f}x CleanRL (goal {GOAL:g}x)"
         if limit_ratio >= GOAL
@@ -176,7 +196,8 @@ def main(checkout: str, rounds: int = 3) -> None:
             f"minilib plain PPO, {label}: {results['median_ratio_to_cleanrl'][label]:.2f}x CleanRL (median of the rounds' "
             f"ratios), {results['median_share_of_limit'][label]:.2f} of the compute-only limit"
         )
-    print(f"compute-only limit: {limit_ratio:.2f}x CleanRL; goal {results['goal']}")
+    print(f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; goal {results['goal']}")
+    print(f"CleanRL with minilib's short spin: {results['cleanrl_short_spin_over_cleanrl']:.2f}x CleanRL as it is")
     write_results(
         __file__,
         results,
@@ -187,6 +208,7 @@ def main(checkout: str, rounds: int = 3) -> None:
             "minilib_updates": MINILIB_UPDATES,
             "rounds": rounds,
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "openmp_waiting": {name: waiting for name, (_, _, waiting) in targets.items()},
         },
     )
 

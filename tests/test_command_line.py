@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 
+import minilib
 from minilib.__main__ import main
 from minilib.experiments import catalog, command, sweep
 from minilib.experiments.files import RunRefused
@@ -469,8 +470,24 @@ def test_every_replaced_file_is_synced_to_the_disk_and_so_is_its_folder_and_sess
         assert temporaries and path.parent in synced  # the file before its rename, the folder after it
     assert results.csv in synced  # each row as it is appended
     session = json.loads(results.manifest.read_text())["sessions"][-1]
-    assert session["torch_threads"] == torch.get_num_threads()
+    assert session["torch_threads"] == torch.get_num_threads() and session["openmp_waiting"] == minilib.OPENMP_WAITING
     assert session["arithmetic"] == {"cpu_capability": torch.backends.cpu.get_cpu_capability()}  # no layout to choose
+
+
+def test_minilib_imported_before_torch_gives_its_openmp_threads_a_short_spin_unless_the_caller_chose_one():
+    caller = {key: value for key, value in os.environ.items() if key not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    show = "import os; print(os.environ.get('GOMP_SPINCOUNT'), minilib.OPENMP_WAITING['GOMP_SPINCOUNT'])"
+
+    def said(imports: str, **chosen) -> list[str]:  # what the process's libgomp will read, and what manifests record
+        done = subprocess.run(
+            [sys.executable, "-c", f"{imports}; {show}"], env=caller | chosen, capture_output=True, text=True
+        )
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+
+    assert said("import minilib") == [minilib.SHORT_SPIN] * 2
+    assert said("import minilib", GOMP_SPINCOUNT="5") == ["5", "5"]
+    assert said("import torch, minilib") == ["None", "None"]  # libgomp read the environment when torch loaded it
 
 
 def test_a_ppo_runs_sessions_record_the_layout_and_precision_it_computed_in(tmp_path):

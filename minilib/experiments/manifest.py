@@ -2,9 +2,9 @@
 
 It records the run's settings (`config`), its seed, its status ("running", then "complete" with the rows it ended
 with and their checksum), the versions of the libraries, and one session for each start or resume: its command, the
-commit of the code that made the rows from there on, the torch threads and the arithmetic (the CPU's vector
-capability, the layout and precision). A manifest is replaced whole on every write; one that is not a JSON object
-of that shape is refused in one line naming it.
+commit of the code that made the rows from there on, the torch threads, how torch's OpenMP threads wait, and the
+arithmetic (the CPU's vector capability, the layout and precision). A manifest is replaced whole on every write; one
+that is not a JSON object of that shape is refused in one line naming it.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import gymnasium
 import numpy as np
 import torch
 
+import minilib
 from minilib.experiments import files
 from minilib.experiments.files import RunRefused
 
@@ -105,6 +106,7 @@ class ManifestFile:
                 "from_row": start_row,
                 # a run resumed under another thread count goes on with other rounding: not bit for bit
                 "torch_threads": torch.get_num_threads(),
+                "openmp_waiting": minilib.OPENMP_WAITING,  # how torch's waiting threads wait (minilib's docstring)
                 "arithmetic": {"cpu_capability": torch.backends.cpu.get_cpu_capability(), **(arithmetic or {})},
             }
             if start_row and resumed:
