@@ -12,11 +12,12 @@ dependency of the project). Its speed is agent steps over iterations 2 and after
 The sizes are CleanRL's defaults: Breakout without sticky actions, 8 envs x 128 steps, the Nature CNN and its 512-unit
 layer, 4 epochs x 4 minibatches. minilib's plain PPO (`ppo.PPOTrainer` without a reward module: the extrinsic reward,
 one value head) at the same sizes runs on its own ALE vector env, in each layout; the compute-only limit is the same
-trainer on observations replayed at no cost (`_lib.replay`). minilib's processes run with its short OpenMP spin
-(`minilib.SHORT_SPIN`, what importing minilib before torch sets), CleanRL's with libgomp's default as its users run
-it and, for comparison, with the short spin too; the limit is measured both ways and each round's higher one is the
-limit that round. They take turns, one measurement each a round in a rotating order, so that a machine whose speed
-drifts slows them alike; each round gives a ratio, and the median of the rounds is reported.
+trainer on observations replayed at no cost (`_lib.replay`). How torch's OpenMP threads wait is the other default
+measured: libgomp's own spin, as CleanRL runs, or minilib's short spin (`minilib.SHORT_SPIN`), which gives the
+emulator's threads the cores after a forward pass (`omp_wait_policy.py`); plain PPO runs in the default layout both
+ways and the limit too, each round's higher limit being the limit that round. They take turns, one measurement each
+a round in a rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and
+the median of the rounds is reported. The fastest plain PPO names the layout and the waiting that pay on this CPU.
 
 Run: .venv/bin/python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds]
 (writes benchmarks/results/cleanrl_side_by_side.json; about two minutes a round on a 2-core laptop).
@@ -41,14 +42,16 @@ import minilib
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
 CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
 MINILIB_UPDATES = 5  # after one warm-up update
-LAYOUTS = {"fp32 NCHW": False, "fp32 channels_last": True}
 GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
-SHORT_SPIN = {"GOMP_SPINCOUNT": minilib.SHORT_SPIN}  # a worker's OpenMP waiting; {}: libgomp's default
 CLEANRL = "CleanRL ppo_atari.py"
-LIMITS = {  # the compute-only limit in each OpenMP waiting
-    "compute-only limit (minilib's networks, default layout)": SHORT_SPIN,
-    "compute-only limit, libgomp's default spin": {},
+DEFAULT_SPIN, SHORT_SPIN = "libgomp's default spin", f"GOMP_SPINCOUNT={minilib.SHORT_SPIN}"
+WAITING = {DEFAULT_SPIN: {}, SHORT_SPIN: {"GOMP_SPINCOUNT": minilib.SHORT_SPIN}}  # a worker's environment for each
+PLAIN_PPO = {  # its label: channels-last or not, and the OpenMP waiting
+    f"fp32 NCHW, {DEFAULT_SPIN}": (False, DEFAULT_SPIN),
+    f"fp32 channels_last, {DEFAULT_SPIN}": (True, DEFAULT_SPIN),
+    f"fp32 channels_last, {SHORT_SPIN}": (True, SHORT_SPIN),
 }
+LIMITS = {f"compute-only limit (minilib's networks, channels_last), {spin}": spin for spin in WAITING}
 
 
 def git_file(checkout: Path, path: str) -> str:
@@ -142,10 +145,10 @@ def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
 def main(checkout: str, rounds: int = 3) -> None:
     git_file(Path(checkout), "cleanrl/ppo_atari.py")  # refuse a checkout without the pinned commit before any work
     spawn = multiprocessing.get_context("spawn")
-    targets = {CLEANRL: (cleanrl_worker, (checkout,), {})}
-    targets[f"{CLEANRL}, GOMP_SPINCOUNT={minilib.SHORT_SPIN}"] = (cleanrl_worker, (checkout,), SHORT_SPIN)
-    targets |= {f"minilib plain PPO, {label}": (minilib_worker, (last, False), SHORT_SPIN) for label, last in LAYOUTS.items()}
-    targets |= {name: (minilib_worker, (True, True), waiting) for name, waiting in LIMITS.items()}
+    targets = {CLEANRL: (cleanrl_worker, (checkout,), WAITING[DEFAULT_SPIN])}
+    for label, (last, spin) in PLAIN_PPO.items():
+        targets[f"minilib plain PPO, {label}"] = (minilib_worker, (last, False), WAITING[spin])
+    targets |= {name: (minilib_worker, (True, True), WAITING[spin]) for name, spin in LIMITS.items()}
     workers = {}
     caller = {key: value for key, value in os.environ.items() if key not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
     for name, (target, args, waiting) in targets.items():  # built one at a time, so that no build competes for the cores
@@ -164,7 +167,7 @@ def main(checkout: str, rounds: int = 3) -> None:
         for name in order:
             workers[name][1].send("measure")
             speeds[name].append(workers[name][1].recv())
-            print(f"round {round_ + 1}: {name:56s} {speeds[name][-1]:6.0f} agent steps/s", flush=True)
+            print(f"round {round_ + 1}: {name:84s} {speeds[name][-1]:6.0f} agent steps/s", flush=True)
         order = order[1:] + order[:1]
     for process, connection in workers.values():
         connection.send("stop")
@@ -174,30 +177,28 @@ def main(checkout: str, rounds: int = 3) -> None:
     cleanrl = np.array(speeds[CLEANRL])
     limit = np.max([speeds[name] for name in LIMITS], axis=0)  # each round's higher limit
     results = {"speeds": speeds, "median_ratio_to_cleanrl": {}, "median_share_of_limit": {}}
-    for label in LAYOUTS:
+    for label in PLAIN_PPO:
         ours = np.array(speeds[f"minilib plain PPO, {label}"])
         results["median_ratio_to_cleanrl"][label] = float(np.median(ours / cleanrl))
         results["median_share_of_limit"][label] = float(np.median(ours / limit))
     limit_ratio = float(np.median(limit / cleanrl))
-    best = max(LAYOUTS, key=lambda label: results["median_ratio_to_cleanrl"][label])
+    best = max(PLAIN_PPO, key=lambda label: results["median_ratio_to_cleanrl"][label])
     ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
     results["limit_over_cleanrl"] = limit_ratio
-    results["cleanrl_short_spin_over_cleanrl"] = float(
-        np.median(np.array(speeds[f"{CLEANRL}, GOMP_SPINCOUNT={minilib.SHORT_SPIN}"]) / cleanrl)
-    )
+    results["fastest_plain_ppo"] = best
     results["goal"] = (
         f"{'met' if ratio >= GOAL else 'not met'}: {ratio:.2f}x CleanRL (goal {GOAL:g}x)"
         if limit_ratio >= GOAL
         else f"{'met' if share >= 0.8 else 'not met'}: the limit is {limit_ratio:.2f}x CleanRL, below {GOAL:g}x, and "
         f"plain PPO runs at {share:.2f} of it (goal 0.8)"
     )
-    for label in LAYOUTS:
+    for label in PLAIN_PPO:
         print(
             f"minilib plain PPO, {label}: {results['median_ratio_to_cleanrl'][label]:.2f}x CleanRL (median of the rounds' "
             f"ratios), {results['median_share_of_limit'][label]:.2f} of the compute-only limit"
         )
     print(f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; goal {results['goal']}")
-    print(f"CleanRL with minilib's short spin: {results['cleanrl_short_spin_over_cleanrl']:.2f}x CleanRL as it is")
+    print(f"the fastest plain PPO, whose layout and waiting pay on this CPU: {best}")
     write_results(
         __file__,
         results,
