@@ -37,7 +37,7 @@ import torch
 from _lib.record import write_results
 from _lib.replay import ReplayedObservations
 
-import minilib
+import minilib  # after torch, as in every worker: a worker's waiting is what WAITING gives its environment
 
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
 CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
