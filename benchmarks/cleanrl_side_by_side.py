@@ -36,20 +36,21 @@ import numpy as np
 import torch
 from _lib.record import write_results
 from _lib.replay import ReplayedObservations
+from _lib.waiting import SHORT_SPIN, environment
 
-import minilib  # after torch, as in every worker: a worker's waiting is what WAITING gives its environment
+import minilib  # after torch, here and in every worker: libgomp's default spin stays unset where asked for
 
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
 CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
 MINILIB_UPDATES = 5  # after one warm-up update
 GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
 CLEANRL = "CleanRL ppo_atari.py"
-DEFAULT_SPIN, SHORT_SPIN = "libgomp's default spin", f"GOMP_SPINCOUNT={minilib.SHORT_SPIN}"
-WAITING = {DEFAULT_SPIN: {}, SHORT_SPIN: {"GOMP_SPINCOUNT": minilib.SHORT_SPIN}}  # a worker's environment for each
+DEFAULT_SPIN, SHORT = "libgomp's default spin", f"GOMP_SPINCOUNT={minilib.SHORT_SPIN}"
+WAITING = {DEFAULT_SPIN: {}, SHORT: SHORT_SPIN}  # each worker's OpenMP waiting
 PLAIN_PPO = {  # its label: channels-last or not, and the OpenMP waiting
     f"fp32 NCHW, {DEFAULT_SPIN}": (False, DEFAULT_SPIN),
     f"fp32 channels_last, {DEFAULT_SPIN}": (True, DEFAULT_SPIN),
-    f"fp32 channels_last, {SHORT_SPIN}": (True, SHORT_SPIN),
+    f"fp32 channels_last, {SHORT}": (True, SHORT),
 }
 LIMITS = {f"compute-only limit (minilib's networks, channels_last), {spin}": spin for spin in WAITING}
 
@@ -150,12 +151,12 @@ def main(checkout: str, rounds: int = 3) -> None:
         targets[f"minilib plain PPO, {label}"] = (minilib_worker, (last, False), WAITING[spin])
     targets |= {name: (minilib_worker, (True, True), WAITING[spin]) for name, spin in LIMITS.items()}
     workers = {}
-    caller = {key: value for key, value in os.environ.items() if key not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    caller = dict(os.environ)
     for name, (target, args, waiting) in targets.items():  # built one at a time, so that no build competes for the cores
         ours, theirs = spawn.Pipe()
         process = spawn.Process(target=target, args=(*args, theirs), daemon=True)
         os.environ.clear()
-        os.environ.update(caller | waiting)  # what the spawned interpreter, and its libgomp, start with
+        os.environ.update(environment(waiting))  # what the spawned interpreter, and its libgomp, start with
         process.start()
         theirs.close()  # the worker's end: closed here, so that a worker that dies ends recv() with EOFError
         if ours.recv() != "ready":

@@ -32,11 +32,12 @@ import sys
 
 import numpy as np
 from _lib.record import write_results
+from _lib.waiting import SHORT_SPIN, environment
 
 SETTINGS = {  # libgomp's default: neither variable set
     "libgomp's default": {},
     "PASSIVE": {"OMP_WAIT_POLICY": "PASSIVE"},
-    "GOMP_SPINCOUNT=1000": {"GOMP_SPINCOUNT": "1000"},
+    "GOMP_SPINCOUNT=1000": SHORT_SPIN,
 }
 TIMED_UPDATES = 3  # each trainer's, after one warm-up update
 CHILD = f"""
@@ -56,11 +57,10 @@ print(json.dumps(measured))
 
 def measured_in_a_process(setting: str) -> dict[str, float]:
     """One round in a process started with `setting`: each rollout way's seconds and each trainer's speed."""
-    env = {key: value for key, value in os.environ.items() if key not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     done = subprocess.run(
         [sys.executable, "-c", CHILD],
         cwd=os.path.dirname(__file__),
-        env=env | SETTINGS[setting],
+        env=environment(SETTINGS[setting]),
         capture_output=True,
         text=True,
         check=True,
