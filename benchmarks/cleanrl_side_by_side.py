@@ -17,10 +17,23 @@ measured: libgomp's own spin, as CleanRL runs, or minilib's short spin (`minilib
 emulator's threads the cores after a forward pass (`omp_wait_policy.py`); plain PPO runs in the default layout both
 ways and the limit too, each round's higher limit being the limit that round. They take turns, one measurement each
 a round in a rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and
-the median of the rounds is reported. The fastest plain PPO names the layout and the waiting that pay on this CPU.
+the median of the rounds is reported, with the lowest and highest round: at five rounds a distribution-free interval
+that holds the median ratio with probability 1 - 2 / 2**5 = 0.94 (the order statistics of independent rounds). The
+fastest plain PPO names the layout and the waiting that pay on this CPU.
+
+The rollout bound. The same 8 envs stepped alone, with random actions and no forward pass, are measured in the same
+rotation. PPO's rollout alternates the policy's pass (it needs the observation) and the step (it needs the action),
+and an update needs the whole rollout, so on two cores the stepping adds to the compute: `rollout_overlap.py`
+finds a double-buffered rollout, which would hide it, slower than the rollout in turn. The bound of each round is
+then the compute-only limit and the stepping alone added up, 1 / (1 / limit + 1 / stepping) agent steps a second,
+and the real run's gap to it the cost of the two taking turns.
+Hypothesis: that bound is below twice CleanRL's speed, so that no plain PPO of minilib's networks and this emulator
+reaches the goal on this CPU. Prediction: every round's bound under 2x CleanRL's speed in the same round (about 1.9x,
+from the compute-only limit's 2.23x and stepping's third of a second an update). Refuted if any round's bound reaches
+2x: the goal is then within reach, and the gap between plain PPO and the bound is what to close.
 
 Run: .venv/bin/python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds]
-(writes benchmarks/results/cleanrl_side_by_side.json; about two minutes a round on a 2-core laptop).
+(writes benchmarks/results/cleanrl_side_by_side.json; about two and a half minutes a round on a 2-core laptop).
 """
 
 import multiprocessing
@@ -53,6 +66,7 @@ PLAIN_PPO = {  # its label: channels-last or not, and the OpenMP waiting
     f"fp32 channels_last, {SHORT}": (True, SHORT),
 }
 LIMITS = {f"compute-only limit (minilib's networks, channels_last), {spin}": spin for spin in WAITING}
+STEPPING = "ALE stepping alone (the 8 envs, ale-py's threads, random actions)"
 
 
 def git_file(checkout: Path, path: str) -> str:
@@ -143,6 +157,49 @@ def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
         connection.send(MINILIB_UPDATES * trainer.config.batch_size / (time.perf_counter() - start))
 
 
+def stepping_worker(connection) -> None:
+    """The 8 envs of `minilib_trainer` stepped alone, MINILIB_UPDATES rollouts' worth of agent steps a measurement."""
+    from minilib.envs.atari import AtariVector
+
+    config = minilib_config()
+    envs = AtariVector("Breakout", config.n_envs, sticky=False)
+    envs.reset(seed=0)
+    actions = np.random.default_rng(0)
+
+    def rollout():
+        for _ in range(config.n_steps):
+            envs.step(actions.integers(envs.single_action_space.n, size=config.n_envs))
+
+    rollout()  # warm-up
+    connection.send("ready")
+    while connection.recv() == "measure":
+        start = time.perf_counter()
+        for _ in range(MINILIB_UPDATES):
+            rollout()
+        connection.send(MINILIB_UPDATES * config.batch_size / (time.perf_counter() - start))
+
+
+def goal_reading(ratio: float, share: float, limit_ratio: float, bound_ratios: np.ndarray, share_of_bound: float) -> str:
+    """Whether the fastest plain PPO meets the goal: GOAL x CleanRL's speed, or 0.8 of the compute-only limit where the
+    limit is below GOAL x; where neither, whether the rollout bound forbids the goal in every round (the docstring)."""
+    if ratio >= GOAL:
+        return f"met: {ratio:.2f}x CleanRL (goal {GOAL:g}x)"
+    if limit_ratio < GOAL:
+        return (
+            f"{'met' if share >= 0.8 else 'not met'}: the limit is {limit_ratio:.2f}x CleanRL, below {GOAL:g}x, and "
+            f"plain PPO runs at {share:.2f} of it (goal 0.8)"
+        )
+    if bound_ratios.max() < GOAL:
+        return (
+            f"not met, and forbidden by the rollout bound: {ratio:.2f}x CleanRL (goal {GOAL:g}x); the compute-only limit "
+            f"is {limit_ratio:.2f}x, but with the stepping that the rollout cannot hide the bound is "
+            f"{np.median(bound_ratios):.2f}x, below {GOAL:g}x in every round "
+            f"({bound_ratios.min():.2f}-{bound_ratios.max():.2f}), "
+            f"and plain PPO runs at {share_of_bound:.2f} of it"
+        )
+    return f"not met: {ratio:.2f}x CleanRL (goal {GOAL:g}x), and the rollout bound reaches {bound_ratios.max():.2f}x"
+
+
 def main(checkout: str, rounds: int = 3) -> None:
     git_file(Path(checkout), "cleanrl/ppo_atari.py")  # refuse a checkout without the pinned commit before any work
     spawn = multiprocessing.get_context("spawn")
@@ -150,6 +207,7 @@ def main(checkout: str, rounds: int = 3) -> None:
     for label, (last, spin) in PLAIN_PPO.items():
         targets[f"minilib plain PPO, {label}"] = (minilib_worker, (last, False), WAITING[spin])
     targets |= {name: (minilib_worker, (True, True), WAITING[spin]) for name, spin in LIMITS.items()}
+    targets[STEPPING] = (stepping_worker, (), WAITING[DEFAULT_SPIN])  # no OpenMP work: its waiting is moot
     workers = {}
     caller = dict(os.environ)
     for name, (target, args, waiting) in targets.items():  # built one at a time, so that no build competes for the cores
@@ -177,28 +235,38 @@ def main(checkout: str, rounds: int = 3) -> None:
     os.environ.update(caller)
     cleanrl = np.array(speeds[CLEANRL])
     limit = np.max([speeds[name] for name in LIMITS], axis=0)  # each round's higher limit
-    results = {"speeds": speeds, "median_ratio_to_cleanrl": {}, "median_share_of_limit": {}}
+    bound = 1 / (1 / limit + 1 / np.array(speeds[STEPPING]))  # the docstring's rollout bound, each round's
+    results = {"speeds": speeds, "median_ratio_to_cleanrl": {}, "median_share_of_limit": {}, "median_share_of_bound": {}}
     for label in PLAIN_PPO:
         ours = np.array(speeds[f"minilib plain PPO, {label}"])
         results["median_ratio_to_cleanrl"][label] = float(np.median(ours / cleanrl))
         results["median_share_of_limit"][label] = float(np.median(ours / limit))
-    limit_ratio = float(np.median(limit / cleanrl))
+        results["median_share_of_bound"][label] = float(np.median(ours / bound))
+    limit_ratio, bound_ratios = float(np.median(limit / cleanrl)), bound / cleanrl
     best = max(PLAIN_PPO, key=lambda label: results["median_ratio_to_cleanrl"][label])
     ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
+    rounds_ratios = np.array(speeds[f"minilib plain PPO, {best}"]) / cleanrl
     results["limit_over_cleanrl"] = limit_ratio
+    results["bound_over_cleanrl"] = {
+        "median": float(np.median(bound_ratios)),
+        "lowest and highest round": [float(bound_ratios.min()), float(bound_ratios.max())],
+    }
     results["fastest_plain_ppo"] = best
-    results["goal"] = (
-        f"{'met' if ratio >= GOAL else 'not met'}: {ratio:.2f}x CleanRL (goal {GOAL:g}x)"
-        if limit_ratio >= GOAL
-        else f"{'met' if share >= 0.8 else 'not met'}: the limit is {limit_ratio:.2f}x CleanRL, below {GOAL:g}x, and "
-        f"plain PPO runs at {share:.2f} of it (goal 0.8)"
-    )
+    results["fastest_over_cleanrl_lowest_and_highest_round"] = [float(rounds_ratios.min()), float(rounds_ratios.max())]
+    results["hypothesis"] = "refuted" if bound_ratios.max() >= GOAL else "not refuted"
+    results["goal"] = goal_reading(ratio, share, limit_ratio, bound_ratios, results["median_share_of_bound"][best])
     for label in PLAIN_PPO:
         print(
             f"minilib plain PPO, {label}: {results['median_ratio_to_cleanrl'][label]:.2f}x CleanRL (median of the rounds' "
-            f"ratios), {results['median_share_of_limit'][label]:.2f} of the compute-only limit"
+            f"ratios), {results['median_share_of_limit'][label]:.2f} of the compute-only limit, "
+            f"{results['median_share_of_bound'][label]:.2f} of the rollout bound"
         )
-    print(f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; goal {results['goal']}")
+    print(
+        f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; "
+        f"the rollout bound {np.median(bound_ratios):.2f}x "
+        f"(rounds {bound_ratios.min():.2f}-{bound_ratios.max():.2f}; hypothesis {results['hypothesis']})"
+    )
+    print(f"goal {results['goal']}")
     print(f"the fastest plain PPO, whose layout and waiting pay on this CPU: {best}")
     write_results(
         __file__,
