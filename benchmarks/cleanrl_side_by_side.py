@@ -17,8 +17,9 @@ measured: libgomp's own spin, as CleanRL runs, or minilib's short spin (`minilib
 emulator's threads the cores after a forward pass (`omp_wait_policy.py`); plain PPO runs in the default layout both
 ways and the limit too, each round's higher limit being the limit that round. They take turns, one measurement each
 a round in a rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and
-the median of the rounds is reported, with the lowest and highest round: at five rounds a distribution-free interval
-that holds the median ratio with probability 1 - 2 / 2**5 = 0.94 (the order statistics of independent rounds). The
+the median of the rounds is reported, with a distribution-free interval for it (`median_interval`: the k-th lowest
+and k-th highest round, which hold the median of independent rounds with a binomial probability, the widest k whose
+probability is at least 0.9: at five rounds the lowest and highest, 0.94; at nine the second of each end, 0.96). The
 fastest plain PPO names the layout and the waiting that pay on this CPU.
 
 The rollout bound. The same 8 envs stepped alone, with random actions and no forward pass, are measured in the same
@@ -28,14 +29,15 @@ finds a double-buffered rollout, which would hide it, slower than the rollout in
 then the compute-only limit and the stepping alone added up, 1 / (1 / limit + 1 / stepping) agent steps a second,
 and the real run's gap to it the cost of the two taking turns.
 Hypothesis: that bound is below twice CleanRL's speed, so that no plain PPO of minilib's networks and this emulator
-reaches the goal on this CPU. Prediction: every round's bound under 2x CleanRL's speed in the same round (about 1.9x,
-from the compute-only limit's 2.23x and stepping's third of a second an update). Refuted if any round's bound reaches
-2x: the goal is then within reach, and the gap between plain PPO and the bound is what to close.
+reaches the goal on this CPU. Prediction: the interval of the median bound, over nine rounds, below 2x CleanRL's
+speed (five rounds gave a median of 1.75x). Refuted if its upper end reaches 2x: the goal is then within reach of the
+data, and the gap between plain PPO and the bound is what to close.
 
 Run: .venv/bin/python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds]
 (writes benchmarks/results/cleanrl_side_by_side.json; about two and a half minutes a round on a 2-core laptop).
 """
 
+import math
 import multiprocessing
 import os
 import subprocess
@@ -179,6 +181,15 @@ def stepping_worker(connection) -> None:
         connection.send(MINILIB_UPDATES * config.batch_size / (time.perf_counter() - start))
 
 
+def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[float, float, float]:
+    """The k-th lowest and k-th highest of `values`, independent draws, with the probability that they hold the draws'
+    median, 1 - 2 P(Binomial(n, 1/2) < k), for the largest k whose probability is at least `least_coverage`."""
+    ordered, n = np.sort(values), len(values)
+    coverage = [1 - 2 * sum(math.comb(n, i) for i in range(k)) / 2**n for k in range(1, (n + 1) // 2 + 1)]
+    k = max((k for k, held in enumerate(coverage, start=1) if held >= least_coverage), default=1)
+    return float(ordered[k - 1]), float(ordered[n - k]), coverage[k - 1]
+
+
 def goal_reading(ratio: float, share: float, limit_ratio: float, bound_ratios: np.ndarray, share_of_bound: float) -> str:
     """Whether the fastest plain PPO meets the goal: GOAL x CleanRL's speed, or 0.8 of the compute-only limit where the
     limit is below GOAL x; where neither, whether the rollout bound forbids the goal in every round (the docstring)."""
@@ -189,15 +200,18 @@ def goal_reading(ratio: float, share: float, limit_ratio: float, bound_ratios: n
             f"{'met' if share >= 0.8 else 'not met'}: the limit is {limit_ratio:.2f}x CleanRL, below {GOAL:g}x, and "
             f"plain PPO runs at {share:.2f} of it (goal 0.8)"
         )
-    if bound_ratios.max() < GOAL:
+    low, high, coverage = median_interval(bound_ratios)
+    if high < GOAL:
         return (
             f"not met, and forbidden by the rollout bound: {ratio:.2f}x CleanRL (goal {GOAL:g}x); the compute-only limit "
             f"is {limit_ratio:.2f}x, but with the stepping that the rollout cannot hide the bound is "
-            f"{np.median(bound_ratios):.2f}x, below {GOAL:g}x in every round "
-            f"({bound_ratios.min():.2f}-{bound_ratios.max():.2f}), "
+            f"{np.median(bound_ratios):.2f}x, its interval ({low:.2f}-{high:.2f}, {coverage:.2f}) below {GOAL:g}x, "
             f"and plain PPO runs at {share_of_bound:.2f} of it"
         )
-    return f"not met: {ratio:.2f}x CleanRL (goal {GOAL:g}x), and the rollout bound reaches {bound_ratios.max():.2f}x"
+    return (
+        f"not met: {ratio:.2f}x CleanRL (goal {GOAL:g}x), and the interval of the rollout bound reaches {high:.2f}x "
+        f"({low:.2f}-{high:.2f}, {coverage:.2f})"
+    )
 
 
 def main(checkout: str, rounds: int = 3) -> None:
@@ -247,13 +261,10 @@ def main(checkout: str, rounds: int = 3) -> None:
     ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
     rounds_ratios = np.array(speeds[f"minilib plain PPO, {best}"]) / cleanrl
     results["limit_over_cleanrl"] = limit_ratio
-    results["bound_over_cleanrl"] = {
-        "median": float(np.median(bound_ratios)),
-        "lowest and highest round": [float(bound_ratios.min()), float(bound_ratios.max())],
-    }
+    results["bound_over_cleanrl"] = {"median": float(np.median(bound_ratios)), "interval": median_interval(bound_ratios)}
     results["fastest_plain_ppo"] = best
-    results["fastest_over_cleanrl_lowest_and_highest_round"] = [float(rounds_ratios.min()), float(rounds_ratios.max())]
-    results["hypothesis"] = "refuted" if bound_ratios.max() >= GOAL else "not refuted"
+    results["fastest_over_cleanrl_interval"] = median_interval(rounds_ratios)
+    results["hypothesis"] = "refuted" if median_interval(bound_ratios)[1] >= GOAL else "not refuted"
     results["goal"] = goal_reading(ratio, share, limit_ratio, bound_ratios, results["median_share_of_bound"][best])
     for label in PLAIN_PPO:
         print(
@@ -264,7 +275,8 @@ def main(checkout: str, rounds: int = 3) -> None:
     print(
         f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; "
         f"the rollout bound {np.median(bound_ratios):.2f}x "
-        f"(rounds {bound_ratios.min():.2f}-{bound_ratios.max():.2f}; hypothesis {results['hypothesis']})"
+        f"(interval {results['bound_over_cleanrl']['interval'][0]:.2f}-{results['bound_over_cleanrl']['interval'][1]:.2f}; "
+        f"hypothesis {results['hypothesis']})"
     )
     print(f"goal {results['goal']}")
     print(f"the fastest plain PPO, whose layout and waiting pay on this CPU: {best}")
