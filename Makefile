@@ -38,10 +38,13 @@ run: $(STAMP)
 	    --ExecutePreprocessor.timeout=-1 "$$nb" || exit 1; \
 	done
 
-# The formatter and linter, then the unit, property and "it learns" tests and every notebook under nbval at the quick
-# budget, then the course's two sites, side by side: a Sphinx build keeps one core busy.
-test: lint unit-and-notebooks
-	$(MAKE) --no-print-directory -j 2 site student-site
+# The formatter and linter beside the student copies (one core each), then the unit, property and "it learns" tests and
+# every notebook under nbval at the quick budget beside the course's two sites: the tests read the copies made here
+# (TEST_STUDENT_COPIES) rather than make their own, and a Sphinx build takes up what the tests leave of the cores (a
+# test that waits on a process it started, a worker that has finished its share).
+test: $(STAMP)
+	$(MAKE) --no-print-directory -j 2 lint student
+	TEST_STUDENT_COPIES=$(abspath $(STUDENT_DIR)) $(MAKE) --no-print-directory -j 3 -o student unit-and-notebooks site student-site
 
 # ruff (pyproject.toml): the tree as the formatter writes it, and no lint error
 lint: $(STAMP)
@@ -52,8 +55,9 @@ lint: $(STAMP)
 # executed student copy on one worker, which executes it once; a notebook's cells in order on one worker, one kernel
 # each). With more OpenMP threads than free cores, a thread that waits at a barrier spins while the one it waits for
 # is descheduled, and beside a second CPU-bound job every step waits; with one thread a process, a shared machine
-# only shares the cores.
-TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+# only shares the cores. The make commands that tests run start afresh (MAKEFLAGS empty), outside the job slots of the
+# make that runs the tests.
+TEST_ENV = MINILIB_BUDGET=quick OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 MAKEFLAGS=
 
 unit: $(STAMP)
 	$(TEST_ENV) $(PYTHON) -m pytest -n 2 --dist loadgroup tests

@@ -31,8 +31,11 @@ def rng():
 
 @pytest.fixture(scope="session")
 def student_dir(tmp_path_factory):
-    """The student copies, as `make student` writes them with nbgrader: made once for all xdist workers, by the first
-    that asks, under the session's temporary folder (which holds each worker's); the others wait on its lock."""
+    """The student copies, as `make student` writes them with nbgrader: those that `make test` made before the tests
+    (the folder TEST_STUDENT_COPIES names), or else made once for all xdist workers, by the first that asks, under the
+    session's temporary folder (which holds each worker's); the others wait on its lock."""
+    if os.environ.get("TEST_STUDENT_COPIES"):
+        return Path(os.environ["TEST_STUDENT_COPIES"])
     shared = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         shared = shared.parent
