@@ -13,8 +13,8 @@ The sizes are CleanRL's defaults: Breakout without sticky actions, 8 envs x 128 
 layer, 4 epochs x 4 minibatches. minilib's plain PPO (`ppo.PPOTrainer` without a reward module: the extrinsic reward,
 one value head) at the same sizes runs on its own ALE vector env, in each layout; the compute-only limit is the same
 trainer on observations replayed at no cost (`_lib.replay`). How torch's OpenMP threads wait is the other default
-measured: libgomp's own spin, as CleanRL runs, or minilib's short spin (`minilib.SHORT_SPIN`), which gives the
-emulator's threads the cores after a forward pass (`omp_wait_policy.py`); plain PPO runs in the default layout both
+measured: libgomp's own spin, as CleanRL and minilib run, or a short spin (`_lib.waiting.SHORT_SPIN`), meant to leave
+the emulator's threads the cores after a forward pass (`omp_wait_policy.py`); plain PPO runs in the default layout both
 ways and the limit too, each round's higher limit being the limit that round. They take turns, one measurement each
 a round in a rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and
 the median of the rounds is reported, with a distribution-free interval for it (`median_interval`: the k-th lowest
@@ -53,14 +53,12 @@ from _lib.record import write_results
 from _lib.replay import ReplayedObservations
 from _lib.waiting import SHORT_SPIN, environment
 
-import minilib  # after torch, here and in every worker: libgomp's default spin stays unset where asked for
-
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
 CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
 MINILIB_UPDATES = 5  # after one warm-up update
 GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
 CLEANRL = "CleanRL ppo_atari.py"
-DEFAULT_SPIN, SHORT = "libgomp's default spin", f"GOMP_SPINCOUNT={minilib.SHORT_SPIN}"
+DEFAULT_SPIN, SHORT = "libgomp's default spin", f"GOMP_SPINCOUNT={SHORT_SPIN['GOMP_SPINCOUNT']}"
 WAITING = {DEFAULT_SPIN: {}, SHORT: SHORT_SPIN}  # each worker's OpenMP waiting
 PLAIN_PPO = {  # its label: channels-last or not, and the OpenMP waiting
     f"fp32 NCHW, {DEFAULT_SPIN}": (False, DEFAULT_SPIN),

@@ -474,9 +474,9 @@ def test_every_replaced_file_is_synced_to_the_disk_and_so_is_its_folder_and_sess
     assert session["arithmetic"] == {"cpu_capability": torch.backends.cpu.get_cpu_capability()}  # no layout to choose
 
 
-def test_minilib_imported_before_torch_gives_its_openmp_threads_a_short_spin_unless_the_caller_chose_one():
+def test_importing_minilib_leaves_how_openmp_threads_wait_to_the_caller_and_records_it():
     caller = {key: value for key, value in os.environ.items() if key not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
-    show = "import os; print(os.environ.get('GOMP_SPINCOUNT'), minilib.OPENMP_WAITING['GOMP_SPINCOUNT'])"
+    show = "import os; print(os.environ.get('GOMP_SPINCOUNT'), *minilib.OPENMP_WAITING.values())"
 
     def said(imports: str, **chosen) -> list[str]:  # what the process's libgomp will read, and what manifests record
         done = subprocess.run(
@@ -485,9 +485,8 @@ def test_minilib_imported_before_torch_gives_its_openmp_threads_a_short_spin_unl
         assert done.returncode == 0, done.stderr
         return done.stdout.split()
 
-    assert said("import minilib") == [minilib.SHORT_SPIN] * 2
-    assert said("import minilib", GOMP_SPINCOUNT="5") == ["5", "5"]
-    assert said("import torch, minilib") == ["None", "None"]  # libgomp read the environment when torch loaded it
+    assert said("import minilib") == ["None"] * 3  # libgomp's own spin, none set
+    assert said("import minilib", GOMP_SPINCOUNT="5", OMP_WAIT_POLICY="PASSIVE") == ["5", "PASSIVE", "5"]
 
 
 def test_a_ppo_runs_sessions_record_the_layout_and_precision_it_computed_in(tmp_path):

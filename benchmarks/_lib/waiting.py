@@ -5,7 +5,7 @@ import os
 
 import minilib
 
-SHORT_SPIN = {"GOMP_SPINCOUNT": minilib.SHORT_SPIN}  # minilib's default; {}: libgomp's own
+SHORT_SPIN = {"GOMP_SPINCOUNT": "1000"}  # a spin across the gaps between parallel regions; {}: libgomp's own
 
 
 def environment(waiting: dict[str, str]) -> dict[str, str]:
