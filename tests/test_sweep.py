@@ -130,6 +130,7 @@ def test_a_sweep_refuses_help_meant_for_its_runs(capsys):
     assert stop.value.code == 2 and "python -m minilib noisy_tv --help" in capsys.readouterr().err
 
 
+@pytest.mark.long
 def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_complete_runs(tmp_path):
     options = ["--budget", "quick", f"--results-dir={tmp_path / 'r'}", f"--checkpoints-dir={tmp_path / 'c'}"]
     good = [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)]
@@ -164,6 +165,7 @@ def let_go(lock: Path, seconds: float = 60) -> None:
             return
 
 
+@pytest.mark.long
 def test_a_sweep_killed_terminated_or_interrupted_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
     """Three stops of one grid, each mid-run and each resumed by the same command: kill -9 of the sweep's process
     group, SIGTERM (one line, none of Ray's own), Ctrl-C as from a terminal (one line); then a sweep to the end."""
