@@ -114,7 +114,6 @@ DETERMINISTIC = [
 ]
 
 
-@pytest.mark.long
 def test_the_cli_resumes_an_interrupted_run_without_losing_or_repeating_rows(tmp_path):
     def argv(folder):
         return [

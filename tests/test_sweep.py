@@ -130,7 +130,6 @@ def test_a_sweep_refuses_help_meant_for_its_runs(capsys):
     assert stop.value.code == 2 and "python -m minilib noisy_tv --help" in capsys.readouterr().err
 
 
-@pytest.mark.long
 def test_a_local_sweep_makes_every_run_reports_a_failure_and_a_rerun_skips_complete_runs(tmp_path):
     options = ["--budget", "quick", f"--results-dir={tmp_path / 'r'}", f"--checkpoints-dir={tmp_path / 'c'}"]
     good = [["tabletop", "--table", "2d", "--method", "random", "--seed", str(s)] for s in (0, 1)]
