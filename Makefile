@@ -38,13 +38,13 @@ run: $(STAMP)
 	    --ExecutePreprocessor.timeout=-1 "$$nb" || exit 1; \
 	done
 
-# The formatter and linter beside the student copies (one core each), then the unit, property and "it learns" tests and
-# every notebook under nbval at the quick budget beside the course's two sites: the tests read the copies made here
-# (TEST_STUDENT_COPIES) rather than make their own, and a Sphinx build takes up what the tests leave of the cores (a
-# test that waits on a process it started, a worker that has finished its share).
+# The formatter and linter, the student copies and the course's two sites, two at a time, then the unit, property and
+# "it learns" tests and every notebook under nbval at the quick budget, which read the student copies made here
+# (TEST_STUDENT_COPIES) rather than make their own. The sites come first: built beside the tests, they slowed the tests'
+# collection on both workers by more than they took alone.
 test: $(STAMP)
-	$(MAKE) --no-print-directory -j 2 lint student
-	TEST_STUDENT_COPIES=$(abspath $(STUDENT_DIR)) $(MAKE) --no-print-directory -j 3 -o student unit-and-notebooks site student-site
+	$(MAKE) --no-print-directory -j 2 lint student site student-site
+	TEST_STUDENT_COPIES=$(abspath $(STUDENT_DIR)) $(MAKE) --no-print-directory unit-and-notebooks
 
 # ruff (pyproject.toml): the tree as the formatter writes it, and no lint error
 lint: $(STAMP)

@@ -98,10 +98,7 @@ def executed_student_copy(student_dir):
 def pytest_collection_modifyitems(items):
     """The tests that share a costly fixture run on one worker (`pytest --dist loadgroup`; xdist reads the marks after
     this hook), which makes it once for them all: each executed student copy (by the test's parameter `name`), and
-    test_sweep's Ray head. So do a notebook's cells under nbval, in their order: one kernel runs them all.
-    xdist hands out the groups of most tests first, then the single tests in their order here: the long ones
-    (`@pytest.mark.long`) come first among those, so that no worker starts one while the other has nothing left."""
-    items.sort(key=lambda item: item.get_closest_marker("long") is None)  # stable: otherwise in their order
+    test_sweep's Ray head. So do a notebook's cells under nbval, in their order: one kernel runs them all."""
     for item in items:
         uses = getattr(item, "fixturenames", ())
         if item.path.suffix == ".ipynb":

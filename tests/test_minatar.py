@@ -81,7 +81,6 @@ def _above_random_at_breakout() -> float:
     return random_scores.mean() + 4 * random_scores.std(ddof=1) / np.sqrt(len(random_scores))
 
 
-@pytest.mark.long
 def test_it_learns_an_agent_on_disagreement_alone_outscores_a_random_one_at_breakout():
     # the mean of three seeds: one seed's path is not the method's (another CPU's rounding takes another path, and on an
     # AMD EPYC seed 0 ends at 0.84, below the bar of 0.92, where seeds 1-3 end at 1.11-1.15)

@@ -164,7 +164,6 @@ def let_go(lock: Path, seconds: float = 60) -> None:
             return
 
 
-@pytest.mark.long
 def test_a_sweep_killed_terminated_or_interrupted_mid_run_is_completed_by_the_next_with_no_row_lost_or_repeated(tmp_path):
     """Three stops of one grid, each mid-run and each resumed by the same command: kill -9 of the sweep's process
     group, SIGTERM (one line, none of Ray's own), Ctrl-C as from a terminal (one line); then a sweep to the end."""
