@@ -188,9 +188,12 @@ def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[fl
     return float(ordered[k - 1]), float(ordered[n - k]), coverage[k - 1]
 
 
-def goal_reading(ratio: float, share: float, limit_ratio: float, bound_ratios: np.ndarray, share_of_bound: float) -> str:
+def goal_reading(
+    ratio: float, share: float, limit_ratio: float, bound: tuple[float, tuple[float, float, float]], share_of_bound: float
+) -> str:
     """Whether the fastest plain PPO meets the goal: GOAL x CleanRL's speed, or 0.8 of the compute-only limit where the
-    limit is below GOAL x; where neither, whether the rollout bound forbids the goal in every round (the docstring)."""
+    limit is below GOAL x; where neither, whether the rollout bound (its median ratio to CleanRL and `median_interval`)
+    forbids it (the docstring)."""
     if ratio >= GOAL:
         return f"met: {ratio:.2f}x CleanRL (goal {GOAL:g}x)"
     if limit_ratio < GOAL:
@@ -198,12 +201,12 @@ def goal_reading(ratio: float, share: float, limit_ratio: float, bound_ratios: n
             f"{'met' if share >= 0.8 else 'not met'}: the limit is {limit_ratio:.2f}x CleanRL, below {GOAL:g}x, and "
             f"plain PPO runs at {share:.2f} of it (goal 0.8)"
         )
-    low, high, coverage = median_interval(bound_ratios)
+    median, (low, high, coverage) = bound
     if high < GOAL:
         return (
             f"not met, and forbidden by the rollout bound: {ratio:.2f}x CleanRL (goal {GOAL:g}x); the compute-only limit "
             f"is {limit_ratio:.2f}x, but with the stepping that the rollout cannot hide the bound is "
-            f"{np.median(bound_ratios):.2f}x, its interval ({low:.2f}-{high:.2f}, {coverage:.2f}) below {GOAL:g}x, "
+            f"{median:.2f}x, its interval ({low:.2f}-{high:.2f}, {coverage:.2f}) below {GOAL:g}x, "
             f"and plain PPO runs at {share_of_bound:.2f} of it"
         )
     return (
@@ -259,11 +262,14 @@ def main(checkout: str, rounds: int = 3) -> None:
     ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
     rounds_ratios = np.array(speeds[f"minilib plain PPO, {best}"]) / cleanrl
     results["limit_over_cleanrl"] = limit_ratio
-    results["bound_over_cleanrl"] = {"median": float(np.median(bound_ratios)), "interval": median_interval(bound_ratios)}
+    bound_median, bound_interval = float(np.median(bound_ratios)), median_interval(bound_ratios)
+    results["bound_over_cleanrl"] = {"median": bound_median, "interval": bound_interval}
     results["fastest_plain_ppo"] = best
     results["fastest_over_cleanrl_interval"] = median_interval(rounds_ratios)
-    results["hypothesis"] = "refuted" if median_interval(bound_ratios)[1] >= GOAL else "not refuted"
-    results["goal"] = goal_reading(ratio, share, limit_ratio, bound_ratios, results["median_share_of_bound"][best])
+    results["hypothesis"] = "refuted" if bound_interval[1] >= GOAL else "not refuted"
+    results["goal"] = goal_reading(
+        ratio, share, limit_ratio, (bound_median, bound_interval), results["median_share_of_bound"][best]
+    )
     for label in PLAIN_PPO:
         print(
             f"minilib plain PPO, {label}: {results['median_ratio_to_cleanrl'][label]:.2f}x CleanRL (median of the rounds' "
@@ -272,8 +278,7 @@ def main(checkout: str, rounds: int = 3) -> None:
         )
     print(
         f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; "
-        f"the rollout bound {np.median(bound_ratios):.2f}x "
-        f"(interval {results['bound_over_cleanrl']['interval'][0]:.2f}-{results['bound_over_cleanrl']['interval'][1]:.2f}; "
+        f"the rollout bound {bound_median:.2f}x (interval {bound_interval[0]:.2f}-{bound_interval[1]:.2f}; "
         f"hypothesis {results['hypothesis']})"
     )
     print(f"goal {results['goal']}")
