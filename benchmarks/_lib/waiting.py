@@ -1,5 +1,5 @@
 """How torch's OpenMP threads wait in a benchmark's process: libgomp reads OMP_WAIT_POLICY and GOMP_SPINCOUNT once,
-when torch loads it, so each waiting is measured in a process started with it (minilib's docstring)."""
+when torch loads it, so each waiting is measured in a process started with it (minilib.OPENMP_WAITING names them)."""
 
 import os
 
