@@ -6,40 +6,45 @@ from a CleanRL git checkout at a pinned commit (CLEANRL_COMMIT; `git clone https
 its folder), never copied into this repository, and run as it is, in a process of its own, with three adaptations
 that change no arithmetic: gymnasium 1.4's names for two wrappers it calls by their old names (GrayScaleObservation,
 FrameStack), a `tyro` that returns the arguments given here instead of parsing a command line, and a SummaryWriter
-that records the time of each iteration's "charts/SPS" instead of writing TensorBoard files (neither package is a
-dependency of the project). Its speed is agent steps over iterations 2 and after (the first holds the start-up).
+that, where the script logs an iteration's "charts/SPS" (its last line), reports the iteration's time and waits for
+the next turn (neither package is a dependency of the project). Its first iteration, with the start-up, is not timed.
 
 The sizes are CleanRL's defaults: Breakout without sticky actions, 8 envs x 128 steps, the Nature CNN and its 512-unit
 layer, 4 epochs x 4 minibatches. minilib's plain PPO (`ppo.PPOTrainer` without a reward module: the extrinsic reward,
 one value head) at the same sizes runs on its own ALE vector env, in each layout; the compute-only limit is the same
-trainer on observations replayed at no cost (`_lib.replay`). How torch's OpenMP threads wait is the other default
-measured: libgomp's own spin, as CleanRL and minilib run, or a short spin (`_lib.waiting.SHORT_SPIN`), meant to leave
-the emulator's threads the cores after a forward pass (`omp_wait_policy.py`); plain PPO runs in the default layout both
-ways and the limit too, each round's higher limit being the limit that round. They take turns, one measurement each
-a round in a rotating order, so that a machine whose speed drifts slows them alike; each round gives a ratio, and
-the median of the rounds is reported, with a distribution-free interval for it (`median_interval`: the k-th lowest
-and k-th highest round, which hold the median of independent rounds with a binomial probability, the widest k whose
-probability is at least 0.9: at five rounds the lowest and highest, 0.94; at nine the second of each end, 0.96). The
-fastest plain PPO names the layout and the waiting that pay on this CPU.
+trainer on observations replayed at no cost (`_lib.replay`), in each layout, each round's faster being the limit
+that round. Every process waits in OpenMP as the caller's environment says (libgomp's own spin where nothing is set:
+`omp_wait_policy.py` and earlier runs of this side by side found a short spin no faster, round by round).
 
-The rollout bound. The same 8 envs stepped alone, with random actions and no forward pass, are measured in the same
-rotation. PPO's rollout alternates the policy's pass (it needs the observation) and the step (it needs the action),
-and an update needs the whole rollout, so on two cores the stepping adds to the compute: `rollout_overlap.py`
-finds a double-buffered rollout, which would hide it, slower than the rollout in turn. The bound of each round is
-then the compute-only limit and the stepping alone added up, 1 / (1 / limit + 1 / stepping) agent steps a second,
-and the real run's gap to it the cost of the two taking turns.
+A measurement is one iteration: CleanRL's rollout and update, one `run_update` of minilib's, the 8 envs stepped alone
+for one rollout. Each process takes its turn, one measurement a round, in an order that rotates, so that all are
+measured within a few seconds of one another and a machine whose speed drifts slows a round's measurements alike.
+Each round gives a ratio, the median of the rounds is reported, with a distribution-free interval for it
+(`median_interval`: the k-th lowest and k-th highest round, which hold the median of independent rounds with a
+binomial probability, the widest k whose probability is at least 0.9), and the lag-1 autocorrelation of the rounds'
+ratios, which tells whether rounds in a row hang together (their independence is what the interval assumes; at n
+rounds, |r| beyond about 2 / sqrt(n) says they do). The fastest plain PPO names the layout that pays on this CPU.
+
+The rollout bound. PPO's rollout alternates the policy's pass (it needs the observation) and the step (it needs the
+action), and an update needs the whole rollout, so on two cores the stepping adds to the compute:
+`rollout_overlap.py` finds a double-buffered rollout, which would hide it, slower than the rollout in turn. The bound
+of each round is then the compute-only limit and the stepping alone added up, 1 / (1 / limit + 1 / stepping) agent
+steps a second, and the real run's gap to it the cost of the two taking turns.
 Hypothesis: that bound is below twice CleanRL's speed, so that no plain PPO of minilib's networks and this emulator
-reaches the goal on this CPU. Prediction: the interval of the median bound, over nine rounds, below 2x CleanRL's
-speed (five rounds gave a median of 1.75x). Refuted if its upper end reaches 2x: the goal is then within reach of the
-data, and the gap between plain PPO and the bound is what to close.
+reaches the goal on this CPU. Two earlier runs of this side by side measured five updates (or iterations) at a time,
+a round lasting two and a half minutes: their medians were 1.75x (five rounds) and 1.93x (nine), and the interval
+of the second reached 2.05x, wide because the machine's speed drifted between a round's measurements. Prediction:
+measured an iteration at a time, over 61 rounds, the interval of the median bound lies below 2x CleanRL's speed.
+Refuted if its upper end reaches 2x: the goal is then within reach of the data, and the gap between plain PPO and
+the bound is what to close.
 
 Run: .venv/bin/python benchmarks/cleanrl_side_by_side.py CLEANRL_CHECKOUT [rounds]
-(writes benchmarks/results/cleanrl_side_by_side.json; about two and a half minutes a round on a 2-core laptop).
+(writes benchmarks/results/cleanrl_side_by_side.json; about twenty seconds a round on a 2-core laptop).
 """
 
 import math
 import multiprocessing
-import os
+import re
 import subprocess
 import sys
 import time
@@ -51,21 +56,15 @@ import numpy as np
 import torch
 from _lib.record import write_results
 from _lib.replay import ReplayedObservations
-from _lib.waiting import SHORT_SPIN, environment
 
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
-CLEANRL_ITERATIONS = 6  # 1,024 agent steps each; the first is not timed
-MINILIB_UPDATES = 5  # after one warm-up update
+ROUNDS = 61
+ENVS, STEPS = 8, 128  # CleanRL's defaults: an iteration is ENVS x STEPS agent steps
 GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
 CLEANRL = "CleanRL ppo_atari.py"
-DEFAULT_SPIN, SHORT = "libgomp's default spin", f"GOMP_SPINCOUNT={SHORT_SPIN['GOMP_SPINCOUNT']}"
-WAITING = {DEFAULT_SPIN: {}, SHORT: SHORT_SPIN}  # each worker's OpenMP waiting
-PLAIN_PPO = {  # its label: channels-last or not, and the OpenMP waiting
-    f"fp32 NCHW, {DEFAULT_SPIN}": (False, DEFAULT_SPIN),
-    f"fp32 channels_last, {DEFAULT_SPIN}": (True, DEFAULT_SPIN),
-    f"fp32 channels_last, {SHORT}": (True, SHORT),
-}
-LIMITS = {f"compute-only limit (minilib's networks, channels_last), {spin}": spin for spin in WAITING}
+LAYOUTS = {"fp32 NCHW": False, "fp32 channels_last": True}  # each layout's label: channels-last or not
+PLAIN_PPO = {f"minilib plain PPO, {layout}": layout for layout in LAYOUTS}
+LIMITS = {f"compute-only limit (minilib's networks), {layout}": layout for layout in LAYOUTS}
 STEPPING = "ALE stepping alone (the 8 envs, ale-py's threads, random actions)"
 
 
@@ -77,8 +76,13 @@ def git_file(checkout: Path, path: str) -> str:
     return found.stdout
 
 
-def cleanrl_worker(checkout: str, connection) -> None:
-    """CleanRL's ppo_atari.py, run as `python ppo_atari.py` would run it, with the three adaptations of the docstring."""
+class RoundsDone(Exception):
+    """Raised inside CleanRL's loop, where it logs an iteration, once the caller wants no more measurements."""
+
+
+def cleanrl_worker(checkout: str, rounds: int, connection) -> None:
+    """CleanRL's ppo_atari.py, run as `python ppo_atari.py` would run it, with the three adaptations of the docstring:
+    one iteration a measurement, the first (with the start-up) not timed."""
     import ale_py
     import gymnasium as gym
 
@@ -89,7 +93,7 @@ def cleanrl_worker(checkout: str, connection) -> None:
     utils.__path__ = []
     wrappers = types.ModuleType("cleanrl_utils.atari_wrappers")
     exec(compile(git_file(Path(checkout), "cleanrl_utils/atari_wrappers.py"), "atari_wrappers.py", "exec"), wrappers.__dict__)
-    iteration_ends = []
+    turn = {"resumed": None, "steps": None}
 
     class SummaryWriter:
         def __init__(self, *args, **kwargs): ...
@@ -97,32 +101,37 @@ def cleanrl_worker(checkout: str, connection) -> None:
         def add_text(self, *args, **kwargs): ...
 
         def add_scalar(self, tag, value, step):
-            if tag == "charts/SPS":
-                iteration_ends.append((step, time.perf_counter()))
+            if tag != "charts/SPS":  # the iteration's last line: it ends here
+                return
+            if turn["resumed"] is None:
+                connection.send("ready")
+            else:
+                connection.send((step - turn["steps"]) / (time.perf_counter() - turn["resumed"]))
+            if connection.recv() != "measure":
+                raise RoundsDone
+            turn["resumed"], turn["steps"] = time.perf_counter(), step
 
         def close(self): ...
 
     tensorboard = types.ModuleType("torch.utils.tensorboard")
     tensorboard.SummaryWriter = SummaryWriter
     tyro = types.ModuleType("tyro")
-    tyro.cli = lambda args_class: args_class(total_timesteps=CLEANRL_ITERATIONS * 8 * 128, cuda=False)
+    tyro.cli = lambda args_class: args_class(total_timesteps=(rounds + 1) * ENVS * STEPS, cuda=False)
     sys.modules.update({"cleanrl_utils": utils, "cleanrl_utils.atari_wrappers": wrappers, "tyro": tyro})
     sys.modules["torch.utils.tensorboard"] = tensorboard
-    script = git_file(Path(checkout), "cleanrl/ppo_atari.py")
-    connection.send("ready")
-    while connection.recv() == "measure":
-        iteration_ends.clear()
-        exec(compile(script, "ppo_atari.py", "exec"), {"__name__": "__main__", "__file__": "ppo_atari.py"})
-        (first_step, first_time), (last_step, last_time) = iteration_ends[0], iteration_ends[-1]
-        connection.send((last_step - first_step) / (last_time - first_time))
+    try:
+        script = compile(git_file(Path(checkout), "cleanrl/ppo_atari.py"), "ppo_atari.py", "exec")
+        exec(script, {"__name__": "__main__", "__file__": "ppo_atari.py"})
+    except RoundsDone:
+        pass
 
 
 def minilib_config():
     from minilib import nets, ppo
 
     return ppo.PPOConfig(
-        n_envs=8,
-        n_steps=128,
+        n_envs=ENVS,
+        n_steps=STEPS,
         epochs=4,
         n_minibatches=4,
         lr=2.5e-4,
@@ -139,26 +148,25 @@ def minilib_trainer(channels_last: bool, replayed: bool):
     from minilib import ppo
     from minilib.envs.atari import AtariVector
 
-    envs = AtariVector("Breakout", 8, sticky=False)
+    envs = AtariVector("Breakout", ENVS, sticky=False)
     return ppo.PPOTrainer(
         ReplayedObservations(envs) if replayed else envs, replace(minilib_config(), channels_last=channels_last)
     )
 
 
 def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
-    """`minilib_trainer`'s agent steps a second, each measurement over MINILIB_UPDATES updates."""
+    """`minilib_trainer`'s agent steps a second, one update a measurement, after one not timed."""
     trainer = minilib_trainer(channels_last, replayed)
-    trainer.run_update()  # warm-up
+    trainer.run_update()
     connection.send("ready")
     while connection.recv() == "measure":
         start = time.perf_counter()
-        for _ in range(MINILIB_UPDATES):
-            trainer.run_update()
-        connection.send(MINILIB_UPDATES * trainer.config.batch_size / (time.perf_counter() - start))
+        trainer.run_update()
+        connection.send(trainer.config.batch_size / (time.perf_counter() - start))
 
 
 def stepping_worker(connection) -> None:
-    """The 8 envs of `minilib_trainer` stepped alone, MINILIB_UPDATES rollouts' worth of agent steps a measurement."""
+    """The 8 envs of `minilib_trainer` stepped alone, one rollout's agent steps a measurement, after one not timed."""
     from minilib.envs.atari import AtariVector
 
     config = minilib_config()
@@ -170,13 +178,12 @@ def stepping_worker(connection) -> None:
         for _ in range(config.n_steps):
             envs.step(actions.integers(envs.single_action_space.n, size=config.n_envs))
 
-    rollout()  # warm-up
+    rollout()
     connection.send("ready")
     while connection.recv() == "measure":
         start = time.perf_counter()
-        for _ in range(MINILIB_UPDATES):
-            rollout()
-        connection.send(MINILIB_UPDATES * config.batch_size / (time.perf_counter() - start))
+        rollout()
+        connection.send(config.batch_size / (time.perf_counter() - start))
 
 
 def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[float, float, float]:
@@ -186,6 +193,12 @@ def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[fl
     coverage = [1 - 2 * sum(math.comb(n, i) for i in range(k)) / 2**n for k in range(1, (n + 1) // 2 + 1)]
     k = max((k for k, held in enumerate(coverage, start=1) if held >= least_coverage), default=1)
     return float(ordered[k - 1]), float(ordered[n - k]), coverage[k - 1]
+
+
+def lag1_autocorrelation(values: np.ndarray) -> float:
+    """How much each round's value follows the one before: the correlation of the series with itself a round later."""
+    centred = values - values.mean()
+    return float(np.sum(centred[1:] * centred[:-1]) / np.sum(centred**2))
 
 
 def goal_reading(
@@ -215,21 +228,17 @@ def goal_reading(
     )
 
 
-def main(checkout: str, rounds: int = 3) -> None:
-    git_file(Path(checkout), "cleanrl/ppo_atari.py")  # refuse a checkout without the pinned commit before any work
+def measure(checkout: str, rounds: int) -> dict[str, list[float]]:
+    """Each worker's agent steps a second, one measurement a round, the workers taking turns in a rotating order."""
     spawn = multiprocessing.get_context("spawn")
-    targets = {CLEANRL: (cleanrl_worker, (checkout,), WAITING[DEFAULT_SPIN])}
-    for label, (last, spin) in PLAIN_PPO.items():
-        targets[f"minilib plain PPO, {label}"] = (minilib_worker, (last, False), WAITING[spin])
-    targets |= {name: (minilib_worker, (True, True), WAITING[spin]) for name, spin in LIMITS.items()}
-    targets[STEPPING] = (stepping_worker, (), WAITING[DEFAULT_SPIN])  # no OpenMP work: its waiting is moot
+    targets = {CLEANRL: (cleanrl_worker, (checkout, rounds))}
+    targets |= {name: (minilib_worker, (LAYOUTS[layout], False)) for name, layout in PLAIN_PPO.items()}
+    targets |= {name: (minilib_worker, (LAYOUTS[layout], True)) for name, layout in LIMITS.items()}
+    targets[STEPPING] = (stepping_worker, ())
     workers = {}
-    caller = dict(os.environ)
-    for name, (target, args, waiting) in targets.items():  # built one at a time, so that no build competes for the cores
+    for name, (target, args) in targets.items():  # built one at a time, so that no build competes for the cores
         ours, theirs = spawn.Pipe()
         process = spawn.Process(target=target, args=(*args, theirs), daemon=True)
-        os.environ.clear()
-        os.environ.update(environment(waiting))  # what the spawned interpreter, and its libgomp, start with
         process.start()
         theirs.close()  # the worker's end: closed here, so that a worker that dies ends recv() with EOFError
         if ours.recv() != "ready":
@@ -241,59 +250,69 @@ def main(checkout: str, rounds: int = 3) -> None:
         for name in order:
             workers[name][1].send("measure")
             speeds[name].append(workers[name][1].recv())
-            print(f"round {round_ + 1}: {name:84s} {speeds[name][-1]:6.0f} agent steps/s", flush=True)
+        measured = (f"{re.sub(r' [(][^)]*[)]', '', name)} {speeds[name][-1]:.0f}" for name in order)
+        print(f"round {round_ + 1} (agent steps/s): " + "; ".join(measured), flush=True)
         order = order[1:] + order[:1]
     for process, connection in workers.values():
         connection.send("stop")
         process.join()
-    os.environ.clear()
-    os.environ.update(caller)
+    return speeds
+
+
+def main(checkout: str, rounds: int = ROUNDS) -> None:
+    import minilib
+
+    git_file(Path(checkout), "cleanrl/ppo_atari.py")  # refuse a checkout without the pinned commit before any work
+    speeds = measure(checkout, rounds)
     cleanrl = np.array(speeds[CLEANRL])
-    limit = np.max([speeds[name] for name in LIMITS], axis=0)  # each round's higher limit
+    limit = np.max([speeds[name] for name in LIMITS], axis=0)  # each round's faster limit
     bound = 1 / (1 / limit + 1 / np.array(speeds[STEPPING]))  # the docstring's rollout bound, each round's
     results = {"speeds": speeds, "median_ratio_to_cleanrl": {}, "median_share_of_limit": {}, "median_share_of_bound": {}}
-    for label in PLAIN_PPO:
-        ours = np.array(speeds[f"minilib plain PPO, {label}"])
-        results["median_ratio_to_cleanrl"][label] = float(np.median(ours / cleanrl))
-        results["median_share_of_limit"][label] = float(np.median(ours / limit))
-        results["median_share_of_bound"][label] = float(np.median(ours / bound))
+    for name, layout in PLAIN_PPO.items():
+        ours = np.array(speeds[name])
+        results["median_ratio_to_cleanrl"][layout] = float(np.median(ours / cleanrl))
+        results["median_share_of_limit"][layout] = float(np.median(ours / limit))
+        results["median_share_of_bound"][layout] = float(np.median(ours / bound))
     limit_ratio, bound_ratios = float(np.median(limit / cleanrl)), bound / cleanrl
-    best = max(PLAIN_PPO, key=lambda label: results["median_ratio_to_cleanrl"][label])
+    best = max(LAYOUTS, key=lambda layout: results["median_ratio_to_cleanrl"][layout])
     ratio, share = results["median_ratio_to_cleanrl"][best], results["median_share_of_limit"][best]
     rounds_ratios = np.array(speeds[f"minilib plain PPO, {best}"]) / cleanrl
     results["limit_over_cleanrl"] = limit_ratio
     bound_median, bound_interval = float(np.median(bound_ratios)), median_interval(bound_ratios)
-    results["bound_over_cleanrl"] = {"median": bound_median, "interval": bound_interval}
+    results["bound_over_cleanrl"] = {
+        "median": bound_median,
+        "interval": bound_interval,
+        "lag1_autocorrelation": lag1_autocorrelation(bound_ratios),
+    }
     results["fastest_plain_ppo"] = best
     results["fastest_over_cleanrl_interval"] = median_interval(rounds_ratios)
     results["hypothesis"] = "refuted" if bound_interval[1] >= GOAL else "not refuted"
     results["goal"] = goal_reading(
         ratio, share, limit_ratio, (bound_median, bound_interval), results["median_share_of_bound"][best]
     )
-    for label in PLAIN_PPO:
+    for layout in LAYOUTS:
         print(
-            f"minilib plain PPO, {label}: {results['median_ratio_to_cleanrl'][label]:.2f}x CleanRL (median of the rounds' "
-            f"ratios), {results['median_share_of_limit'][label]:.2f} of the compute-only limit, "
-            f"{results['median_share_of_bound'][label]:.2f} of the rollout bound"
+            f"minilib plain PPO, {layout}: {results['median_ratio_to_cleanrl'][layout]:.2f}x CleanRL (median of the "
+            f"rounds' ratios), {results['median_share_of_limit'][layout]:.2f} of the compute-only limit, "
+            f"{results['median_share_of_bound'][layout]:.2f} of the rollout bound"
         )
     print(
-        f"compute-only limit (each round's higher): {limit_ratio:.2f}x CleanRL; "
-        f"the rollout bound {bound_median:.2f}x (interval {bound_interval[0]:.2f}-{bound_interval[1]:.2f}; "
-        f"hypothesis {results['hypothesis']})"
+        f"compute-only limit (each round's faster layout): {limit_ratio:.2f}x CleanRL; the rollout bound "
+        f"{bound_median:.2f}x (interval {bound_interval[0]:.2f}-{bound_interval[1]:.2f}, lag-1 autocorrelation of the "
+        f"rounds {results['bound_over_cleanrl']['lag1_autocorrelation']:.2f}; hypothesis {results['hypothesis']})"
     )
     print(f"goal {results['goal']}")
-    print(f"the fastest plain PPO, whose layout and waiting pay on this CPU: {best}")
+    print(f"the fastest plain PPO, whose layout pays on this CPU: {best}")
     write_results(
         __file__,
         results,
         {
             "cleanrl_commit": CLEANRL_COMMIT,
             "sizes": "Breakout, sticky off, 8 envs x 128 steps, Nature CNN + 512, 4 epochs x 4 minibatches",
-            "cleanrl_iterations": CLEANRL_ITERATIONS,
-            "minilib_updates": MINILIB_UPDATES,
+            "measurement": "one iteration (rollout and update) each, after one not timed; the stepping one rollout",
             "rounds": rounds,
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "openmp_waiting": {name: waiting for name, (_, _, waiting) in targets.items()},
+            "openmp_waiting": minilib.OPENMP_WAITING,
         },
     )
 
