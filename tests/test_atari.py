@@ -196,14 +196,27 @@ def test_the_threaded_vector_env_gives_make_atari_pixels_after_the_first_stack()
 def test_the_threaded_vector_env_caps_episodes_resets_in_the_same_step_and_pickles_its_settings():
     import pickle
 
-    envs = AtariVector("Pong", 2, sticky=True, episode_cap=50)
+    envs = AtariVector("Pong", 2, sticky=True, episode_cap=50, threads=1)
     envs.reset(seed=0)
     for step in range(50):
         obs, _, terminated, truncated, info = envs.step(np.zeros(2, dtype=np.int64))
     assert truncated.all() and not terminated.any() and info["final_obs"].shape == (2, 4, 84, 84)
     assert (obs[:, :3] == 0).all()  # the new episode's stack starts black
     loaded = pickle.loads(pickle.dumps(envs))
-    assert loaded.settings == ("Pong", 2, True, 50, True) and loaded.reset(seed=1)[0].shape == (2, 4, 84, 84)
+    assert loaded.settings == ("Pong", 2, True, 50, True, 1) and loaded.reset(seed=1)[0].shape == (2, 4, 84, 84)
+
+
+def test_how_many_threads_step_the_vector_env_changes_no_pixel_or_reward():
+    runs = []
+    for threads in (1, 2):
+        envs = AtariVector("Breakout", 3, sticky=True, threads=threads)
+        observed = [envs.reset(seed=5)[0]]
+        actions = np.random.default_rng(0).integers(envs.single_action_space.n, size=(40, 3))
+        for action in actions:
+            obs, reward, *_ = envs.step(action)
+            observed += [obs, reward]
+        runs.append(observed)
+    assert all(np.array_equal(a, b) for a, b in zip(*runs))
 
 
 def test_bad_cli_arguments_name_the_valid_choices(tmp_path, capsys):
@@ -278,7 +291,7 @@ def test_the_atari_experiment_starts_its_sticky_off_episodes_with_no_ops_and_old
     from minilib.experiments.atari import AtariConfig, AtariRun
 
     run = AtariRun(AtariConfig.for_budget("quick", game="Freeway", reward="prediction_error", sticky=False))
-    assert run.trainer.envs.settings[-1] is True
+    assert run.trainer.envs.settings[4] is True  # noop_starts
     assert len({o.tobytes() for o in run.trainer.obs}) > 1  # the trainer's envs start apart
     made = settings.plain(run.config)
     del made["noop_starts"]

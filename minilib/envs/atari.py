@@ -87,17 +87,27 @@ def make_atari(
 
 class AtariVector(AtariVectorEnv):
     """`n_envs` copies of `make_atari(game, sticky, episode_cap, noop_starts=...)` stepped by ale-py's threads,
-    resetting a finished episode in the same step (its last observation in info["final_obs"]).
+    resetting a finished episode in the same step (its last observation in info["final_obs"]). `threads` is how
+    many threads step them (0: ale-py's choice, one per core).
 
     The emulators cannot be pickled: a pickled AtariVector keeps its settings and, when loaded, starts new
     episodes (the caller resets it).
     """
 
-    def __init__(self, game: str, n_envs: int, sticky: bool = True, episode_cap: int = EPISODE_CAP, noop_starts: bool = True):
-        self.settings = (game, n_envs, sticky, episode_cap, noop_starts)
+    def __init__(
+        self,
+        game: str,
+        n_envs: int,
+        sticky: bool = True,
+        episode_cap: int = EPISODE_CAP,
+        noop_starts: bool = True,
+        threads: int = 0,
+    ):
+        self.settings = (game, n_envs, sticky, episode_cap, noop_starts, threads)
         super().__init__(
             gym.registry[atari_id(game)].kwargs["game"],
             n_envs,
+            num_threads=threads,
             repeat_action_probability=STICKY_PROBABILITY if sticky else 0.0,
             noop_max=noop_max_for(sticky, noop_starts),
             use_fire_reset=False,
