@@ -27,9 +27,10 @@ rounds, |r| beyond about 2 / sqrt(n) says they do). The fastest plain PPO names 
 
 The rollout bound. PPO's rollout alternates the policy's pass (it needs the observation) and the step (it needs the
 action), and an update needs the whole rollout, so on two cores the stepping adds to the compute:
-`rollout_overlap.py` finds a double-buffered rollout, which would hide it, slower than the rollout in turn. The bound
-of each round is then the compute-only limit and the stepping alone added up, 1 / (1 / limit + 1 / stepping) agent
-steps a second, and the real run's gap to it the cost of the two taking turns.
+`rollout_overlap.py` finds a double-buffered rollout, which would hide it, slower than the rollout in turn, and one
+on a core each hiding far less of it than the goal needs. The bound of each round is then the compute-only limit and
+the stepping alone added up, 1 / (1 / limit + 1 / stepping) agent steps a second, and the real run's gap to it the
+cost of the two taking turns.
 Hypothesis: that bound is below twice CleanRL's speed, so that no plain PPO of minilib's networks and this emulator
 reaches the goal on this CPU. Two earlier runs of this side by side measured five updates (or iterations) at a time,
 a round lasting two and a half minutes: their medians were 1.75x (five rounds) and 1.93x (nine), and the interval
