@@ -6,15 +6,16 @@ from a CleanRL git checkout at a pinned commit (CLEANRL_COMMIT; `git clone https
 its folder), never copied into this repository, and run as it is, in a process of its own, with three adaptations
 that change no arithmetic: gymnasium 1.4's names for two wrappers it calls by their old names (GrayScaleObservation,
 FrameStack), a `tyro` that returns the arguments given here instead of parsing a command line, and a SummaryWriter
-that, where the script logs an iteration's "charts/SPS" (its last line), reports the iteration's time and waits for
-the next turn (neither package is a dependency of the project). Its first iteration, with the start-up, is not timed.
+that, where the script logs an iteration's "charts/SPS" (its last line), reports the iteration's agent steps a
+second and waits for the next turn (neither package is a dependency of the project). Its first iteration, with the
+start-up, is not timed.
 
 The sizes are CleanRL's defaults: Breakout without sticky actions, 8 envs x 128 steps, the Nature CNN and its 512-unit
 layer, 4 epochs x 4 minibatches. minilib's plain PPO (`ppo.PPOTrainer` without a reward module: the extrinsic reward,
 one value head) at the same sizes runs on its own ALE vector env, in each layout; the compute-only limit is the same
 trainer on observations replayed at no cost (`_lib.replay`), in each layout, each round's faster being the limit
 that round. Every process waits in OpenMP as the caller's environment says (libgomp's own spin where nothing is set:
-`omp_wait_policy.py` and earlier runs of this side by side found a short spin no faster, round by round).
+in earlier runs of this side by side a short spin made plain PPO as often slower as faster, round by round).
 
 A measurement is one iteration: CleanRL's rollout and update, one `run_update` of minilib's, the 8 envs stepped alone
 for one rollout. Each process takes its turn, one measurement a round, in an order that rotates, so that all are
@@ -199,7 +200,8 @@ def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[fl
 def lag1_autocorrelation(values: np.ndarray) -> float:
     """How much each round's value follows the one before: the correlation of the series with itself a round later."""
     centred = values - values.mean()
-    return float(np.sum(centred[1:] * centred[:-1]) / np.sum(centred**2))
+    spread = np.sum(centred**2)
+    return float(np.sum(centred[1:] * centred[:-1]) / spread) if spread else float("nan")  # a constant series: none
 
 
 def goal_reading(

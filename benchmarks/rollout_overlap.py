@@ -1,6 +1,6 @@
 """How much of a PPO rollout's ALE stepping could hide behind the policy's forward passes: the decisive measurement
 before a double-buffered rollout is built (`cleanrl_side_by_side.py` finds plain PPO short of 0.8 of its compute-only
-limit, by about the stepping's time).
+limit, which leaves the stepping out: the stepping between the policy's passes is a part of that gap).
 
 A rollout of 128 steps in 8 ALE Breakout envs (CleanRL's sizes, sticky off), five ways, with minilib's PPO agent at
 the side by side's sizes (`cleanrl_side_by_side.minilib_config`) choosing the actions:
@@ -34,10 +34,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 from _lib.record import RESULTS, write_results
-from cleanrl_side_by_side import GOAL, minilib_config
-
-STEPS, ENVS = 128, 8
-
+from cleanrl_side_by_side import ENVS, GOAL, STEPS, minilib_config
 
 ON_A_CORE_EACH = "double-buffered on a core each"
 
@@ -46,7 +43,7 @@ def needed_share() -> float:
     """The share of the stepping's time a rollout must hide to lift the side by side's rollout bound to GOAL x
     CleanRL's speed: with the limit L and the bound B (their medians, as multiples of CleanRL's speed), an agent step
     costs 1 / L of compute and 1 / B - 1 / L of stepping, and GOAL needs 1 / L + (1 - share)(1 / B - 1 / L) = 1 / GOAL.
-    Above 1 where the limit itself is below GOAL x."""
+    Above 1 where the limit itself is below GOAL x. The share of the medians, not a median of the rounds' shares."""
     found = json.loads((RESULTS / "cleanrl_side_by_side.json").read_text())["results"]
     limit, bound = found["limit_over_cleanrl"], found["bound_over_cleanrl"]["median"]
     return 1 - (1 / GOAL - 1 / limit) / (1 / bound - 1 / limit)
@@ -115,19 +112,16 @@ def measure(rounds: int) -> dict[str, list[float]]:
 
 def main(rounds: int = 9) -> None:
     needed = needed_share()
+    predictions = {"double-buffered": 0.4, ON_A_CORE_EACH: needed}  # the least share of the stepping each way hides
     seconds = measure(rounds)
     median = {name: float(np.median(values)) for name, values in seconds.items()}
-    saved = {way: (median["in turn"] - median[way]) / median["stepping alone"] for way in ("double-buffered", ON_A_CORE_EACH)}
+    saved = {way: (median["in turn"] - median[way]) / median["stepping alone"] for way in predictions}
+    verdicts = {way: "supported" if saved[way] >= least else "refuted" for way, least in predictions.items()}
     for name, value in median.items():
         print(f"{name:32s} {value:6.3f} s a rollout of {STEPS} x {ENVS} steps")
-    verdicts = {
-        "double-buffered": "supported" if saved["double-buffered"] >= 0.4 else "refuted",
-        ON_A_CORE_EACH: "supported" if saved[ON_A_CORE_EACH] >= needed else "refuted",
-    }
-    for way, prediction in (("double-buffered", 0.4), (ON_A_CORE_EACH, needed)):
+    for way, least in predictions.items():
         print(
-            f"{way} saves {saved[way]:.2f} of the stepping's time: its hypothesis is {verdicts[way]} "
-            f"(prediction >= {prediction:.2f})"
+            f"{way} saves {saved[way]:.2f} of the stepping's time: its hypothesis is {verdicts[way]} (prediction {least:.2f})"
         )
     write_results(
         __file__,

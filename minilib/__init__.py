@@ -8,8 +8,9 @@ Layers, bottom to top (a module imports only from layers below it):
 OPENMP_WAITING is how torch's OpenMP threads wait, as the environment sets it (OMP_WAIT_POLICY, GOMP_SPINCOUNT; None:
 libgomp's default, a spin of 300,000 before a waiting thread sleeps), which every session of a manifest records beside
 its speed. minilib sets neither: a short spin, meant to leave the cores to ale-py's threads after a rollout's forward
-pass, changed plain PPO's speed by less than the machine's drift (the earlier runs of
-benchmarks/cleanrl_side_by_side.py, benchmarks/omp_wait_policy.py). How a thread waits changes no number a run computes.
+pass, changed plain PPO's speed by less than the machine's drift, round by round (the earlier runs of
+benchmarks/cleanrl_side_by_side.py, after benchmarks/omp_wait_policy.py had found it faster in one run). How a
+thread waits changes no number a run computes.
 """
 
 import os
