@@ -156,36 +156,35 @@ def minilib_trainer(channels_last: bool, replayed: bool):
     )
 
 
-def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
-    """`minilib_trainer`'s agent steps a second, one update a measurement, after one not timed."""
-    trainer = minilib_trainer(channels_last, replayed)
-    trainer.run_update()
+def serve(connection, iteration) -> None:
+    """A worker's turns: `iteration()` once not timed, then timed once for each "measure", its ENVS x STEPS agent steps
+    a second sent back, until any other message."""
+    iteration()
     connection.send("ready")
     while connection.recv() == "measure":
         start = time.perf_counter()
-        trainer.run_update()
-        connection.send(trainer.config.batch_size / (time.perf_counter() - start))
+        iteration()
+        connection.send(ENVS * STEPS / (time.perf_counter() - start))
+
+
+def minilib_worker(channels_last: bool, replayed: bool, connection) -> None:
+    """`minilib_trainer`'s agent steps a second, one update a measurement."""
+    serve(connection, minilib_trainer(channels_last, replayed).run_update)
 
 
 def stepping_worker(connection) -> None:
-    """The 8 envs of `minilib_trainer` stepped alone, one rollout's agent steps a measurement, after one not timed."""
+    """The 8 envs of `minilib_trainer` stepped alone with random actions, one rollout a measurement."""
     from minilib.envs.atari import AtariVector
 
-    config = minilib_config()
-    envs = AtariVector("Breakout", config.n_envs, sticky=False)
+    envs = AtariVector("Breakout", ENVS, sticky=False)
     envs.reset(seed=0)
     actions = np.random.default_rng(0)
 
     def rollout():
-        for _ in range(config.n_steps):
-            envs.step(actions.integers(envs.single_action_space.n, size=config.n_envs))
+        for _ in range(STEPS):
+            envs.step(actions.integers(envs.single_action_space.n, size=ENVS))
 
-    rollout()
-    connection.send("ready")
-    while connection.recv() == "measure":
-        start = time.perf_counter()
-        rollout()
-        connection.send(config.batch_size / (time.perf_counter() - start))
+    serve(connection, rollout)
 
 
 def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[float, float, float]:
