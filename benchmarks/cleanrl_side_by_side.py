@@ -62,6 +62,7 @@ from _lib.replay import ReplayedObservations
 CLEANRL_COMMIT = "fe8d8a03"  # "docs: fix PPO title, ..." (#549), 2025: ppo_atari.py on gymnasium, cleanrl_utils' wrappers
 ROUNDS = 61
 ENVS, STEPS = 8, 128  # CleanRL's defaults: an iteration is ENVS x STEPS agent steps
+LEAST_COVERAGE = 0.9  # an interval read as a verdict holds the median at least this often (five rounds or more)
 GOAL = 2.0  # plain PPO at twice CleanRL's speed, or at 0.8 of the limit where the limit is below twice CleanRL's
 CLEANRL = "CleanRL ppo_atari.py"
 LAYOUTS = {"fp32 NCHW": False, "fp32 channels_last": True}  # each layout's label: channels-last or not
@@ -187,7 +188,7 @@ def stepping_worker(connection) -> None:
     serve(connection, rollout)
 
 
-def median_interval(values: np.ndarray, least_coverage: float = 0.9) -> tuple[float, float, float]:
+def median_interval(values: np.ndarray, least_coverage: float = LEAST_COVERAGE) -> tuple[float, float, float]:
     """The k-th lowest and k-th highest of `values`, independent draws, with the probability that they hold the draws'
     median, 1 - 2 P(Binomial(n, 1/2) < k), for the largest k whose probability is at least `least_coverage`."""
     ordered, n = np.sort(values), len(values)
@@ -217,6 +218,8 @@ def goal_reading(
             f"plain PPO runs at {share:.2f} of it (goal 0.8)"
         )
     median, (low, high, coverage) = bound
+    if coverage < LEAST_COVERAGE:
+        return f"not met: {ratio:.2f}x CleanRL (goal {GOAL:g}x), and too few rounds to read the rollout bound's interval"
     if high < GOAL:
         return (
             f"not met, and forbidden by the rollout bound: {ratio:.2f}x CleanRL (goal {GOAL:g}x); the compute-only limit "
@@ -288,7 +291,9 @@ def main(checkout: str, rounds: int = ROUNDS) -> None:
     }
     results["fastest_plain_ppo"] = best
     results["fastest_over_cleanrl_interval"] = median_interval(rounds_ratios)
-    results["hypothesis"] = "refuted" if bound_interval[1] >= GOAL else "not refuted"
+    results["hypothesis"] = (
+        "refuted" if bound_interval[1] >= GOAL else "not refuted" if bound_interval[2] >= LEAST_COVERAGE else "undecided"
+    )
     results["goal"] = goal_reading(
         ratio, share, limit_ratio, (bound_median, bound_interval), results["median_share_of_bound"][best]
     )
